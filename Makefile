@@ -1,0 +1,49 @@
+# gazebench: `make help` lists the targets.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+# The torch/torchvision builds this machine keeps on disk (MACHINE-NOTES: installing torch).
+TORCH_SPEC ?= torch==2.14.1 torchvision==0.29.1
+export MUJOCO_GL ?= egl
+
+.DEFAULT_GOAL := help
+.PHONY: help setup test test-all demo bench lint format clean-runs
+
+help: ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-11s %s\n", $$1, $$2}'
+
+setup: $(STAMP) ## create .venv and install gazebench (editable) with the dev and bench extras
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q $(TORCH_SPEC)
+	$(BIN)/pip install -q -e '.[dev,bench]'
+	@touch $(STAMP)
+
+test: setup ## run the fast test suite (tiny configs, in-process)
+	$(BIN)/pytest -q
+
+test-all: setup ## run every test, the slow end-to-end ones too
+	$(BIN)/pytest -q -m ""
+
+demo: setup ## the main job on the embedded defaults: train PPO, then evaluate on unseen kitchens
+	@set -e; \
+	out=$$($(BIN)/gazebench train-ppo experiment=demo | tee /dev/stderr | tail -n 1); \
+	run=$${out#run_dir=}; \
+	$(BIN)/gazebench eval checkpoint=$$run episodes=20 split=test
+
+bench: setup ## throughput figures: env vs raw render, PPO vs Stable-Baselines3
+	$(BIN)/gazebench bench all
+
+lint: setup ## ruff check and format check
+	$(BIN)/ruff check gazebench tests
+	$(BIN)/ruff format --check gazebench tests
+
+format: setup ## apply ruff's fixes and formatting
+	$(BIN)/ruff check --fix gazebench tests
+	$(BIN)/ruff format gazebench tests
+
+clean-runs: ## delete everything under runs/ (keeps runs/.gitkeep)
+	find runs -mindepth 1 ! -name .gitkeep -exec rm -rf {} +

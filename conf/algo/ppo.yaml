@@ -1,0 +1,17 @@
+# PPO defaults, as in the seed (and CleanRL/SB3 Atari PPO).
+lr:
+  kind: constant          # constant | linear (anneals from start to end)
+  start: 3.0e-4
+  end: 0.0
+rollout_steps: 128        # per env
+minibatch_size: 64
+epochs: 4
+gamma: 0.99
+gae_lambda: 0.95
+clip_epsilon: 0.2
+entropy_coef: 0.01
+value_coef: 0.5
+max_grad_norm: 0.5
+normalize_advantage: true
+value_loss: l2            # l2 | l1 | smooth_l1
+adam_eps: 1.0e-5

@@ -1,0 +1,25 @@
+# gazebench bench env|ppo|all: throughput as ratios against references measured in the same run.
+defaults:
+  - _self_
+  - hydra: default
+  - paths: default
+  - env: kitchen
+  - reward: seed000
+  - backbone: nature_cnn
+  - fusion: none
+  - policy: actor_critic
+  - algo: ppo
+  - train: default
+  - debug: null
+  - optional local: default
+
+task_name: bench
+name: ${suite}
+seed: 0
+suite: all                # env | ppo | all
+bench:
+  seconds: 3.0            # per timed block
+  repeats: 3              # env: interleaved raw/env blocks, median taken
+  frames: 2048            # ppo: frames per contender, after one warm-up update each
+  workers: 2              # env: the "all workers" figure
+  sb3_vec_env: dummy      # dummy (SB3's default) | subproc

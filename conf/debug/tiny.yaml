@@ -1,0 +1,22 @@
+# @package _global_
+# Shrinks any command to a run of seconds: 32x32 frames, 2 envs, a few hundred frames, and
+# (for training commands) at least two checkpoints. Tests and CI use it.
+name: tiny
+env:
+  resolution: 32
+  num_envs: 2
+  workers: 1
+  max_steps: 40
+algo:
+  rollout_steps: 32
+  minibatch_size: 32
+  epochs: 2
+train:
+  total_frames: 256
+  checkpoint_every_updates: 2
+  progress: false
+  threads: 1
+episodes: 3
+bench:
+  seconds: 0.5
+  frames: 256

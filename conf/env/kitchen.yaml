@@ -1,0 +1,20 @@
+# KitchenSearch: find a target object in procedural MuJoCo kitchens (gazebench/KitchenSearch-v0).
+id: gazebench/KitchenSearch-v0
+# envs per update, and worker processes they are split over (1 = all in this process).
+num_envs: 4
+workers: 1
+resolution: 84
+fov_deg: 90
+complexity: simple        # simple | cluttered | complex
+target: microwave         # microwave | fridge | toaster | kettle
+obstacles: false
+background: plain         # plain | textured
+actions: full             # full | seed7
+stop_action: false        # ObjectNav protocol: success needs STOP
+grid_m: 0.25
+max_steps: 200
+done_on_success: true
+split: train              # train | test: disjoint layout-seed ranges
+layout_seed: null         # null = a new layout every episode
+success_distance_m: 1.5
+success_visible_fraction: 0.05

@@ -1,0 +1,6 @@
+# Peek-a-bot: r = λg·goal + λc·collision + λh·haste + λp·proximity.
+_target_: gazebench.envs.kitchen.rewards.PeekabotReward
+goal: 1.0
+collision: 0.1
+haste: 0.001
+proximity: 0.001

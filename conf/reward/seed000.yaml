@@ -1,0 +1,7 @@
+# The seed's shaping: step and collision penalties, paid-once visibility progress, success bonus.
+_target_: gazebench.envs.kitchen.rewards.Seed000Reward
+step_penalty: -0.01
+collision_penalty: -0.05
+repeat_collision_penalty: -0.1
+visibility_scale: 1.0
+success_bonus: 10.0

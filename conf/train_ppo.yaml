@@ -1,0 +1,23 @@
+# gazebench train-ppo: PPO on a visual env. Every group below can be swapped on the command
+# line, e.g. `gazebench train ppo backbone=resnet18 env.fov_deg=60 reward=peekabot`.
+defaults:
+  - _self_
+  - hydra: default
+  - paths: default
+  - env: kitchen
+  - reward: seed000
+  - backbone: nature_cnn
+  - fusion: none
+  - policy: actor_critic
+  - algo: ppo
+  - train: default
+  - experiment: null
+  - debug: null
+  - optional local: default
+
+task_name: train-ppo
+name: ppo
+seed: 0
+# A previous run dir (or checkpoint file) to continue; the config must match that run's.
+resume: null
+

@@ -1,0 +1,101 @@
+"""The eval loop: run a policy for N episodes over a few envs, batched, with the shared measures."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from gazebench.envs.measures import EPISODE_KEYS, EpisodeTracker
+
+# obs batch (B, H, W, 3) uint8 -> actions (B,)
+PolicyFn = Callable[[torch.Tensor], torch.Tensor]
+FrameHook = Callable[[int, int, np.ndarray, dict], None]  # (env index, episode id, obs, info)
+
+
+@dataclass
+class EvalResult:
+    episodes: list[dict[str, float]] = field(default_factory=list)
+
+    def summary(self) -> dict[str, float]:
+        eps = self.episodes
+        n = len(eps)
+        out = {"eval/episodes": float(n)}
+        if not n:
+            return out
+        mean = {k: float(np.mean([e[k] for e in eps])) for k in EPISODE_KEYS}
+        successes = [e for e in eps if e["success"] > 0]
+        out.update(
+            {
+                "eval/success_rate": mean["success"],
+                "eval/spl": mean["spl"],
+                "eval/soft_spl": mean["soft_spl"],
+                "eval/mean_steps_success": float(np.mean([e["length"] for e in successes]))
+                if successes
+                else float("nan"),
+                "eval/episode_length": mean["length"],
+                "eval/episode_reward": mean["return"],
+                "eval/coverage": mean["coverage"],
+                "eval/collisions_per_episode": mean["collisions"],
+            }
+        )
+        if "gaze_iou" in eps[0]:
+            out["eval/gaze_iou"] = float(np.mean([e["gaze_iou"] for e in eps]))
+        return out
+
+
+def evaluate(
+    envs: Sequence[gym.Env],
+    policy: PolicyFn,
+    episodes: int,
+    seed: int,
+    on_frame: FrameHook | None = None,
+) -> EvalResult:
+    """Run `episodes` episodes split over `envs`; episode k always gets the same layout draw.
+
+    Env i is reset with seed `seed + i` once and then continues its own RNG stream, so the set
+    of episodes depends only on (seed, number of envs, episodes).
+    """
+    n = len(envs)
+    per_env = [episodes // n + (1 if i < episodes % n else 0) for i in range(n)]
+    trackers = [EpisodeTracker() for _ in range(n)]
+    done_count = [0] * n
+    episode_id = [sum(per_env[:i]) for i in range(n)]
+    obs = [None] * n
+    result = EvalResult()
+    for i, env in enumerate(envs):
+        if per_env[i] == 0:
+            continue
+        obs[i], info = env.reset(seed=seed + i)
+        trackers[i].start(info)
+        if on_frame is not None:
+            on_frame(i, episode_id[i], obs[i], info)
+    active = [i for i in range(n) if per_env[i] > 0]
+    while active:
+        batch = torch.from_numpy(np.stack([obs[i] for i in active]))
+        actions = policy(batch).cpu().numpy()
+        still = []
+        for a, i in zip(actions, active, strict=True):
+            obs[i], r, term, trunc, info = envs[i].step(int(a))
+            trackers[i].step(r, info)
+            if on_frame is not None:
+                on_frame(i, episode_id[i], obs[i], info)
+            if term or trunc:
+                result.episodes.append(
+                    {"episode": float(episode_id[i]), **trackers[i].finish(info)}
+                )
+                done_count[i] += 1
+                episode_id[i] += 1
+                if done_count[i] >= per_env[i]:
+                    continue
+                obs[i], info = envs[i].reset()
+                trackers[i].start(info)
+                if on_frame is not None:
+                    on_frame(i, episode_id[i], obs[i], info)
+            still.append(i)
+        active = still
+    result.episodes.sort(key=lambda e: e["episode"])
+    return result

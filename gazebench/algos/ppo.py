@@ -1,0 +1,279 @@
+"""PPO (Schulman et al. 2017) over TorchRL: Collector, GAE, ClipPPOLoss and Adam.
+
+`train` is the whole loop, readable top to bottom like CleanRL's ppo_atari.py, but a function
+that tests call in-process. Its parts are marked `# rollout`, `# advantages`, `# update`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import signal
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs import EnvBase
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value.functional import generalized_advantage_estimate
+
+from gazebench.models.policy import ActorCritic
+from gazebench.runtime.errors import ConfigError
+from gazebench.runtime.metrics_log import MetricLogger
+from gazebench.runtime.seeding import set_rng_state
+
+log = logging.getLogger(__name__)
+
+VALUE_LOSSES = ("l2", "l1", "smooth_l1")
+LR_SCHEDULES = ("constant", "linear")
+# Keys a minibatch needs; dropping the rest (e.g. next/pixels) halves what each index copies.
+_MINIBATCH_KEYS = (
+    "pixels",
+    "gaze",
+    "action",
+    "action_log_prob",
+    "advantage",
+    "value_target",
+    "state_value",
+)
+
+
+@dataclass
+class PPOState:
+    """Counters that, with the weights, optimiser and RNG states, define where a run is."""
+
+    update: int = 0
+    frames: int = 0
+    wall_s: float = 0.0
+    episodes: deque = field(default_factory=lambda: deque(maxlen=100))
+
+
+def make_loss(ac: ActorCritic, algo: DictConfig) -> ClipPPOLoss:
+    if algo.value_loss not in VALUE_LOSSES:
+        raise ConfigError(
+            f"algo.value_loss={algo.value_loss!r}: must be one of {', '.join(VALUE_LOSSES)}"
+        )
+    return ClipPPOLoss(
+        ac.actor,
+        ac.critic,
+        clip_epsilon=algo.clip_epsilon,
+        entropy_coeff=algo.entropy_coef,
+        critic_coeff=algo.value_coef,
+        loss_critic_type=algo.value_loss,
+        normalize_advantage=algo.normalize_advantage,
+    )
+
+
+def learning_rate(algo: DictConfig, progress: float) -> float:
+    """lr at `progress` in [0, 1] of training: {kind: constant|linear, start, end}."""
+    lr = algo.lr
+    if lr.kind == "constant":
+        return float(lr.start)
+    if lr.kind == "linear":
+        return float(lr.start + (lr.get("end", 0.0) - lr.start) * progress)
+    raise ConfigError(f"algo.lr.kind={lr.kind!r}: must be one of {', '.join(LR_SCHEDULES)}")
+
+
+@torch.no_grad()
+def add_advantages(batch: TensorDictBase, ac: ActorCritic, gamma: float, lmbda: float) -> None:
+    """GAE (Schulman et al. 2016) on a [B, T] batch, reusing the values the rollout recorded.
+
+    V(s_{t+1}) is V at t+1 of the same rollout, except at the last step and where an episode
+    was truncated (its final frame lives only in `next`); only those few frames are encoded.
+    """
+    value = batch["state_value"]
+    next_value = torch.empty_like(value)
+    next_value[:, :-1] = value[:, 1:]
+    done = batch["next", "done"]
+    terminated = batch["next", "terminated"]
+    need = (done & ~terminated).squeeze(-1)
+    need[:, -1] = True
+    if need.any():
+        nxt = batch["next"][need].select(*ac.encoder.in_keys)
+        next_value[need] = ac.critic(ac.encoder(nxt))["state_value"]
+    adv, target = generalized_advantage_estimate(
+        gamma, lmbda, value, next_value, batch["next", "reward"], done, terminated, time_dim=-2
+    )
+    batch["advantage"] = adv
+    batch["value_target"] = target
+
+
+class _DeferredInterrupt:
+    """Ctrl-C during an update is acted on at the next update boundary, so the checkpoint it
+    writes is exact; a second Ctrl-C interrupts at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._old: Any = None
+
+    def __enter__(self) -> _DeferredInterrupt:
+        try:
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:  # not the main thread: leave SIGINT alone
+            self._old = None
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        log.warning(
+            "interrupt: finishing this update, then saving a checkpoint (Ctrl-C again to abort)"
+        )
+
+    def __exit__(self, *exc: object) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+def train(
+    env: EnvBase,
+    ac: ActorCritic,
+    algo: DictConfig,
+    total_frames: int,
+    logger: MetricLogger,
+    state: PPOState,
+    optimizer: torch.optim.Optimizer,
+    checkpoint: Callable[[PPOState], None],
+    checkpoint_every: int,
+    on_update: Callable[[PPOState, dict], None] | None = None,
+    rng: dict | None = None,
+) -> dict[str, float]:
+    """Run PPO from `state` until `total_frames`; returns the final train metrics.
+
+    `rng` (from a checkpoint) is restored once the collector exists, so a resumed run draws
+    the same actions and minibatches as the uninterrupted one.
+    """
+    frames_per_batch = env.batch_size.numel() * algo.rollout_steps
+    if algo.minibatch_size > frames_per_batch:
+        raise ConfigError(
+            f"algo.minibatch_size={algo.minibatch_size}: must be <= num_envs*rollout_steps={frames_per_batch}"
+        )
+    remaining = total_frames - state.frames
+    if remaining <= 0:
+        return summarise(state, {})
+    n_updates_total = math.ceil(total_frames / frames_per_batch)
+    loss_module = make_loss(ac, algo)
+    params = [p for p in ac.parameters() if p.requires_grad]
+    # total_frames=-1: the loop stops itself, because the collector closes the env before
+    # yielding its last batch, and the final checkpoint needs the envs' state.
+    collector = Collector(
+        env,
+        ac.policy,
+        frames_per_batch=frames_per_batch,
+        total_frames=-1,
+        auto_register_policy_transforms=False,
+    )
+    if rng is not None:
+        set_rng_state(rng)
+    last: dict[str, float] = {}
+    t_collect = time.perf_counter()
+    with _DeferredInterrupt() as interrupt:
+        for batch in collector:
+            # rollout
+            t_update = time.perf_counter()
+            collect_s = t_update - t_collect
+            batch = batch.reshape(-1, batch.shape[-1])  # [workers, envs, T] -> [B, T]
+            done = batch["next", "done"].squeeze(-1)
+            for row in (
+                batch["next"][done]
+                .select(*[k for k in batch["next"].keys() if str(k).startswith("episode_")])
+                .unbind(0)
+            ):
+                state.episodes.append({k[len("episode_") :]: float(v) for k, v in row.items()})
+
+            # advantages
+            add_advantages(batch, ac, algo.gamma, algo.gae_lambda)
+
+            # update
+            lr = learning_rate(algo, state.update / max(n_updates_total, 1))
+            for group in optimizer.param_groups:
+                group["lr"] = lr
+            flat = batch.select(*[k for k in _MINIBATCH_KEYS if k in batch.keys()]).reshape(-1)
+            stats: dict[str, list[float]] = {
+                "policy": [],
+                "value": [],
+                "entropy": [],
+                "kl": [],
+                "clip": [],
+            }
+            for _ in range(algo.epochs):
+                for idx in torch.randperm(flat.shape[0]).split(algo.minibatch_size):
+                    mb = ac.encoder(flat[idx])
+                    losses = loss_module(mb)
+                    loss = losses["loss_objective"] + losses["loss_critic"] + losses["loss_entropy"]
+                    optimizer.zero_grad(set_to_none=True)
+                    loss.backward()
+                    torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
+                    optimizer.step()
+                    stats["policy"].append(losses["loss_objective"].item())
+                    stats["value"].append(losses["loss_critic"].item())
+                    stats["entropy"].append(losses["entropy"].item())
+                    stats["kl"].append(losses["kl_approx"].item())
+                    stats["clip"].append(losses["clip_fraction"].item())
+
+            # bookkeeping
+            now = time.perf_counter()
+            state.update += 1
+            state.frames += batch.numel()
+            state.wall_s += now - t_collect
+            last = summarise(state, stats)
+            last.update(
+                {
+                    "train/lr": lr,
+                    "time/fps": batch.numel() / (now - t_collect),
+                    "time/collect_s": collect_s,
+                    "time/update_s": now - t_update,
+                }
+            )
+            logger.log(state.frames, last)
+            if on_update is not None:
+                on_update(state, last)
+            if (
+                state.update % checkpoint_every == 0
+                or state.frames >= total_frames
+                or interrupt.requested
+            ):
+                checkpoint(state)
+            if interrupt.requested:
+                collector.shutdown()
+                raise KeyboardInterrupt
+            if state.frames >= total_frames:
+                break
+            t_collect = time.perf_counter()
+    collector.shutdown()
+    return last
+
+
+def summarise(state: PPOState, stats: dict[str, list[float]]) -> dict[str, float]:
+    """Train metrics: episode measures over the last 100 episodes, losses over the update."""
+    out: dict[str, float] = {}
+    if state.episodes:
+        eps = list(state.episodes)
+        for key, name in (
+            ("return", "episode_reward"),
+            ("success", "success_rate"),
+            ("length", "episode_length"),
+            ("spl", "spl"),
+            ("soft_spl", "soft_spl"),
+            ("collisions", "collisions"),
+            ("coverage", "coverage"),
+        ):
+            out[f"train/{name}"] = sum(e[key] for e in eps) / len(eps)
+    names = {
+        "policy": "loss_policy",
+        "value": "loss_value",
+        "entropy": "entropy",
+        "kl": "approx_kl",
+        "clip": "clip_fraction",
+    }
+    for key, values in stats.items():
+        if values:
+            out[f"train/{names[key]}"] = sum(values) / len(values)
+    return out

@@ -1,0 +1,227 @@
+"""The `gazebench` command: pops the subcommand and hands the rest of argv to @hydra.main.
+
+Dispatching through @hydra.main (not the compose API) keeps multirun, launchers, `--cfg`,
+`--help` and tab completion (MACHINE-NOTES: Hydra).
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import gazebench  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
+from gazebench.runtime.errors import GazebenchError, one_line
+
+CONF_DIR = Path(
+    os.environ.get("GAZEBENCH_CONF_DIR", Path(__file__).resolve().parent.parent / "conf")
+)
+
+
+@dataclass(frozen=True)
+class Task:
+    config_name: str
+    module: str | None  # defines run(cfg) -> dict and validate(cfg); None until its issue lands
+    description: str
+    positional: str | None = (
+        None  # `gazebench data preview-env` == `gazebench data action=preview-env`
+    )
+    available_with: str = ""
+
+
+TASKS: dict[str, Task] = {
+    "train-gaze": Task(
+        "train_gaze",
+        None,
+        "train a gaze model (image heatmap, AGIL or T-Gaze)",
+        None,
+        "the gaze issue",
+    ),
+    "train-ppo": Task(
+        "train_ppo", "gazebench.tasks.train_ppo", "PPO on a visual env (KitchenSearch)"
+    ),
+    "train-tagil": Task(
+        "train_tagil",
+        None,
+        "behavioural cloning from demonstrations (BC, AGIL, TAGIL)",
+        None,
+        "the Atari issue",
+    ),
+    "eval": Task("eval", "gazebench.tasks.evaluate", "evaluate a checkpoint on held-out layouts"),
+    "ablate": Task(
+        "ablate",
+        None,
+        "a named ablation preset with seeds, a table and plots",
+        None,
+        "the gaze issue",
+    ),
+    "sweep": Task(
+        "train_ppo", "gazebench.tasks.train_ppo", "a Hydra multirun grid over a train config"
+    ),
+    "data": Task(
+        "data", "gazebench.tasks.data", "write synthetic datasets, preview envs", "action"
+    ),
+    "report": Task("report", None, "tables and figures from finished runs", None, "the gaze issue"),
+    "bench": Task("bench", "gazebench.tasks.bench", "side-by-side throughput figures", "suite"),
+}
+ALIASES = {
+    ("train", "ppo"): "train-ppo",
+    ("train", "gaze"): "train-gaze",
+    ("train", "tagil"): "train-tagil",
+}
+# Hydra flags that print something instead of running; no pre-validation for them.
+_INFO_FLAGS = {
+    "-h",
+    "--help",
+    "--hydra-help",
+    "--version",
+    "-c",
+    "--cfg",
+    "-i",
+    "--info",
+    "-sc",
+    "--shell-completion",
+}
+_FLAGS_WITH_VALUE = {
+    "-c",
+    "--cfg",
+    "-p",
+    "--package",
+    "-cp",
+    "--config-path",
+    "-cn",
+    "--config-name",
+    "-cd",
+    "--config-dir",
+    "-sc",
+    "--shell-completion",
+    "--experimental-rerun",
+}
+
+
+def usage() -> str:
+    width = max(len(n) for n in TASKS)
+    lines = [
+        "usage: gazebench <command> [hydra overrides] [-m] [--cfg job] [--help]",
+        "",
+        "commands:",
+    ]
+    for name, task in TASKS.items():
+        note = "" if task.module else f"  (not available yet: lands with {task.available_with})"
+        lines.append(f"  {name:<{width}}  {task.description}{note}")
+    lines += [
+        "",
+        "aliases: `train ppo` = train-ppo, `train gaze` = train-gaze, `train tagil` = train-tagil",
+        "`gazebench <command> --help` shows that command's config groups and options.",
+    ]
+    return "\n".join(lines)
+
+
+def _fail(message: str) -> int:
+    print(f"gazebench: error: {one_line(message)}", file=sys.stderr)
+    return 2
+
+
+def _split_command(argv: list[str]) -> tuple[str | None, list[str]]:
+    if len(argv) >= 2 and (argv[0], argv[1]) in ALIASES:
+        return ALIASES[(argv[0], argv[1])], argv[2:]
+    if not argv:
+        return None, []
+    return argv[0], argv[1:]
+
+
+def _overrides_and_flags(args: list[str]) -> tuple[list[str], list[str]]:
+    overrides, flags, i = [], [], 0
+    while i < len(args):
+        a = args[i]
+        if a.startswith("-"):
+            flags.append(a)
+            if a in _FLAGS_WITH_VALUE and i + 1 < len(args):
+                flags.append(args[i + 1])
+                i += 1
+        else:
+            overrides.append(a)
+        i += 1
+    return overrides, flags
+
+
+def _complete(argv: list[str]) -> int | None:
+    """Route Hydra's bash completion (`gazebench -sc query=bash`) to the command being typed."""
+    line = os.environ.get("COMP_LINE")
+    if not (argv[:1] in (["-sc"], ["--shell-completion"]) and line and "query" in " ".join(argv)):
+        return None
+    words = line.split()
+    if len(words) <= 1 or (len(words) == 2 and not line.endswith(" ")):
+        prefix = words[1] if len(words) == 2 else ""
+        print(" ".join(n for n in TASKS if n.startswith(prefix)))
+        return 0
+    command, rest = _split_command(words[1:])
+    if command not in TASKS or TASKS[command].module is None:
+        return 0
+    os.environ["COMP_LINE"] = " ".join([words[0], *rest]) + (" " if line.endswith(" ") else "")
+    return _run_hydra(command, argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    completed = _complete(argv)
+    if completed is not None:
+        return completed
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0
+    command, rest = _split_command(argv)
+    if command not in TASKS:
+        return _fail(f"unknown command {command!r}; valid commands: {', '.join(TASKS)}")
+    task = TASKS[command]
+    if task.module is None:
+        return _fail(
+            f"`gazebench {command}` is not available yet; it lands with {task.available_with}"
+        )
+    if command == "sweep":
+        swept = _sweep_args(rest)
+        if isinstance(swept, int):
+            return swept
+        command, rest = swept
+    elif task.positional and rest and "=" not in rest[0] and not rest[0].startswith("-"):
+        rest = [f"{task.positional}={rest[0]}", *rest[1:]]
+    return _run_hydra(command, rest)
+
+
+def _sweep_args(rest: list[str]) -> tuple[str, list[str]] | int:
+    """`gazebench sweep [train-ppo|train-gaze|...] a=1,2 b=x,y` is a multirun of that config."""
+    target = "train-ppo"
+    if rest and rest[0] in TASKS:
+        target, rest = rest[0], rest[1:]
+    if not TASKS[target].config_name.startswith("train") or TASKS[target].module is None:
+        trainable = [n for n, t in TASKS.items() if n.startswith("train") and t.module]
+        return _fail(
+            f"sweep target {target!r} is not a trainable command; choose one of {', '.join(trainable)}"
+        )
+    return target, ["--multirun", *[a for a in rest if a not in ("-m", "--multirun")]]
+
+
+def _run_hydra(command: str, args: list[str]) -> int:
+    task = TASKS[command]
+    if not CONF_DIR.is_dir():
+        return _fail(f"config dir {CONF_DIR} not found; set GAZEBENCH_CONF_DIR to the repo's conf/")
+    overrides, flags = _overrides_and_flags(args)
+    from gazebench.runtime.hydra_entry import hydra_main, precheck
+
+    module = importlib.import_module(task.module)
+    if not set(flags) & _INFO_FLAGS:
+        try:
+            multirun = "-m" in flags or "--multirun" in flags
+            precheck(
+                CONF_DIR, task.config_name, overrides, multirun, getattr(module, "validate", None)
+            )
+        except GazebenchError as e:
+            return _fail(str(e))
+    sys.argv = [f"gazebench-{command}", *args]
+    return hydra_main(CONF_DIR, task.config_name, module.run, getattr(module, "validate", None))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Environments and the factories that batch them (see gazebench.envs.factory)."""

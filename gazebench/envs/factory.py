@@ -1,0 +1,97 @@
+"""Env factories: config -> KitchenSearch envs -> one batched TorchRL env (optionally workers)."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from torchrl.envs import EnvBase, ParallelEnv
+
+from gazebench.envs.vector import InProcessVectorEnv
+from gazebench.runtime.errors import ConfigError
+
+# Keys of `env:` that configure the batch, not a single env.
+_BATCH_KEYS = ("id", "num_envs", "workers")
+# Keys of `reward:` that the main process applies (gaze reward), not the env's reward object.
+_MAIN_PROCESS_REWARD_KEYS = ("gaze_scale", "gaze_threshold")
+
+
+def env_kwargs(env_cfg: DictConfig, **overrides: Any) -> dict[str, Any]:
+    kw = {
+        k: v
+        for k, v in OmegaConf.to_container(env_cfg, resolve=True).items()
+        if k not in _BATCH_KEYS
+    }
+    kw.update(overrides)
+    return kw
+
+
+def reward_config(reward_cfg: DictConfig) -> dict[str, Any]:
+    return {
+        k: v
+        for k, v in OmegaConf.to_container(reward_cfg, resolve=True).items()
+        if k not in _MAIN_PROCESS_REWARD_KEYS
+    }
+
+
+def make_single_env(kwargs: dict[str, Any], reward: dict[str, Any] | None):
+    from gazebench.envs.kitchen import make_kitchen_env
+
+    try:
+        return make_kitchen_env(reward=instantiate(reward) if reward else None, **kwargs)
+    except ValueError as e:
+        raise ConfigError(str(e)) from e
+
+
+def _vector(
+    kwargs: dict[str, Any], reward: dict[str, Any] | None, n: int, with_mask: bool
+) -> InProcessVectorEnv:
+    fns = [functools.partial(make_single_env, kwargs, reward) for _ in range(n)]
+    return InProcessVectorEnv(fns, with_mask=with_mask)
+
+
+def validate_env_config(env_cfg: DictConfig) -> None:
+    """Check the batch keys here and every env key with the env's own validator."""
+    from gazebench.envs.kitchen import validate_kitchen_args
+
+    num_envs, workers = env_cfg.num_envs, env_cfg.workers
+    if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+        raise ConfigError(f"env.num_envs={num_envs!r}: must be a positive integer")
+    if (
+        not isinstance(workers, int)
+        or isinstance(workers, bool)
+        or workers < 1
+        or num_envs % workers
+    ):
+        raise ConfigError(
+            f"env.workers={workers!r}: must be a positive divisor of env.num_envs={num_envs}"
+        )
+    try:
+        validate_kitchen_args(**env_kwargs(env_cfg))
+    except ValueError as e:
+        raise ConfigError(str(e)) from e
+
+
+def make_vector_env(
+    env_cfg: DictConfig,
+    reward_cfg: DictConfig | None,
+    seed: int,
+    with_mask: bool = False,
+    num_envs: int | None = None,
+    **overrides: Any,
+) -> EnvBase:
+    """`num_envs` envs (default env.num_envs) over env.workers processes, seeded from `seed`."""
+    validate_env_config(env_cfg)
+    kwargs = env_kwargs(env_cfg, **overrides)
+    reward = reward_config(reward_cfg) if reward_cfg is not None else None
+    n = int(num_envs or env_cfg.num_envs)
+    workers = int(env_cfg.workers) if num_envs is None else 1
+    if workers == 1:
+        env: EnvBase = _vector(kwargs, reward, n, with_mask)
+    else:
+        make = functools.partial(_vector, kwargs, reward, n // workers, with_mask)
+        env = ParallelEnv(workers, make, serial_for_single=True)
+    env.set_seed(seed)
+    return env

@@ -1,0 +1,240 @@
+"""Saliency metrics, as the MIT/Tübingen saliency benchmark defines them.
+
+Definitions follow Bylinskii et al. 2019, "What do different evaluation metrics tell us about
+saliency models?" (TPAMI), and the benchmark's reference MATLAB code (`code_forMetrics`),
+including its normalisations and its `eps` placement. Where a map makes a metric undefined
+(a constant map has no standard deviation) this module says what it returns.
+
+Every metric takes a predicted map `pred` and a ground truth, as numpy arrays or torch tensors
+of shape (H, W), (B, H, W) or (B, 1, H, W). It returns a 0-d tensor for one map and a (B,)
+tensor of per-map scores for a batch, computed in float64. `all_metrics` averages a batch.
+
+- `target`: a continuous fixation heatmap (blurred fixations), for KL, CC, SIM, IoU, SSIM, MSE;
+- `fixation_map`: a binary map of fixated pixels (any value > 0 is a fixation), for NSS, AUC.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from pytorch_msssim import ssim as _msssim_ssim
+
+ArrayLike = np.ndarray | torch.Tensor
+
+# The benchmark's KL adds this inside and under the log (MATLAB's `eps` there; 1e-10 is the
+# value the Python ports and AGIL's KL loss use).
+KL_EPS = 1e-10
+# IoU@0.3: the threshold the gaze issue and TAGIL use for gaze-object alignment.
+IOU_THRESHOLD = 0.3
+# SSIM's Gaussian window (Wang et al. 2004): 11 px, sigma 1.5, shrunk for maps smaller than that.
+SSIM_WINDOW = 11
+SSIM_SIGMA = 1.5
+
+
+def _maps(x: ArrayLike) -> tuple[torch.Tensor, bool]:
+    """Any accepted input -> (B, H, W) float64 tensor, and whether it was a single map."""
+    t = torch.as_tensor(x).detach().to(device="cpu", dtype=torch.float64)
+    if t.dim() == 2:
+        return t.unsqueeze(0), True
+    if t.dim() == 3:
+        return t, False
+    if t.dim() == 4 and t.shape[1] == 1:
+        return t[:, 0], False
+    raise ValueError(f"expected a map (H, W), (B, H, W) or (B, 1, H, W), got {tuple(t.shape)}")
+
+
+def _pair(pred: ArrayLike, target: ArrayLike) -> tuple[torch.Tensor, torch.Tensor, bool]:
+    p, single = _maps(pred)
+    t, _ = _maps(target)
+    if p.shape != t.shape:
+        raise ValueError(f"pred {tuple(p.shape)} and target {tuple(t.shape)} differ in shape")
+    return p, t, single
+
+
+def _out(scores: torch.Tensor, single: bool) -> torch.Tensor:
+    return scores[0] if single else scores
+
+
+def _sum_normalise(m: torch.Tensor) -> torch.Tensor:
+    """Each map divided by its sum; an all-zero map stays zero (as `if any(map)` in MIT code)."""
+    s = m.sum(dim=(1, 2), keepdim=True)
+    return torch.where(s != 0, m / torch.where(s != 0, s, 1.0), m)
+
+
+def _minmax_normalise(m: torch.Tensor) -> torch.Tensor:
+    """Each map scaled to [0, 1]; a constant map becomes all zeros."""
+    lo = m.amin(dim=(1, 2), keepdim=True)
+    span = m.amax(dim=(1, 2), keepdim=True) - lo
+    return torch.where(span > 0, (m - lo) / torch.where(span > 0, span, 1.0), torch.zeros_like(m))
+
+
+def _standardise(m: torch.Tensor) -> torch.Tensor:
+    """(m - mean) / std with MATLAB's `std` (N - 1); a constant map becomes all zeros."""
+    flat = m.flatten(1)
+    mean = flat.mean(dim=1).view(-1, 1, 1)
+    std = flat.std(dim=1, correction=1).view(-1, 1, 1) if flat.shape[1] > 1 else None
+    if std is None:
+        return torch.zeros_like(m)
+    return torch.where(std > 0, (m - mean) / torch.where(std > 0, std, 1.0), torch.zeros_like(m))
+
+
+def kl_divergence(pred: ArrayLike, target: ArrayLike, eps: float = KL_EPS) -> torch.Tensor:
+    """KL(target || pred) of the two maps read as distributions (lower is better).
+
+    P = pred / sum(pred), Q = target / sum(target),
+    KL = sum_i Q_i * log(eps + Q_i / (P_i + eps))      (MIT `KLdiv.m`).
+    """
+    p, t, single = _pair(pred, target)
+    p, q = _sum_normalise(p), _sum_normalise(t)
+    return _out((q * torch.log(eps + q / (p + eps))).sum(dim=(1, 2)), single)
+
+
+def cc(pred: ArrayLike, target: ArrayLike) -> torch.Tensor:
+    """Pearson's linear correlation coefficient of the two maps, in [-1, 1].
+
+    CC = cov(P, Q) / (sigma(P) * sigma(Q))      (MIT `CC.m`: `corr2` of the standardised maps).
+    A constant map has no correlation to measure; CC is 0 then (MIT code gives NaN).
+    """
+    p, t, single = _pair(pred, target)
+    n = p[0].numel()
+    if n < 2:
+        return _out(torch.zeros(p.shape[0], dtype=torch.float64), single)
+    # With N - 1 standardisation, sum_i z(P)_i z(Q)_i = (N - 1) * r.
+    return _out((_standardise(p) * _standardise(t)).sum(dim=(1, 2)) / (n - 1), single)
+
+
+def nss(pred: ArrayLike, fixation_map: ArrayLike) -> torch.Tensor:
+    """Normalized Scanpath Saliency: the mean standardised prediction at fixated pixels.
+
+    P' = (P - mean(P)) / std(P)  (std with N - 1, as MATLAB's `std` in MIT `NSS.m`),
+    NSS = (1 / N_fix) * sum_{i fixated} P'_i.
+    A constant prediction scores 0 (chance); a map with no fixations scores NaN (undefined).
+    """
+    p, f, single = _pair(pred, fixation_map)
+    fixated = (f > 0).to(torch.float64)
+    n_fix = fixated.sum(dim=(1, 2))
+    total = (_standardise(p) * fixated).sum(dim=(1, 2))
+    return _out(torch.where(n_fix > 0, total / n_fix.clamp(min=1), math.nan), single)
+
+
+def _auc_judd_one(s: np.ndarray, fixated: np.ndarray) -> float:
+    if not fixated.any():
+        return math.nan
+    s_fix, s_other = s[fixated], s[~fixated]
+    if s_other.size == 0:
+        return 1.0
+    # One ROC point per distinct saliency value at a fixation, swept from high to low:
+    # TP rate = fixated pixels at or above it / N_fix, FP rate = other pixels at or above it /
+    # N_other (MIT `AUC_Judd.m`). Equal values form one point; MIT's random jitter breaks such
+    # ties instead, and this is the tie-free curve it approximates.
+    thresholds = np.unique(s_fix)[::-1]
+    s_fix_sorted, s_other_sorted = np.sort(s_fix), np.sort(s_other)
+    tp = (s_fix.size - np.searchsorted(s_fix_sorted, thresholds, side="left")) / s_fix.size
+    fp = (s_other.size - np.searchsorted(s_other_sorted, thresholds, side="left")) / s_other.size
+    tp = np.concatenate([[0.0], tp, [1.0]])
+    fp = np.concatenate([[0.0], fp, [1.0]])
+    return float(np.sum(np.diff(fp) * (tp[1:] + tp[:-1]) / 2.0))  # trapezoid rule
+
+
+def auc_judd(pred: ArrayLike, fixation_map: ArrayLike) -> torch.Tensor:
+    """AUC-Judd: area under the ROC curve of the prediction as a classifier of fixated pixels.
+
+    Thresholds are the prediction's values at the fixations; at threshold t,
+    TPR(t) = |{fixated i : P_i >= t}| / N_fix,  FPR(t) = |{non-fixated i : P_i >= t}| / N_other,
+    and AUC = trapezoid area of (FPR, TPR) from (0, 0) to (1, 1)      (MIT `AUC_Judd.m`).
+    A map with no fixations scores NaN.
+    """
+    p, f, single = _pair(pred, fixation_map)
+    p_np, fixated = p.numpy(), (f > 0).numpy()
+    scores = [_auc_judd_one(p_np[i].ravel(), fixated[i].ravel()) for i in range(p_np.shape[0])]
+    return _out(torch.tensor(scores, dtype=torch.float64), single)
+
+
+def sim(pred: ArrayLike, target: ArrayLike) -> torch.Tensor:
+    """Similarity (histogram intersection) of the two maps read as distributions, in [0, 1].
+
+    Each map is min-max scaled to [0, 1] and then divided by its sum (MIT `SIM.m` does both),
+    SIM = sum_i min(P_i, Q_i).
+    """
+    p, t, single = _pair(pred, target)
+    p, q = _sum_normalise(_minmax_normalise(p)), _sum_normalise(_minmax_normalise(t))
+    return _out(torch.minimum(p, q).sum(dim=(1, 2)), single)
+
+
+def iou_at(pred: ArrayLike, target: ArrayLike, threshold: float = IOU_THRESHOLD) -> torch.Tensor:
+    """IoU of the two maps binarised at `threshold` after min-max scaling each to [0, 1].
+
+    A = {i : P'_i >= t}, B = {i : Q'_i >= t}, IoU = |A ∩ B| / |A ∪ B|, where P' and Q' are
+    min-max scaled (a non-negative map with a zero pixel is then simply max-scaled). A constant
+    map binarises to the empty set; two empty sets score 0 (nothing aligned).
+    """
+    p, t, single = _pair(pred, target)
+    a, b = _minmax_normalise(p) >= threshold, _minmax_normalise(t) >= threshold
+    inter = (a & b).sum(dim=(1, 2)).to(torch.float64)
+    union = (a | b).sum(dim=(1, 2)).to(torch.float64)
+    return _out(torch.where(union > 0, inter / union.clamp(min=1), 0.0), single)
+
+
+def ssim(pred: ArrayLike, target: ArrayLike, data_range: float = 1.0) -> torch.Tensor:
+    """Structural similarity (Wang et al. 2004) via `pytorch_msssim`, maps taken as in [0, 1].
+
+    SSIM = mean over windows of ((2 mu_p mu_q + C1)(2 sigma_pq + C2)) /
+    ((mu_p^2 + mu_q^2 + C1)(sigma_p^2 + sigma_q^2 + C2)), C1 = (0.01 L)^2, C2 = (0.03 L)^2,
+    L = `data_range`, with an 11-px Gaussian window (sigma 1.5), shrunk to the largest odd
+    size that fits maps smaller than 11 px.
+    """
+    p, t, single = _pair(pred, target)
+    side = min(p.shape[1], p.shape[2])
+    win = min(SSIM_WINDOW, side if side % 2 else side - 1)
+    scores = _msssim_ssim(
+        p.unsqueeze(1),
+        t.unsqueeze(1),
+        data_range=data_range,
+        size_average=False,
+        win_size=max(win, 1),
+        win_sigma=SSIM_SIGMA,
+    )
+    return _out(scores.to(torch.float64), single)
+
+
+def mse(pred: ArrayLike, target: ArrayLike) -> torch.Tensor:
+    """Mean squared error per map, MSE = (1 / N) * sum_i (P_i - Q_i)^2 (the seed's loss)."""
+    p, t, single = _pair(pred, target)
+    return _out(((p - t) ** 2).mean(dim=(1, 2)), single)
+
+
+def all_metrics(
+    pred: ArrayLike,
+    target_heatmap: ArrayLike,
+    fixation_map: ArrayLike,
+    iou_threshold: float = IOU_THRESHOLD,
+) -> dict[str, float]:
+    """Every metric, each averaged over the batch (NaN scores, i.e. maps without fixations,
+    are left out of NSS's and AUC-Judd's means). Keys: mse, ssim, kl, cc, nss, auc_judd, sim,
+    iou@<threshold>."""
+    scores = {
+        "mse": mse(pred, target_heatmap),
+        "ssim": ssim(pred, target_heatmap),
+        "kl": kl_divergence(pred, target_heatmap),
+        "cc": cc(pred, target_heatmap),
+        "nss": nss(pred, fixation_map),
+        "auc_judd": auc_judd(pred, fixation_map),
+        "sim": sim(pred, target_heatmap),
+        f"iou@{iou_threshold:g}": iou_at(pred, target_heatmap, iou_threshold),
+    }
+    return {name: float(torch.nanmean(value.reshape(-1))) for name, value in scores.items()}
+
+
+__all__ = [
+    "all_metrics",
+    "auc_judd",
+    "cc",
+    "iou_at",
+    "kl_divergence",
+    "mse",
+    "nss",
+    "sim",
+    "ssim",
+]

@@ -1,0 +1,396 @@
+"""Gaze models: image heatmap regressors (train-gaze on SALICON-format data) and the Atari
+temporal gaze nets (AGIL, T-Gaze).
+
+- `ResNetHeatmap`, `FastHeatmap` (kind "image"): rgb (B, 3, H, W), uint8 or float in [0, 1],
+  to a heatmap (B, 1, H, W) in [0, 1] (sigmoid), trained with MSE (the seed's) or KL.
+- `AGILGazeNet`, `TGaze` (kind "atari"): stacked frames (B, 4, 84, 84) to log-probabilities
+  over pixels (a spatial log-softmax), trained with KL against the sum-normalised gaze map.
+
+`to_checkpoint` / `from_checkpoint` store and rebuild any of them with no config: the dict
+holds the model's name, its constructor arguments and its state dict (a run's `gaze.pt`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from gazebench.models.backbones import ResNetBackbone
+from gazebench.runtime.errors import CheckpointError, ConfigError
+
+CHECKPOINT_FORMAT = "gazebench.gaze_model"
+CHECKPOINT_VERSION = 1
+IMAGE_KIND, ATARI_KIND = "image", "atari"
+# Output bias of the sigmoid heatmap models starts at logit(0.1), about the mean of a
+# max-normalised fixation map: the "prior" init of Lin et al. 2017 (§4.1). From 0.5 the
+# mostly-zero targets drive every pixel into the sigmoid's flat tail and training stalls.
+HEATMAP_PRIOR = 0.1
+
+
+def as_unit_float(x: torch.Tensor) -> torch.Tensor:
+    """uint8 images to float in [0, 1]; float input is taken to be in [0, 1] already."""
+    return x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
+
+
+def spatial_log_softmax(logits: torch.Tensor) -> torch.Tensor:
+    """(B, 1, H, W) logits to log-probabilities that sum (after exp) to 1 over the H x W pixels."""
+    b, c, h, w = logits.shape
+    return F.log_softmax(logits.reshape(b, c * h * w), dim=1).view(b, c, h, w)
+
+
+def _prior_bias_(conv: nn.Conv2d, prior: float = HEATMAP_PRIOR) -> nn.Conv2d:
+    nn.init.constant_(conv.bias, -math.log((1.0 - prior) / prior))
+    return conv
+
+
+class GazeModel(nn.Module):
+    """Base of the gaze models: a registry name, a kind, and the kwargs that rebuild it."""
+
+    model_name: str
+    kind: str
+    init_kwargs: dict[str, Any]
+
+
+# --- image heatmap models -------------------------------------------------------------------
+
+
+class ResNetHeatmap(GazeModel):
+    """The seed's gaze model: a ResNet18 backbone, a regression head, a sigmoid heatmap.
+
+    The head is a 3x3 conv on the last feature map (stride 32) and two x2 bilinear
+    upsampling + conv stages, a 1x1 conv to one channel, then bilinear resizing to
+    `out_resolution` (default: the input's size) and a sigmoid. `weights`: None (random init),
+    a torchvision weight name such as IMAGENET1K_V1, or a torchvision-ResNet18 state-dict file.
+    The seed used 224 x 224.
+    """
+
+    model_name, kind = "resnet_heatmap", IMAGE_KIND
+
+    def __init__(
+        self,
+        resolution: int = 224,
+        weights: str | None = None,
+        out_resolution: int | None = None,
+    ):
+        super().__init__()
+        # weights only seed the backbone; a checkpoint's state dict holds the trained ones.
+        self.init_kwargs = {
+            "resolution": resolution,
+            "weights": None,
+            "out_resolution": out_resolution,
+        }
+        self.resolution, self.out_resolution = resolution, out_resolution
+        try:
+            self.backbone = ResNetBackbone("resnet18", 3, resolution, weights=weights)
+        except ConfigError as e:
+            # The backbone names its own config field; here the value came from model.weights.
+            raise ConfigError(str(e).replace("backbone.weights", "model.weights", 1)) from e
+        channels = self.backbone.out_dim
+        self.head = nn.Sequential(
+            nn.Conv2d(channels, 128, 3, padding=1),
+            nn.ReLU(),
+            nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False),
+            nn.Conv2d(128, 64, 3, padding=1),
+            nn.ReLU(),
+            nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False),
+            nn.Conv2d(64, 32, 3, padding=1),
+            nn.ReLU(),
+            _prior_bias_(nn.Conv2d(32, 1, 1)),
+        )
+
+    def forward(self, rgb: torch.Tensor) -> torch.Tensor:
+        x = as_unit_float(rgb)
+        logits = self.head(self.backbone.features(x))
+        size = (self.out_resolution,) * 2 if self.out_resolution else tuple(x.shape[-2:])
+        logits = F.interpolate(logits, size=size, mode="bilinear", align_corners=False)
+        return torch.sigmoid(logits)
+
+
+class FastHeatmap(GazeModel):
+    """A small encoder-decoder for CPU use inside the PPO loop.
+
+    Three stride-2 3x3 convs (width, 2*width, 2*width channels: 84 -> 42 -> 21 -> 11 px), then
+    the bottleneck is upsampled to the stride-4 map, added to it (a U-Net-style skip, which
+    keeps localisation), fused by a 3x3 conv, reduced to one channel by a 1x1 conv, squashed
+    by a sigmoid and resized bilinearly to the input's size. Target heatmaps are blurred
+    fixations, smooth at stride 4, so predicting them there costs little accuracy.
+    About 1 ms for a forward at batch 4, 84 x 84 on one CPU thread.
+    """
+
+    model_name, kind = "fast_heatmap", IMAGE_KIND
+
+    def __init__(self, resolution: int = 84, width: int = 16):
+        super().__init__()
+        self.init_kwargs = {"resolution": resolution, "width": width}
+        self.resolution = resolution
+        self.enc1 = nn.Sequential(nn.Conv2d(3, width, 3, stride=2, padding=1), nn.ReLU())
+        self.enc2 = nn.Sequential(nn.Conv2d(width, 2 * width, 3, stride=2, padding=1), nn.ReLU())
+        self.enc3 = nn.Sequential(
+            nn.Conv2d(2 * width, 2 * width, 3, stride=2, padding=1), nn.ReLU()
+        )
+        self.fuse = nn.Sequential(nn.Conv2d(2 * width, width, 3, padding=1), nn.ReLU())
+        self.out = _prior_bias_(nn.Conv2d(width, 1, 1))
+
+    def forward(self, rgb: torch.Tensor) -> torch.Tensor:
+        # channels_last lets oneDNN skip layout reorders: about 10% faster on one CPU thread.
+        x = as_unit_float(rgb).contiguous(memory_format=torch.channels_last)
+        skip = self.enc2(self.enc1(x))
+        deep = self.enc3(skip)
+        up = F.interpolate(deep, size=skip.shape[-2:], mode="bilinear", align_corners=False)
+        heat = torch.sigmoid(self.out(self.fuse(up + skip)))
+        # Sigmoid before resizing: 16x fewer pixels, and a bilinear blend stays in [0, 1].
+        return F.interpolate(heat, size=x.shape[-2:], mode="bilinear", align_corners=False)
+
+
+# --- Atari gaze nets ------------------------------------------------------------------------
+
+AGIL_CHANNELS = 64  # channels of the AGIL encoder's last feature map
+
+
+def _maybe_dropout(p: float) -> list[nn.Module]:
+    return [nn.Dropout(p)] if p > 0 else []
+
+
+def agil_encoder(in_channels: int, dropout: float = 0.0) -> nn.Sequential:
+    """AGIL's encoder (Zhang et al. 2018), the Nature-DQN convs: 32@8/4, 64@4/2, 64@3/1, ReLU.
+
+    84 x 84 -> 20 -> 9 -> 7 x 7. Optional dropout after each layer.
+    """
+    return nn.Sequential(
+        nn.Conv2d(in_channels, 32, 8, stride=4),
+        nn.ReLU(),
+        *_maybe_dropout(dropout),
+        nn.Conv2d(32, 64, 4, stride=2),
+        nn.ReLU(),
+        *_maybe_dropout(dropout),
+        nn.Conv2d(64, AGIL_CHANNELS, 3, stride=1),
+        nn.ReLU(),
+        *_maybe_dropout(dropout),
+    )
+
+
+def agil_decoder(in_channels: int = AGIL_CHANNELS, dropout: float = 0.0) -> nn.Sequential:
+    """The encoder mirrored with transposed convs, 7 -> 9 -> 20 -> 84 px, to one logit map."""
+    return nn.Sequential(
+        nn.ConvTranspose2d(in_channels, 64, 3, stride=1),
+        nn.ReLU(),
+        *_maybe_dropout(dropout),
+        nn.ConvTranspose2d(64, 32, 4, stride=2),
+        nn.ReLU(),
+        *_maybe_dropout(dropout),
+        nn.ConvTranspose2d(32, 1, 8, stride=4),
+    )
+
+
+def _logits_to_log_probs(logits: torch.Tensor, size: Sequence[int]) -> torch.Tensor:
+    # The mirrored decoder lands exactly on 84 px; other input sizes are resized to match.
+    if tuple(logits.shape[-2:]) != tuple(size):
+        logits = F.interpolate(logits, size=tuple(size), mode="bilinear", align_corners=False)
+    return spatial_log_softmax(logits)
+
+
+class AGILGazeNet(GazeModel):
+    """AGIL's gaze network (Zhang et al. 2018): stacked frames -> log-probabilities over pixels.
+
+    Input (B, in_frames, 84, 84), uint8 or float in [0, 1]; output (B, 1, 84, 84) log-probs.
+    Trained with KL against the sum-normalised gaze map (`gaze.losses.kl_loss`).
+    """
+
+    model_name, kind = "agil", ATARI_KIND
+
+    def __init__(self, in_frames: int = 4, dropout: float = 0.0):
+        super().__init__()
+        self.init_kwargs = {"in_frames": in_frames, "dropout": dropout}
+        self.encoder = agil_encoder(in_frames, dropout)
+        self.decoder = agil_decoder(AGIL_CHANNELS, dropout)
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        x = as_unit_float(frames)
+        return _logits_to_log_probs(self.decoder(self.encoder(x)), x.shape[-2:])
+
+
+class TGaze(GazeModel):
+    """T-Gaze: a temporal gaze net with a difficulty head (TAGIL).
+
+    Three AGIL-style encoder branches read 4 stacked frames, Farnebäck optical flow and an
+    Itti-Koch saliency map (a branch with 0 channels is left out, for ablations). Their 7 x 7
+    feature maps are concatenated and mixed by a 1x1 conv (+ReLU) into combined features. The
+    gaze head decodes them to a spatial log-softmax; the difficulty head pools them globally
+    and maps them through FC layers `difficulty_hidden` (ReLU + dropout) to 2 logits (easy,
+    hard). L2 regularisation of the difficulty head is the optimiser's weight decay on that
+    head's parameters: see `param_groups`.
+
+    forward returns (gaze_log_probs (B, 1, H, W), difficulty_logits (B, 2), features (B, 64)),
+    the pooled combined features being the difficulty head's input, where SMOTE oversamples
+    hard states; `difficulty_from_features` runs the head on (resampled) features.
+    """
+
+    model_name, kind = "tgaze", ATARI_KIND
+
+    def __init__(
+        self,
+        in_frames: int = 4,
+        flow_channels: int = 2,
+        saliency_channels: int = 1,
+        difficulty_hidden: Sequence[int] = (128, 64),
+        dropout: float = 0.3,
+        encoder_dropout: float = 0.0,
+    ):
+        super().__init__()
+        self.init_kwargs = {
+            "in_frames": in_frames,
+            "flow_channels": flow_channels,
+            "saliency_channels": saliency_channels,
+            "difficulty_hidden": [int(h) for h in difficulty_hidden],
+            "dropout": dropout,
+            "encoder_dropout": encoder_dropout,
+        }
+        self.frames_encoder = agil_encoder(in_frames, encoder_dropout)
+        self.flow_encoder = agil_encoder(flow_channels, encoder_dropout) if flow_channels else None
+        self.saliency_encoder = (
+            agil_encoder(saliency_channels, encoder_dropout) if saliency_channels else None
+        )
+        branches = 1 + (flow_channels > 0) + (saliency_channels > 0)
+        self.combine = nn.Sequential(
+            nn.Conv2d(branches * AGIL_CHANNELS, AGIL_CHANNELS, 1), nn.ReLU()
+        )
+        self.gaze_decoder = agil_decoder(AGIL_CHANNELS, encoder_dropout)
+        layers: list[nn.Module] = []
+        width = AGIL_CHANNELS
+        for hidden in self.init_kwargs["difficulty_hidden"]:
+            layers += [nn.Linear(width, hidden), nn.ReLU(), *_maybe_dropout(dropout)]
+            width = hidden
+        layers.append(nn.Linear(width, 2))
+        self.difficulty_head = nn.Sequential(*layers)
+        self.feature_dim = AGIL_CHANNELS
+
+    def _branch(
+        self, encoder: nn.Module | None, x: torch.Tensor | None, name: str
+    ) -> torch.Tensor | None:
+        if encoder is None:
+            return None
+        if x is None:
+            raise ValueError(f"TGaze was built with a {name} branch; pass `{name}`")
+        return encoder(x.float())
+
+    def forward(
+        self,
+        frames: torch.Tensor,
+        flow: torch.Tensor | None = None,
+        saliency: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        x = as_unit_float(frames)
+        maps = [self.frames_encoder(x)]
+        for encoder, inp, name in (
+            (self.flow_encoder, flow, "flow"),
+            (self.saliency_encoder, saliency, "saliency"),
+        ):
+            fmap = self._branch(encoder, inp, name)
+            if fmap is not None:
+                maps.append(fmap)
+        combined = self.combine(torch.cat(maps, dim=1))
+        log_probs = _logits_to_log_probs(self.gaze_decoder(combined), x.shape[-2:])
+        features = combined.mean(dim=(2, 3))
+        return log_probs, self.difficulty_head(features), features
+
+    def difficulty_from_features(self, features: torch.Tensor) -> torch.Tensor:
+        """Difficulty logits (B, 2) from pooled features, e.g. after SMOTE resampling."""
+        return self.difficulty_head(features)
+
+    def param_groups(self, difficulty_weight_decay: float) -> list[dict[str, Any]]:
+        """Optimiser groups: the difficulty head with L2 weight decay, the rest without."""
+        head = list(self.difficulty_head.parameters())
+        head_ids = {id(p) for p in head}
+        rest = [p for p in self.parameters() if id(p) not in head_ids]
+        return [
+            {"params": rest, "weight_decay": 0.0},
+            {"params": head, "weight_decay": float(difficulty_weight_decay)},
+        ]
+
+
+# --- checkpoints ----------------------------------------------------------------------------
+
+GAZE_MODELS: dict[str, type[GazeModel]] = {
+    cls.model_name: cls for cls in (ResNetHeatmap, FastHeatmap, AGILGazeNet, TGaze)
+}
+
+
+def to_checkpoint(model: GazeModel) -> dict[str, Any]:
+    """Everything needed to rebuild `model` with no config: name, kind, kwargs, weights."""
+    if not isinstance(model, GazeModel) or GAZE_MODELS.get(model.model_name) is not type(model):
+        raise TypeError(f"not a registered gaze model: {type(model).__name__}")
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "model": model.model_name,
+        "kind": model.kind,
+        "kwargs": dict(model.init_kwargs),
+        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+    }
+
+
+def from_checkpoint(
+    checkpoint: dict[str, Any] | str | os.PathLike, kind: str | None = None
+) -> GazeModel:
+    """Rebuild a gaze model from `to_checkpoint`'s dict or a file holding it, in eval mode.
+
+    `kind` ("image" or "atari") refuses a checkpoint of the other kind. Every problem is a
+    one-line `CheckpointError` naming the source.
+    """
+    source = "gaze checkpoint"
+    if isinstance(checkpoint, (str, os.PathLike)):
+        path = Path(checkpoint)
+        source = str(path)
+        if not path.is_file():
+            raise CheckpointError(f"{source}: no such file")
+        try:
+            checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as e:  # torch raises several types for a corrupt or foreign file
+            raise CheckpointError(
+                f"{source}: not a readable checkpoint ({type(e).__name__})"
+            ) from e
+    if not isinstance(checkpoint, dict) or checkpoint.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(
+            f"{source}: not a gaze-model checkpoint (write one with `gazebench train-gaze`)"
+        )
+    name = checkpoint.get("model")
+    if name not in GAZE_MODELS:
+        raise CheckpointError(
+            f"{source}: unknown gaze model {name!r}; known: {', '.join(sorted(GAZE_MODELS))}"
+        )
+    cls = GAZE_MODELS[name]
+    if kind is not None and cls.kind != kind:
+        raise CheckpointError(
+            f"{source}: holds a {cls.kind} gaze model ({name}), but a {kind} one is needed"
+        )
+    try:
+        model = cls(**checkpoint.get("kwargs", {}))
+        model.load_state_dict(checkpoint["state_dict"])
+    except (TypeError, KeyError, RuntimeError) as e:
+        detail = " ".join(str(e).split())[:200]
+        raise CheckpointError(f"{source}: cannot rebuild {name}: {detail}") from e
+    return model.eval()
+
+
+__all__ = [
+    "AGILGazeNet",
+    "ATARI_KIND",
+    "FastHeatmap",
+    "GAZE_MODELS",
+    "IMAGE_KIND",
+    "ResNetHeatmap",
+    "TGaze",
+    "agil_decoder",
+    "agil_encoder",
+    "as_unit_float",
+    "from_checkpoint",
+    "spatial_log_softmax",
+    "to_checkpoint",
+]

@@ -1,0 +1,195 @@
+"""Gaze fusion: how a gaze heatmap enters the policy's image encoder.
+
+Every fusion module maps `rgb` (B, 3, H, W) in [0, 1] and an optional `gaze` (B, 1, H, W) in
+[0, 1] to a feature vector (B, out_dim), and works with any backbone in `models.backbones`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from gazebench.models.backbones import Backbone
+
+BackboneFactory = Callable[..., Backbone]
+
+
+class Fusion(nn.Module):
+    uses_gaze: bool = False
+    out_dim: int
+
+
+class NoFusion(Fusion):
+    """The baseline: the backbone sees only RGB."""
+
+    uses_gaze = False
+
+    def __init__(self, backbone: BackboneFactory, resolution: int):
+        super().__init__()
+        self.backbone = backbone(in_channels=3, resolution=resolution)
+        self.out_dim = self.backbone.out_dim
+
+    def forward(self, rgb: torch.Tensor, gaze: torch.Tensor | None = None) -> torch.Tensor:
+        return self.backbone(rgb)
+
+
+def _require_gaze(fusion: Fusion, gaze: torch.Tensor | None) -> torch.Tensor:
+    if gaze is None:
+        raise ValueError(f"{type(fusion).__name__} needs a gaze heatmap (B, 1, H, W), got None")
+    return gaze
+
+
+def _feature_shape(backbone: Backbone, resolution: int) -> tuple[int, int, int]:
+    """(C, h, w) of `backbone.features` for a square RGB input, by a dry run in eval mode.
+
+    Eval mode keeps the dry run from moving BatchNorm running statistics (ResNet), which
+    would otherwise drift towards those of an all-zero image.
+    """
+    was_training = backbone.training
+    backbone.eval()
+    try:
+        with torch.no_grad():
+            fmap = backbone.features(torch.zeros(1, 3, resolution, resolution))
+    finally:
+        backbone.train(was_training)
+    return int(fmap.shape[1]), int(fmap.shape[2]), int(fmap.shape[3])
+
+
+class ChannelFusion(Fusion):
+    """RGB plus gaze as a 4-channel input to the backbone.
+
+    conv1 is widened to 4 input channels: the RGB filters are kept and the gaze channel's
+    filters start as a copy of the red channel's, the usual way of adding an input channel to
+    a (pretrained) CNN without disturbing its RGB response. Stride, padding and bias are kept.
+    """
+
+    uses_gaze = True
+
+    def __init__(self, backbone: BackboneFactory, resolution: int):
+        super().__init__()
+        self.backbone = backbone(in_channels=3, resolution=resolution)
+        old = self.backbone.first_conv
+        if old.in_channels != 3 or old.groups != 1:
+            raise ValueError(f"ChannelFusion needs a 3-channel, ungrouped conv1, got {old}")
+        new = nn.Conv2d(
+            4,
+            old.out_channels,
+            old.kernel_size,
+            stride=old.stride,
+            padding=old.padding,
+            dilation=old.dilation,
+            bias=old.bias is not None,
+            padding_mode=old.padding_mode,
+        ).to(device=old.weight.device, dtype=old.weight.dtype)
+        with torch.no_grad():
+            new.weight[:, :3].copy_(old.weight)
+            new.weight[:, 3:].copy_(old.weight[:, :1])  # red channel's filters
+            if old.bias is not None:
+                new.bias.copy_(old.bias)
+        self.backbone.replace_first_conv(new)
+        self.out_dim = self.backbone.out_dim
+
+    def forward(self, rgb: torch.Tensor, gaze: torch.Tensor | None = None) -> torch.Tensor:
+        gaze = _require_gaze(self, gaze).to(rgb.dtype)
+        return self.backbone(torch.cat([rgb, gaze], dim=1))
+
+
+class BottleneckFusion(Fusion):
+    """Cross-attention from gaze to the RGB backbone's last feature map.
+
+    The RGB backbone runs up to its last feature map (C, h, w); a light gaze encoder (three
+    stride-2 convs, then adaptive average pooling to h x w) turns the heatmap into one token
+    per cell. Queries come from the gaze tokens, keys and values from the RGB tokens, and
+    attention is scaled dot-product with softmax (Vaswani et al. 2017). The attended tokens
+    are mean-pooled and projected to `out_dim` (+ReLU).
+
+    A learned positional embedding (one per cell) is added to queries and keys so that a gaze
+    token can select RGB tokens by location, not only by content; `positional=False` drops it.
+    """
+
+    uses_gaze = True
+
+    def __init__(
+        self,
+        backbone: BackboneFactory,
+        resolution: int,
+        gaze_channels: int = 32,
+        attn_dim: int = 64,
+        num_heads: int = 1,
+        out_dim: int = 256,
+        positional: bool = True,
+    ):
+        super().__init__()
+        if attn_dim % num_heads:
+            raise ValueError(f"attn_dim={attn_dim} must be divisible by num_heads={num_heads}")
+        self.backbone = backbone(in_channels=3, resolution=resolution)
+        rgb_channels, h, w = _feature_shape(self.backbone, resolution)
+        self.num_heads = num_heads
+        self.gaze_encoder = nn.Sequential(
+            nn.Conv2d(1, 16, 5, stride=2, padding=2),
+            nn.ReLU(),
+            nn.Conv2d(16, gaze_channels, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(gaze_channels, gaze_channels, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.AdaptiveAvgPool2d((h, w)),
+        )
+        self.query = nn.Linear(gaze_channels, attn_dim)
+        self.key = nn.Linear(rgb_channels, attn_dim)
+        self.value = nn.Linear(rgb_channels, attn_dim)
+        self.position = nn.Parameter(torch.randn(1, h * w, attn_dim) * 0.02) if positional else None
+        self.proj = nn.Sequential(nn.Linear(attn_dim, out_dim), nn.ReLU())
+        self.out_dim = out_dim
+
+    def _heads(self, tokens: torch.Tensor) -> torch.Tensor:
+        b, n, d = tokens.shape
+        return tokens.view(b, n, self.num_heads, d // self.num_heads).transpose(1, 2)
+
+    def forward(self, rgb: torch.Tensor, gaze: torch.Tensor | None = None) -> torch.Tensor:
+        gaze = _require_gaze(self, gaze).to(rgb.dtype)
+        rgb_tokens = self.backbone.features(rgb).flatten(2).transpose(1, 2)  # (B, hw, C)
+        gaze_tokens = self.gaze_encoder(gaze).flatten(2).transpose(1, 2)  # (B, hw, Cg)
+        q, k, v = self.query(gaze_tokens), self.key(rgb_tokens), self.value(rgb_tokens)
+        if self.position is not None:
+            q, k = q + self.position, k + self.position
+        attended = F.scaled_dot_product_attention(self._heads(q), self._heads(k), self._heads(v))
+        attended = attended.transpose(1, 2).flatten(2)  # (B, hw, attn_dim)
+        return self.proj(attended.mean(dim=1))
+
+
+class WeightedFusion(Fusion):
+    """Gaze as per-pixel weights on the RGB input.
+
+    A gaze processor (conv 1->16->32, 3x3, ReLU; then 1x1 to 3 channels and a sigmoid) gives
+    weights in (0, 1) per pixel and colour channel; the backbone sees weights * rgb.
+    `processor_channels` sets the widths of the two 3x3 convs: the default is the seed's, and
+    since they run at full resolution they cost several times NatureCNN's convs.
+    """
+
+    uses_gaze = True
+
+    def __init__(
+        self,
+        backbone: BackboneFactory,
+        resolution: int,
+        processor_channels: Sequence[int] = (16, 32),
+    ):
+        super().__init__()
+        c1, c2 = (int(c) for c in processor_channels)
+        self.backbone = backbone(in_channels=3, resolution=resolution)
+        self.gaze_processor = nn.Sequential(
+            nn.Conv2d(1, c1, 3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(c1, c2, 3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(c2, 3, 1),
+            nn.Sigmoid(),
+        )
+        self.out_dim = self.backbone.out_dim
+
+    def forward(self, rgb: torch.Tensor, gaze: torch.Tensor | None = None) -> torch.Tensor:
+        weights = self.gaze_processor(_require_gaze(self, gaze).to(rgb.dtype))
+        return self.backbone(weights * rgb)

@@ -1,0 +1,124 @@
+"""Actor-critic for pixel observations: an encoder (fusion over a backbone), then two heads.
+
+The encoder runs once per batch and writes `hidden`; the actor and critic heads read it. PPO
+runs the encoder once per minibatch and hands `hidden` to ClipPPOLoss, instead of letting the
+loss run a shared trunk twice (once for the actor, once for the critic).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+
+import torch
+import torch.nn as nn
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.modules import ProbabilisticActor, ValueOperator
+
+from gazebench.models.fusion import Fusion
+from gazebench.models.init import orthogonal_
+from gazebench.runtime.errors import ConfigError
+
+ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "gelu": nn.GELU}
+PRECISIONS = ("auto", "fp32", "bf16")
+
+
+def resolve_precision(precision: str) -> str:
+    """`auto` picks bf16 autocast where the CPU has native bf16 (AVX512-BF16 or AMX)."""
+    if precision != "auto":
+        return precision
+    try:
+        flags = open("/proc/cpuinfo").read()
+    except OSError:
+        return "fp32"
+    return "bf16" if ("avx512_bf16" in flags or "amx_bf16" in flags) else "fp32"
+
+
+class PixelEncoder(nn.Module):
+    """uint8 HWC frames (any leading dims) -> float features, one cast and no copy.
+
+    Permuting HWC to CHW gives channels_last strides for free, which oneDNN convolutions prefer.
+    """
+
+    def __init__(self, fusion: Fusion, precision: str = "fp32", channels_last: bool = True):
+        super().__init__()
+        self.fusion = fusion
+        self.out_dim = fusion.out_dim
+        self.precision = resolve_precision(precision)
+        self.channels_last = channels_last
+        if channels_last:
+            self.fusion.to(memory_format=torch.channels_last)
+
+    def _autocast(self) -> contextlib.AbstractContextManager:
+        if self.precision == "bf16":
+            return torch.autocast("cpu", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def forward(self, pixels: torch.Tensor, gaze: torch.Tensor | None = None) -> torch.Tensor:
+        lead = pixels.shape[:-3]
+        x = pixels.reshape(-1, *pixels.shape[-3:]).permute(0, 3, 1, 2).float().div_(255.0)
+        if not self.channels_last:
+            x = x.contiguous()
+        g = None
+        if gaze is not None:
+            g = gaze.reshape(-1, *gaze.shape[-3:]).float()
+        with self._autocast():
+            h = self.fusion(x, g)
+        return h.float().reshape(*lead, -1)
+
+
+def _mlp(in_dim: int, sizes: list[int], activation: str) -> tuple[nn.Module, int]:
+    layers: list[nn.Module] = []
+    for size in sizes:
+        layers += [orthogonal_(nn.Linear(in_dim, size)), ACTIVATIONS[activation]()]
+        in_dim = size
+    return nn.Sequential(*layers), in_dim
+
+
+@dataclass
+class ActorCritic:
+    """The TorchRL modules PPO needs, sharing one encoder."""
+
+    encoder: TensorDictModule  # pixels (+ gaze) -> hidden
+    actor: ProbabilisticActor  # hidden -> logits, action, log-prob
+    critic: ValueOperator  # hidden -> state_value
+    policy: TensorDictSequential  # encoder, actor, critic: what the collector runs
+
+    def parameters(self):
+        return nn.ModuleList([self.encoder, self.actor, self.critic]).parameters()
+
+    def modules(self) -> nn.ModuleDict:
+        return nn.ModuleDict({"encoder": self.encoder, "actor": self.actor, "critic": self.critic})
+
+
+def build_actor_critic(
+    fusion: Fusion,
+    n_actions: int,
+    hidden_sizes: list[int] | None = None,
+    activation: str = "relu",
+    precision: str = "fp32",
+    channels_last: bool = True,
+) -> ActorCritic:
+    if activation not in ACTIVATIONS:
+        raise ConfigError(
+            f"policy.activation={activation!r}: must be one of {', '.join(ACTIVATIONS)}"
+        )
+    if precision not in PRECISIONS:
+        raise ConfigError(f"train.precision={precision!r}: must be one of {', '.join(PRECISIONS)}")
+    encoder_net = PixelEncoder(fusion, precision, channels_last)
+    in_keys = ["pixels", "gaze"] if fusion.uses_gaze else ["pixels"]
+    encoder = TensorDictModule(encoder_net, in_keys=in_keys, out_keys=["hidden"])
+    actor_mlp, a_dim = _mlp(encoder_net.out_dim, list(hidden_sizes or []), activation)
+    critic_mlp, c_dim = _mlp(encoder_net.out_dim, list(hidden_sizes or []), activation)
+    # Small actor init keeps the first policy near uniform (Andrychowicz et al. 2021, §3.2).
+    actor_net = nn.Sequential(actor_mlp, orthogonal_(nn.Linear(a_dim, n_actions), gain=0.01))
+    critic_net = nn.Sequential(critic_mlp, orthogonal_(nn.Linear(c_dim, 1), gain=1.0))
+    actor = ProbabilisticActor(
+        TensorDictModule(actor_net, in_keys=["hidden"], out_keys=["logits"]),
+        in_keys=["logits"],
+        distribution_class=torch.distributions.Categorical,
+        return_log_prob=True,
+    )
+    critic = ValueOperator(critic_net, in_keys=["hidden"])
+    policy = TensorDictSequential(encoder, actor, critic)
+    return ActorCritic(encoder, actor, critic, policy)

@@ -1,0 +1,146 @@
+"""The thin Hydra wrapper around each task's `run(cfg) -> dict`, and the pre-flight check.
+
+The pre-flight check composes every job of the command (every cell of a sweep) with the
+compose API and validates it *before* Hydra creates a run dir, so bad input exits 2 with one
+line and leaves nothing behind, and a sweep never dies on its seventh job.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from gazebench.runtime.errors import ConfigError, GazebenchError, one_line
+from gazebench.runtime.rundir import register_resolvers, remove_failed_run_dir
+
+RunFn = Callable[[DictConfig], dict]
+ValidateFn = Callable[[DictConfig], None] | None
+_NOT_GROUPS = {"hydra", "local"}
+
+
+def group_options(conf_dir: Path, group: str) -> list[str]:
+    d = Path(conf_dir) / group
+    return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
+
+
+def _check_group_values(conf_dir: Path, overrides: list[str]) -> None:
+    for ov in overrides:
+        if "=" not in ov:
+            continue
+        key, value = ov.split("=", 1)
+        key = key.lstrip("+~")
+        group = key.split("@")[0]
+        if group in _NOT_GROUPS or not (Path(conf_dir) / group).is_dir():
+            continue
+        options = group_options(conf_dir, group)
+        for v in value.split(","):
+            v = v.strip()
+            if v and v != "null" and v not in options:
+                raise ConfigError(
+                    f"{group}={v!r} is not available; choose one of: {', '.join(options)}"
+                )
+
+
+def _jobs(overrides: list[str], multirun: bool) -> list[list[str]]:
+    if not multirun:
+        return [overrides]
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    return [list(job) for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
+
+
+def precheck(
+    conf_dir: Path, config_name: str, overrides: list[str], multirun: bool, validate: ValidateFn
+) -> None:
+    """Compose and validate every job; raise ConfigError with one line on the first bad one."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    register_resolvers()
+    _check_group_values(conf_dir, overrides)
+    overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra")]
+    try:
+        jobs = _jobs(overrides, multirun)
+    except (HydraException, OmegaConfBaseException, ValueError) as e:
+        raise ConfigError(one_line(str(e))) from e
+    with initialize_config_dir(str(conf_dir), version_base="1.3"):
+        for job in jobs:
+            try:
+                cfg = compose(config_name, overrides=job)
+            except (HydraException, OmegaConfBaseException) as e:
+                raise ConfigError(one_line(str(e))) from e
+            if validate is not None:
+                validate(cfg)
+
+
+def execute(cfg: DictConfig, run: RunFn, validate: ValidateFn = None) -> dict:
+    """Run a task; on bad input remove its run dir, print one line and exit 2."""
+    run_dir = str(cfg.paths.output_dir)
+    try:
+        if validate is not None:
+            validate(cfg)
+        metrics = run(cfg)
+    except GazebenchError as e:
+        remove_failed_run_dir(run_dir)
+        print(f"gazebench: error: {one_line(str(e))}", file=sys.stderr)
+        raise SystemExit(e.exit_code) from None
+    except KeyboardInterrupt:
+        print(f"interrupted; run_dir={run_dir}", file=sys.stderr)
+        raise SystemExit(130) from None
+    print(f"run_dir={run_dir}", flush=True)
+    return metrics
+
+
+def hydra_main(conf_dir: Path, config_name: str, run: RunFn, validate: ValidateFn = None) -> int:
+    import hydra
+
+    register_resolvers()
+
+    @hydra.main(config_path=str(conf_dir), config_name=config_name, version_base="1.3")
+    def _entry(cfg: DictConfig) -> None:
+        execute(cfg, run, validate)
+
+    _entry()
+    return 0
+
+
+def write_json_atomic(path: str | Path, payload: Any) -> Path:
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        json.dump(payload, f, indent=2, sort_keys=True, default=_json_default)
+        f.write("\n")
+    os.replace(tmp, path)
+    return path
+
+
+def _json_default(o: Any) -> Any:
+    if hasattr(o, "item"):
+        return o.item()
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def write_summary(cfg: DictConfig, metrics: dict, **extra: Any) -> Path:
+    """summary.json: the final metrics plus what is needed to reproduce the run."""
+    payload = {
+        "command": OmegaConf.select(cfg, "task_name"),
+        "argv": sys.argv,
+        "seed": OmegaConf.select(cfg, "seed"),
+        "metrics": metrics,
+        **extra,
+    }
+    return write_json_atomic(Path(cfg.paths.output_dir) / "summary.json", payload)

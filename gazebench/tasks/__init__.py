@@ -1,0 +1,1 @@
+"""One module per subcommand, each with `run(cfg) -> dict` and `validate(cfg)`."""

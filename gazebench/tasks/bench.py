@@ -1,0 +1,316 @@
+"""`gazebench bench env|ppo|all`: throughput as ratios against references measured in the same run.
+
+- env: the raw MuJoCo render rate of a scene vs `env.step` (RGB + target mask) over the same
+  camera poses, then the batched env with 1 and with all workers.
+- ppo: gazebench PPO vs Stable-Baselines3 PPO (CnnPolicy) at equal hyperparameters on the same
+  env, and the compute limit: env step + policy forward + epochs x (forward + backward), each
+  timed alone.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, open_dict
+
+from gazebench.envs.factory import (
+    env_kwargs,
+    make_single_env,
+    make_vector_env,
+    reward_config,
+    validate_env_config,
+)
+from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
+from gazebench.runtime.validate import require_choice, require_int, require_number
+
+log = logging.getLogger(__name__)
+SUITES = ("env", "ppo", "all")
+
+
+def validate(cfg: DictConfig) -> None:
+    require_choice(cfg, "suite", SUITES)
+    validate_env_config(cfg.env)
+    require_number(cfg, "bench.seconds", low=0.0, low_inclusive=False)
+    require_int(cfg, "bench.repeats", minimum=1)
+    require_int(cfg, "bench.frames", minimum=1)
+    require_int(cfg, "bench.workers", minimum=1)
+
+
+def _say(line: str) -> None:
+    print(line, flush=True)
+
+
+def _rate(fn: Callable[[], int], seconds: float) -> float:
+    """Items per second of `fn` (which returns how many items it did) over ~`seconds`."""
+    done, start = 0, time.perf_counter()
+    while True:
+        done += fn()
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return done / elapsed
+
+
+# -- env ------------------------------------------------------------------------------------------
+def bench_env(cfg: DictConfig) -> dict[str, float]:
+    kwargs = env_kwargs(cfg.env)
+    env = make_single_env(kwargs, reward_config(cfg.reward))
+    n_actions = env.action_space.n
+    rng = np.random.default_rng(int(cfg.seed))
+    env.reset(seed=int(cfg.seed))
+    raw = env.unwrapped.renderer
+    seconds, repeats = float(cfg.bench.seconds), int(cfg.bench.repeats)
+    poses: list[tuple[float, float, float, float]] = []
+
+    def env_steps() -> int:
+        _, _, term, trunc, _ = env.step(int(rng.integers(n_actions)))
+        poses.append(env.unwrapped.camera_pose())
+        if term or trunc:
+            env.reset()
+        return 1
+
+    pose_i = [0]
+
+    def raw_renders() -> int:
+        # The same scene from the same poses the env just visited: camera move + render + read.
+        x, y, yaw, pitch = poses[pose_i[0] % len(poses)]
+        pose_i[0] += 1
+        raw.set_camera(x, y, yaw, pitch)
+        raw.render_rgb()
+        return 1
+
+    env_rates, raw_rates = [], []
+    for _ in range(repeats):  # interleaved, so drift in machine load hits both alike
+        poses.clear()
+        env_rates.append(_rate(env_steps, seconds))
+        pose_i[0] = 0
+        raw_rates.append(_rate(raw_renders, seconds))
+    env.close()
+    raw_fps, step_fps = statistics.median(raw_rates), statistics.median(env_rates)
+    res = int(cfg.env.resolution)
+    _say(f"env: scene {res}x{res}, fov {cfg.env.fov_deg}, complexity {cfg.env.complexity}")
+    _say(f"env: raw MuJoCo render (RGB)           {raw_fps:8.0f} frames/s")
+    _say(f"env: env.step (RGB + target mask)      {step_fps:8.0f} steps/s")
+
+    batch = {}
+    for workers in sorted({1, int(cfg.bench.workers)}):
+        batch[workers] = _vector_rate(cfg, workers, seconds)
+        _say(
+            f"env: batched env, {int(cfg.env.num_envs)} envs, {workers} worker(s) {batch[workers]:8.0f} steps/s"
+        )
+    ratio = step_fps / raw_fps
+    _say(f"env_step_vs_raw_render={ratio:.3f}")
+    return {
+        "bench/raw_render_fps": raw_fps,
+        "bench/env_step_fps": step_fps,
+        "bench/env_step_vs_raw_render": ratio,
+        **{f"bench/batched_env_fps_{w}_workers": v for w, v in batch.items()},
+    }
+
+
+def _vector_rate(cfg: DictConfig, workers: int, seconds: float) -> float:
+    with open_dict(cfg):
+        env_cfg = cfg.env.copy()
+        env_cfg.workers = workers
+        if env_cfg.num_envs % workers:
+            env_cfg.num_envs = workers * max(1, env_cfg.num_envs // workers)
+    env = make_vector_env(env_cfg, cfg.reward, seed=int(cfg.seed))
+    td = env.reset()
+    n = env.batch_size.numel()
+
+    def steps() -> int:
+        nonlocal td
+        td["action"] = env.action_spec.rand()
+        td = env.step_and_maybe_reset(td)[1]
+        return n
+
+    steps()  # workers' first step includes their start-up
+    rate = _rate(steps, seconds)
+    env.close()
+    return rate
+
+
+# -- ppo ------------------------------------------------------------------------------------------
+def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
+    from gazebench.algos import ppo
+    from gazebench.models.factory import make_actor_critic
+    from gazebench.runtime.metrics_log import MetricLogger
+
+    algo, frames = cfg.algo, int(cfg.bench.frames)
+    n_envs = int(cfg.env.num_envs)
+    frames_per_update = n_envs * int(algo.rollout_steps)
+    frames = max(frames, frames_per_update)
+    _say(
+        f"ppo: {n_envs} envs x {algo.rollout_steps} steps, minibatch {algo.minibatch_size}, {algo.epochs} epochs, "
+        f"{cfg.env.resolution}x{cfg.env.resolution}, {frames} frames each after one warm-up update"
+    )
+
+    def run_gazebench(total: int, seed: int) -> float:
+        torch.manual_seed(seed)
+        env = make_vector_env(cfg.env, cfg.reward, seed=seed)
+        ac = make_actor_critic(cfg, int(env.action_spec.space.n))
+        opt = torch.optim.Adam(ac.parameters(), lr=algo.lr.start, eps=algo.adam_eps)
+        with MetricLogger(run_dir / "gazebench_ppo", tensorboard=False) as logger:
+            start = time.perf_counter()
+            ppo.train(env, ac, algo, total, logger, ppo.PPOState(), opt, lambda s: None, 10**9)
+            elapsed = time.perf_counter() - start
+        env.close()
+        return total / elapsed
+
+    run_gazebench(frames_per_update, int(cfg.seed))  # warm-up: oneDNN primitives, allocator
+    ours = run_gazebench(frames, int(cfg.seed))
+    _say(f"ppo: gazebench PPO (TorchRL)           {ours:8.1f} frames/s")
+
+    sb3 = _sb3_fps(cfg, frames, frames_per_update)
+    _say(f"ppo: Stable-Baselines3 PPO (CnnPolicy) {sb3:8.1f} frames/s")
+    limit, parts = _compute_limit(cfg)
+    _say(
+        "ppo: compute limit "
+        f"{limit:8.1f} frames/s = 1 / (env {parts['env_ms']:.3f} + forward {parts['forward_ms']:.3f} "
+        f"+ {algo.epochs} x train {parts['train_ms']:.3f}) ms per frame"
+    )
+    _say(f"ppo_fps_vs_sb3={ours / sb3:.3f}")
+    _say(f"ppo_fraction_of_compute_limit={ours / limit:.3f}")
+    return {
+        "bench/gazebench_ppo_fps": ours,
+        "bench/sb3_ppo_fps": sb3,
+        "bench/ppo_fps_vs_sb3": ours / sb3,
+        "bench/compute_limit_fps": limit,
+        "bench/ppo_fraction_of_compute_limit": ours / limit,
+        **{f"bench/limit_{k}": v for k, v in parts.items()},
+    }
+
+
+def _sb3_fps(cfg: DictConfig, frames: int, warmup: int) -> float:
+    try:
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    except ImportError as e:
+        from gazebench.runtime.errors import GazebenchError
+
+        raise GazebenchError("bench ppo needs stable-baselines3: pip install -e '.[bench]'") from e
+    algo = cfg.algo
+    kwargs = env_kwargs(cfg.env)
+    reward = reward_config(cfg.reward)
+    vec_cls = SubprocVecEnv if cfg.bench.sb3_vec_env == "subproc" else DummyVecEnv
+
+    def make(i: int):
+        def _f():
+            return make_single_env(kwargs, reward)
+
+        return _f
+
+    def run(total: int) -> float:
+        venv = vec_cls([make(i) for i in range(int(cfg.env.num_envs))])
+        venv.seed(int(cfg.seed))
+        model = PPO(
+            "CnnPolicy",
+            venv,
+            learning_rate=algo.lr.start,
+            n_steps=algo.rollout_steps,
+            batch_size=algo.minibatch_size,
+            n_epochs=algo.epochs,
+            gamma=algo.gamma,
+            gae_lambda=algo.gae_lambda,
+            clip_range=algo.clip_epsilon,
+            ent_coef=algo.entropy_coef,
+            vf_coef=algo.value_coef,
+            max_grad_norm=algo.max_grad_norm,
+            device="cpu",
+            seed=int(cfg.seed),
+            verbose=0,
+        )
+        start = time.perf_counter()
+        model.learn(total_timesteps=total)
+        elapsed = time.perf_counter() - start
+        venv.close()
+        return total / elapsed
+
+    run(warmup)
+    return run(frames)
+
+
+def _compute_limit(cfg: DictConfig) -> tuple[float, dict[str, float]]:
+    """Per-frame cost of each part timed alone: env.step, policy forward, one train step."""
+    from tensordict import TensorDict
+
+    from gazebench.algos.ppo import make_loss
+    from gazebench.models.factory import make_actor_critic
+
+    seconds = float(cfg.bench.seconds)
+    algo = cfg.algo
+    env = make_single_env(env_kwargs(cfg.env), reward_config(cfg.reward))
+    env.reset(seed=int(cfg.seed))
+    rng = np.random.default_rng(0)
+
+    def env_step() -> int:
+        _, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
+        if term or trunc:
+            env.reset()
+        return 1
+
+    env_fps = _rate(env_step, seconds)
+    obs_shape = env.observation_space.shape
+    n_actions = int(env.action_space.n)
+    env.close()
+
+    ac = make_actor_critic(cfg, n_actions)
+    n_envs, mb = int(cfg.env.num_envs), int(algo.minibatch_size)
+    step_td = TensorDict(
+        {"pixels": torch.randint(0, 256, (n_envs, *obs_shape), dtype=torch.uint8)}, [n_envs]
+    )
+
+    @torch.no_grad()
+    def forward() -> int:
+        ac.policy(step_td.clone())
+        return n_envs
+
+    forward()
+    fwd_fps = _rate(forward, seconds)
+
+    loss_module = make_loss(ac, algo)
+    opt = torch.optim.Adam(ac.parameters(), lr=algo.lr.start, eps=algo.adam_eps)
+    params = list(ac.parameters())
+    with torch.no_grad():
+        sample = ac.policy(
+            TensorDict({"pixels": torch.randint(0, 256, (mb, *obs_shape), dtype=torch.uint8)}, [mb])
+        )
+    sample["advantage"] = torch.randn(mb, 1)
+    sample["value_target"] = torch.randn(mb, 1)
+    sample = sample.exclude("hidden", "logits")
+
+    def train_step() -> int:
+        out = loss_module(ac.encoder(sample.clone()))
+        loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
+        opt.step()
+        return mb
+
+    train_step()
+    train_fps = _rate(train_step, seconds)
+    parts = {"env_ms": 1e3 / env_fps, "forward_ms": 1e3 / fwd_fps, "train_ms": 1e3 / train_fps}
+    limit = 1e3 / (parts["env_ms"] + parts["forward_ms"] + int(algo.epochs) * parts["train_ms"])
+    return limit, parts
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    run_dir = Path(cfg.paths.output_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
+    results: dict[str, float] = {}
+    if cfg.suite in ("env", "all"):
+        results.update(bench_env(cfg))
+    if cfg.suite in ("ppo", "all"):
+        results.update(bench_ppo(cfg, run_dir))
+    write_json_atomic(run_dir / "bench.json", results)
+    write_summary(cfg, results)
+    return results

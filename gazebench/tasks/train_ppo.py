@@ -1,0 +1,207 @@
+"""`gazebench train-ppo`: PPO on KitchenSearch. `run(cfg)` is callable in-process by tests."""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from gazebench.algos import ppo
+from gazebench.envs.factory import make_vector_env, validate_env_config
+from gazebench.models.factory import make_actor_critic
+from gazebench.models.policy import PRECISIONS, resolve_precision
+from gazebench.runtime.checkpoint import CHECKPOINT_DIR, LATEST, load_checkpoint, save_checkpoint
+from gazebench.runtime.errors import CheckpointError, ConfigError
+from gazebench.runtime.hydra_entry import write_summary
+from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
+from gazebench.runtime.progress import TrainProgress
+from gazebench.runtime.seeding import rng_state, seed_everything
+from gazebench.runtime.validate import require_choice, require_int, require_number
+
+log = logging.getLogger(__name__)
+CHECKPOINT_KIND = "ppo"
+# Keys that may differ between a run and its resumption (total_frames: to extend a run).
+_RESUME_FREE_KEYS = (
+    "resume",
+    "paths",
+    "name",
+    "train.total_frames",
+    "train.progress",
+    "train.tensorboard",
+    "train.checkpoint_every_updates",
+    "train.keep_checkpoints",
+)
+
+
+def validate(cfg: DictConfig) -> None:
+    validate_env_config(cfg.env)
+    require_int(cfg, "train.total_frames", minimum=1)
+    require_int(cfg, "train.checkpoint_every_updates", minimum=1)
+    require_int(cfg, "train.keep_checkpoints", minimum=1)
+    require_choice(cfg, "train.precision", PRECISIONS)
+    require_int(cfg, "algo.rollout_steps", minimum=1)
+    require_int(cfg, "algo.minibatch_size", minimum=1)
+    require_int(cfg, "algo.epochs", minimum=1)
+    require_number(cfg, "algo.lr.start", low=0.0, low_inclusive=False)
+    require_choice(cfg, "algo.lr.kind", ppo.LR_SCHEDULES)
+    require_number(cfg, "algo.gamma", 0.0, 1.0)
+    require_number(cfg, "algo.gae_lambda", 0.0, 1.0)
+    require_number(cfg, "algo.clip_epsilon", low=0.0, low_inclusive=False)
+    require_choice(cfg, "algo.value_loss", ppo.VALUE_LOSSES)
+    frames_per_batch = cfg.env.num_envs * cfg.algo.rollout_steps
+    if cfg.algo.minibatch_size > frames_per_batch:
+        raise ConfigError(
+            f"algo.minibatch_size={cfg.algo.minibatch_size}: must be <= env.num_envs*algo.rollout_steps"
+            f"={frames_per_batch}"
+        )
+    if cfg.resume:
+        load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND)
+
+
+def config_differences(saved: dict, current: dict, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ, ignoring the keys a resumption may change."""
+    diffs = []
+    for key in sorted(set(saved) | set(current)):
+        dotted = f"{prefix}{key}"
+        if any(dotted == k or dotted.startswith(k + ".") for k in _RESUME_FREE_KEYS):
+            continue
+        a, b = saved.get(key), current.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            diffs += config_differences(a, b, dotted + ".")
+        elif a != b:
+            diffs.append(f"{dotted}: {a!r} -> {b!r}")
+    return diffs
+
+
+def _config_dict(cfg: DictConfig) -> dict:
+    data = OmegaConf.to_container(cfg, resolve=False)
+    data.pop("paths", None)
+    return data
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    run_dir = Path(cfg.paths.output_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
+    seed_everything(int(cfg.seed))
+    resume = (
+        load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND) if cfg.resume else None
+    )
+    if resume is not None:
+        diffs = config_differences(resume["config"], _config_dict(cfg))
+        if diffs:
+            raise ConfigError(
+                f"resume={cfg.resume}: that run had a different config ({'; '.join(diffs[:3])})"
+            )
+
+    env = make_vector_env(cfg.env, cfg.reward, seed=int(cfg.seed))
+    n_actions = int(env.action_spec.space.n)
+    ac = make_actor_critic(cfg, n_actions)
+    log.info(
+        "policy: %s, precision %s",
+        cfg.backbone._target_.rsplit(".", 1)[-1],
+        resolve_precision(cfg.train.precision),
+    )
+    optimizer = torch.optim.Adam(ac.parameters(), lr=cfg.algo.lr.start, eps=cfg.algo.adam_eps)
+    state = ppo.PPOState()
+    rng = None
+    if resume is not None:
+        ac.modules().load_state_dict(resume["model"])
+        optimizer.load_state_dict(resume["optimizer"])
+        state = resume["ppo_state"]
+        rng = resume["rng"]
+        if resume.get("env_state") is not None and hasattr(env, "load_state"):
+            env.load_state(resume["env_state"])
+        src_metrics = Path(resume["run_dir"]) / "metrics.jsonl"
+        copy_metrics_until(src_metrics, run_dir / "metrics.jsonl", state.frames)
+        log.info("resuming %s at update %d (%d frames)", cfg.resume, state.update, state.frames)
+
+    ckpt_dir = run_dir / CHECKPOINT_DIR
+    config_dict = _config_dict(cfg)
+
+    def checkpoint(s: ppo.PPOState) -> None:
+        payload = {
+            "kind": CHECKPOINT_KIND,
+            "config": config_dict,
+            "run_dir": str(run_dir),
+            "model": ac.modules().state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "ppo_state": s,
+            "rng": rng_state(),
+            "env_state": env.get_state() if hasattr(env, "get_state") else None,
+            "n_actions": n_actions,
+        }
+        path = save_checkpoint(ckpt_dir / f"update_{s.update:06d}.pt", payload)
+        _point_latest(path)
+        _prune(ckpt_dir, int(cfg.train.keep_checkpoints))
+
+    progress = TrainProgress(
+        int(cfg.train.total_frames), enabled=bool(cfg.train.progress), start=state.frames
+    )
+    started = time.perf_counter()
+    logger = MetricLogger(
+        run_dir,
+        tensorboard=bool(cfg.train.tensorboard),
+        purge_step=state.frames + 1 if resume else None,
+    )
+    try:
+        with progress:
+            metrics = ppo.train(
+                env,
+                ac,
+                cfg.algo,
+                total_frames=int(cfg.train.total_frames),
+                logger=logger,
+                state=state,
+                optimizer=optimizer,
+                checkpoint=checkpoint,
+                checkpoint_every=int(cfg.train.checkpoint_every_updates),
+                on_update=progress.update,
+                rng=rng,
+            )
+    finally:
+        logger.close()
+        env.close()
+    write_summary(
+        cfg,
+        metrics,
+        frames=state.frames,
+        updates=state.update,
+        wall_s=state.wall_s,
+        session_wall_s=time.perf_counter() - started,
+        resumed_from=str(cfg.resume) if cfg.resume else None,
+        checkpoint=str(ckpt_dir / LATEST),
+    )
+    return metrics
+
+
+def _point_latest(path: Path) -> None:
+    """latest.pt is a hard link to the newest checkpoint, swapped in atomically."""
+    tmp = path.parent / f".{LATEST}.tmp"
+    tmp.unlink(missing_ok=True)
+    try:
+        os.link(path, tmp)
+    except OSError:
+        shutil.copy2(path, tmp)
+    os.replace(tmp, path.parent / LATEST)
+
+
+def _prune(ckpt_dir: Path, keep: int) -> None:
+    numbered = sorted(ckpt_dir.glob("update_*.pt"))
+    for old in numbered[:-keep]:
+        old.unlink(missing_ok=True)
+
+
+def load_policy_checkpoint(path: str, field: str = "checkpoint") -> dict:
+    state = load_checkpoint(path, field=field)
+    if state["kind"] != CHECKPOINT_KIND:
+        raise CheckpointError(
+            f"{field}={path}: is a {state['kind']!r} checkpoint, not a PPO policy"
+        )
+    return state

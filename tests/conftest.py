@@ -1,0 +1,51 @@
+"""Test helpers: compose tiny configs in-process, as lightning-hydra-template does."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+from hydra import compose, initialize_config_dir  # noqa: E402
+from omegaconf import DictConfig, open_dict  # noqa: E402
+
+import gazebench  # noqa: E402,F401
+from gazebench.runtime.rundir import register_resolvers  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+CONF = ROOT / "conf"
+
+
+def make_cfg(config_name: str, overrides: list[str], out_dir: Path) -> DictConfig:
+    register_resolvers()
+    with initialize_config_dir(str(CONF), version_base="1.3"):
+        cfg = compose(config_name, overrides=overrides)
+    with open_dict(cfg):
+        cfg.paths.output_dir = str(out_dir)
+    return cfg
+
+
+@pytest.fixture
+def tiny_cfg(tmp_path):
+    def _make(overrides: list[str] | None = None, sub: str = "run", config_name: str = "train_ppo"):
+        return make_cfg(config_name, ["debug=tiny", *(overrides or [])], tmp_path / sub)
+
+    return _make
+
+
+@pytest.fixture
+def runs_dir(tmp_path, monkeypatch):
+    """Point run dirs of CLI invocations at a tmp dir."""
+    d = tmp_path / "runs"
+    monkeypatch.setenv("GAZEBENCH_RUNS_DIR", str(d))
+    return d
+
+
+@pytest.fixture
+def restore_argv():
+    saved = list(sys.argv)
+    yield
+    sys.argv[:] = saved

@@ -1,0 +1,144 @@
+"""The CLI: dispatch, aliases, help, and one-line errors that leave no run dir behind."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from gazebench import cli
+from gazebench.runtime.errors import ConfigError
+from gazebench.runtime.hydra_entry import execute
+from gazebench.runtime.rundir import unique_dir
+
+
+def run_dirs(root: Path) -> list[Path]:
+    return (
+        [p for p in root.rglob("*") if p.is_dir() and (p / ".hydra").exists()]
+        if root.exists()
+        else []
+    )
+
+
+def test_help_lists_every_command_with_a_description(capsys):
+    assert cli.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for name, task in cli.TASKS.items():
+        line = next(li for li in out.splitlines() if li.strip().startswith(name + " "))
+        assert task.description in line
+    assert cli.main([]) == 0
+    assert "train-ppo" in capsys.readouterr().out
+
+
+def test_unknown_command_exits_2_and_lists_valid_ones(capsys):
+    assert cli.main(["trian-ppo"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "trian-ppo" in err and "train-ppo" in err and "bench" in err
+
+
+def test_unlanded_command_says_not_available(capsys):
+    assert cli.main(["train-tagil", "policy=tagil"]) == 2
+    err = capsys.readouterr().err
+    assert "not available yet" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["train", "ppo", "x=1"], ("train-ppo", ["x=1"])),
+        (["train", "gaze"], ("train-gaze", [])),
+        (["train", "tagil", "-m"], ("train-tagil", ["-m"])),
+        (["eval", "episodes=3"], ("eval", ["episodes=3"])),
+    ],
+)
+def test_aliases(argv, expected):
+    assert cli._split_command(argv) == expected
+
+
+def test_alias_runs_the_same_config(capsys, restore_argv):
+    cli.main(["train", "ppo", "--cfg", "job", "fusion=none"])
+    alias_out = capsys.readouterr().out
+    cli.main(["train-ppo", "--cfg", "job", "fusion=none"])
+    assert capsys.readouterr().out == alias_out
+    assert "task_name: train-ppo" in alias_out
+
+
+def test_installed_entry_point_prints_config():
+    exe = Path(sys.executable).parent / "gazebench"
+    out = subprocess.run(
+        [str(exe), "train", "ppo", "--cfg", "job"], capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert "task_name: train-ppo" in out.stdout and "fov_deg: 90" in out.stdout
+
+
+def _write_corrupt(path: Path) -> Path:
+    path.write_bytes(b"PK\x03\x04 this is not a checkpoint")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["train-ppo", "fusion=nope"], "none"),
+        (["train-ppo", "backbone=vgg"], "nature_cnn, resnet18"),
+        (["train-ppo", "env=atari2600"], "kitchen"),
+        (["train-ppo", "env.fov_deg=0"], "env.fov_deg"),
+        (["train-ppo", "env.resolution=-1"], "env.resolution"),
+        (["train-ppo", "env.complexity=huge"], "simple, cluttered, complex"),
+        (["eval", "checkpoint=/no/such/run"], "no such file"),
+        (["eval"], "checkpoint is required"),
+        (["train-ppo", "no_such_key=1"], "no_such_key"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_and_no_run_dir(argv, needle, capsys, runs_dir):
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert needle in err
+    assert "Traceback" not in err
+    assert run_dirs(runs_dir) == []
+
+
+def test_corrupt_checkpoint_exits_2(tmp_path, capsys, runs_dir):
+    bad = _write_corrupt(tmp_path / "latest.pt")
+    assert cli.main(["eval", f"checkpoint={bad}"]) == 2
+    err = capsys.readouterr().err
+    assert "not a readable checkpoint" in err and str(bad) in err
+    torch.save({"weights": 1}, tmp_path / "foreign.pt")
+    assert cli.main(["eval", f"checkpoint={tmp_path / 'foreign.pt'}"]) == 2
+    assert "not a gazebench checkpoint" in capsys.readouterr().err
+    assert run_dirs(runs_dir) == []
+
+
+def test_failed_task_removes_its_run_dir_and_exits_2(tmp_path, capsys):
+    run_dir = Path(unique_dir(str(tmp_path / "runs" / "x")))
+    cfg = OmegaConf.create({"paths": {"output_dir": str(run_dir)}})
+
+    def bad_run(c):
+        (run_dir / "metrics.jsonl").write_text("{}\n")
+        raise ConfigError("env.fov_deg=0: must be in (0, 180)")
+
+    with pytest.raises(SystemExit) as exc:
+        execute(cfg, bad_run)
+    assert exc.value.code == 2
+    assert not run_dir.exists()
+    assert capsys.readouterr().err.strip() == "gazebench: error: env.fov_deg=0: must be in (0, 180)"
+
+
+def test_run_dirs_are_never_reused(tmp_path):
+    a = unique_dir(str(tmp_path / "r" / "2026-01-01_00-00-00_ppo"))
+    os.environ.pop(
+        next(k for k in os.environ if k.startswith("GAZEBENCH_RUNDIR_") and k.endswith("ppo"))
+    )
+    from gazebench.runtime import rundir
+
+    rundir._CREATED.clear()
+    b = unique_dir(str(tmp_path / "r" / "2026-01-01_00-00-00_ppo"))
+    assert a != b and Path(a).is_dir() and Path(b).is_dir()

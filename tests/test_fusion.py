@@ -1,0 +1,143 @@
+"""Fusion modules: shapes, gradients into gaze-side parameters, and channel fusion's conv1 init."""
+
+from __future__ import annotations
+
+import functools
+
+import pytest
+import torch
+
+from gazebench.models.backbones import NatureCNN, ResNetBackbone
+from gazebench.models.fusion import (
+    BottleneckFusion,
+    ChannelFusion,
+    NoFusion,
+    WeightedFusion,
+)
+
+nature_cnn = functools.partial(NatureCNN, out_dim=64)
+resnet18 = functools.partial(ResNetBackbone, arch="resnet18", weights=None)
+
+# (backbone factory, resolution, feature size it gives)
+BACKBONES = [
+    pytest.param(nature_cnn, 32, 64, id="nature_cnn-32"),
+    pytest.param(nature_cnn, 84, 64, id="nature_cnn-84"),
+    pytest.param(resnet18, 64, 512, id="resnet18-64"),
+]
+GAZE_FUSIONS = [ChannelFusion, BottleneckFusion, WeightedFusion]
+
+
+def _batch(resolution: int, n: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(0)
+    rgb = torch.rand(n, 3, resolution, resolution, generator=g)
+    gaze = torch.rand(n, 1, resolution, resolution, generator=g)
+    return rgb, gaze
+
+
+@pytest.mark.parametrize("backbone,resolution,feat_dim", BACKBONES)
+@pytest.mark.parametrize("fusion_cls", [NoFusion, *GAZE_FUSIONS])
+def test_output_shape(fusion_cls, backbone, resolution, feat_dim):
+    torch.manual_seed(0)
+    fusion = fusion_cls(backbone=backbone, resolution=resolution)
+    rgb, gaze = _batch(resolution)
+    out = fusion(rgb, gaze)
+    expected = 256 if fusion_cls is BottleneckFusion else feat_dim
+    assert fusion.out_dim == expected
+    assert out.shape == (2, expected)
+    assert torch.isfinite(out).all()
+
+
+def test_uses_gaze_flags():
+    assert NoFusion.uses_gaze is False
+    assert all(cls.uses_gaze is True for cls in GAZE_FUSIONS)
+
+
+def _gaze_side_grad(fusion) -> torch.Tensor:
+    if isinstance(fusion, ChannelFusion):
+        return fusion.backbone.first_conv.weight.grad[:, 3]
+    if isinstance(fusion, BottleneckFusion):
+        return torch.cat([p.grad.flatten() for p in fusion.gaze_encoder.parameters()])
+    return torch.cat([p.grad.flatten() for p in fusion.gaze_processor.parameters()])
+
+
+@pytest.mark.parametrize("backbone,resolution,feat_dim", BACKBONES)
+@pytest.mark.parametrize("fusion_cls", GAZE_FUSIONS)
+def test_gradient_reaches_gaze_side(fusion_cls, backbone, resolution, feat_dim):
+    torch.manual_seed(0)
+    fusion = fusion_cls(backbone=backbone, resolution=resolution)
+    rgb, gaze = _batch(resolution)
+    fusion(rgb, gaze).sum().backward()
+    grad = _gaze_side_grad(fusion)
+    assert torch.isfinite(grad).all()
+    assert grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize(
+    "backbone,resolution",
+    [pytest.param(nature_cnn, 32, id="nature_cnn"), pytest.param(resnet18, 64, id="resnet18")],
+)
+def test_channel_fusion_conv1_keeps_rgb_and_copies_red(backbone, resolution):
+    torch.manual_seed(3)
+    fusion = ChannelFusion(backbone=backbone, resolution=resolution)
+    torch.manual_seed(3)
+    reference = backbone(in_channels=3, resolution=resolution)
+    conv1, ref = fusion.backbone.first_conv, reference.first_conv
+    assert conv1.in_channels == 4 and fusion.backbone.in_channels == 4
+    assert torch.equal(conv1.weight[:, :3], ref.weight)
+    assert torch.equal(conv1.weight[:, 3], ref.weight[:, 0])
+    assert (conv1.stride, conv1.padding, conv1.bias is None) == (
+        ref.stride,
+        ref.padding,
+        ref.bias is None,
+    )
+    if ref.bias is not None:
+        assert torch.equal(conv1.bias, ref.bias)
+
+
+def test_channel_fusion_with_zero_gaze_matches_rgb_backbone():
+    # With gaze = 0 the 4th channel contributes nothing, so the output is the RGB backbone's.
+    torch.manual_seed(5)
+    fusion = ChannelFusion(backbone=nature_cnn, resolution=32)
+    torch.manual_seed(5)
+    reference = nature_cnn(in_channels=3, resolution=32)
+    rgb, _ = _batch(32)
+    zero = torch.zeros(2, 1, 32, 32)
+    torch.testing.assert_close(fusion(rgb, zero), reference(rgb))
+    assert not torch.allclose(fusion(rgb, torch.ones(2, 1, 32, 32)), reference(rgb))
+
+
+def test_weighted_fusion_output_depends_on_gaze():
+    torch.manual_seed(0)
+    fusion = WeightedFusion(backbone=nature_cnn, resolution=32)
+    rgb, _ = _batch(32)
+    out0 = fusion(rgb, torch.zeros(2, 1, 32, 32))
+    out1 = fusion(rgb, torch.ones(2, 1, 32, 32))
+    assert not torch.allclose(out0, out1)
+    slim = WeightedFusion(backbone=nature_cnn, resolution=32, processor_channels=(4, 8))
+    assert slim.gaze_processor[2].out_channels == 8
+    assert slim(rgb, torch.ones(2, 1, 32, 32)).shape == (2, 64)
+
+
+def test_bottleneck_output_depends_on_where_gaze_is():
+    torch.manual_seed(0)
+    fusion = BottleneckFusion(backbone=nature_cnn, resolution=84)
+    rgb, _ = _batch(84)
+    left, right = torch.zeros(2, 1, 84, 84), torch.zeros(2, 1, 84, 84)
+    left[..., :, :20], right[..., :, -20:] = 1.0, 1.0
+    assert not torch.allclose(fusion(rgb, left), fusion(rgb, right))
+
+
+def test_bottleneck_dry_run_leaves_batchnorm_statistics_alone():
+    torch.manual_seed(0)
+    fusion = BottleneckFusion(backbone=resnet18, resolution=64)
+    bn = fusion.backbone.stem[1]
+    assert torch.equal(bn.running_mean, torch.zeros_like(bn.running_mean))
+    assert int(bn.num_batches_tracked) == 0
+    assert fusion.training
+
+
+@pytest.mark.parametrize("fusion_cls", GAZE_FUSIONS)
+def test_gaze_fusions_refuse_missing_gaze(fusion_cls):
+    fusion = fusion_cls(backbone=nature_cnn, resolution=32)
+    with pytest.raises(ValueError, match="needs a gaze heatmap"):
+        fusion(torch.rand(1, 3, 32, 32), None)

@@ -1,0 +1,189 @@
+"""Gaze models: shapes and ranges, spatial softmax, checkpoint round trips, and learning."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from gazebench.gaze.losses import kl_loss
+from gazebench.gaze.models import (
+    AGILGazeNet,
+    FastHeatmap,
+    ResNetHeatmap,
+    TGaze,
+    from_checkpoint,
+    to_checkpoint,
+)
+from gazebench.runtime.errors import CheckpointError, ConfigError
+
+
+def _rand(*shape: int, seed: int = 0) -> torch.Tensor:
+    return torch.rand(*shape, generator=torch.Generator().manual_seed(seed))
+
+
+def _tgaze_inputs(n: int = 2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    return _rand(n, 4, 84, 84), _rand(n, 2, 84, 84, seed=1) - 0.5, _rand(n, 1, 84, 84, seed=2)
+
+
+@pytest.mark.parametrize(
+    "model,resolution",
+    [
+        pytest.param(lambda: ResNetHeatmap(resolution=64), 64, id="resnet_heatmap"),
+        pytest.param(lambda: FastHeatmap(resolution=32, width=8), 32, id="fast_heatmap-32"),
+        pytest.param(lambda: FastHeatmap(resolution=84), 84, id="fast_heatmap-84"),
+    ],
+)
+def test_image_models_give_a_unit_range_heatmap_at_input_size(model, resolution):
+    torch.manual_seed(0)
+    net = model().eval()
+    rgb = _rand(2, 3, resolution, resolution)
+    with torch.no_grad():
+        out = net(rgb)
+    assert out.shape == (2, 1, resolution, resolution)
+    assert out.dtype == torch.float32
+    assert float(out.min()) >= 0.0 and float(out.max()) <= 1.0
+    # uint8 frames are scaled to [0, 1] the same way
+    as_uint8 = (rgb * 255).round().to(torch.uint8)
+    torch.testing.assert_close(net(as_uint8), net(as_uint8.float() / 255))
+
+
+def test_resnet_heatmap_out_resolution_and_weights_field():
+    torch.manual_seed(0)
+    net = ResNetHeatmap(resolution=64, out_resolution=16).eval()
+    assert net(_rand(1, 3, 64, 64)).shape == (1, 1, 16, 16)
+    with pytest.raises(ConfigError, match=r"model\.weights=/no/such/weights\.pt"):
+        ResNetHeatmap(resolution=64, weights="/no/such/weights.pt")
+
+
+def test_agil_log_probs_sum_to_one_over_pixels():
+    torch.manual_seed(0)
+    net = AGILGazeNet(in_frames=4).eval()
+    log_probs = net((_rand(2, 4, 84, 84) * 255).to(torch.uint8))
+    assert log_probs.shape == (2, 1, 84, 84)
+    sums = log_probs.double().exp().sum(dim=(1, 2, 3))
+    torch.testing.assert_close(sums, torch.ones(2, dtype=torch.float64), rtol=0, atol=1e-4)
+    # other frame sizes come back at their own size
+    assert net(_rand(1, 4, 96, 96)).shape == (1, 1, 96, 96)
+
+
+def test_tgaze_outputs():
+    torch.manual_seed(0)
+    net = TGaze().eval()
+    log_probs, difficulty, features = net(*_tgaze_inputs())
+    assert log_probs.shape == (2, 1, 84, 84)
+    assert difficulty.shape == (2, 2)
+    assert features.shape == (2, net.feature_dim)
+    sums = log_probs.double().exp().sum(dim=(1, 2, 3))
+    torch.testing.assert_close(sums, torch.ones(2, dtype=torch.float64), rtol=0, atol=1e-4)
+    # the difficulty head reads exactly the returned features (SMOTE resamples these)
+    torch.testing.assert_close(net.difficulty_from_features(features), difficulty)
+
+
+def test_tgaze_branches_can_be_left_out_but_not_forgotten():
+    torch.manual_seed(0)
+    frames, flow, _ = _tgaze_inputs(1)
+    no_saliency = TGaze(saliency_channels=0).eval()
+    assert no_saliency(frames, flow)[0].shape == (1, 1, 84, 84)
+    with pytest.raises(ValueError, match="flow"):
+        no_saliency(frames)
+
+
+def test_tgaze_param_groups_put_weight_decay_on_the_difficulty_head_only():
+    net = TGaze()
+    rest, head = net.param_groups(difficulty_weight_decay=1e-3)
+    assert head["weight_decay"] == 1e-3 and rest["weight_decay"] == 0.0
+    assert {id(p) for p in head["params"]} == {id(p) for p in net.difficulty_head.parameters()}
+    assert len(rest["params"]) + len(head["params"]) == len(list(net.parameters()))
+    torch.optim.AdamW(net.param_groups(1e-3), lr=1e-3)  # accepted by an optimiser
+
+
+MODELS = [
+    pytest.param(
+        lambda: FastHeatmap(resolution=32, width=8), lambda: (_rand(2, 3, 32, 32),), id="fast"
+    ),
+    pytest.param(lambda: ResNetHeatmap(resolution=32), lambda: (_rand(1, 3, 32, 32),), id="resnet"),
+    pytest.param(lambda: AGILGazeNet(dropout=0.2), lambda: (_rand(1, 4, 84, 84),), id="agil"),
+    pytest.param(lambda: TGaze(difficulty_hidden=(16, 8)), lambda: _tgaze_inputs(1), id="tgaze"),
+]
+
+
+@pytest.mark.parametrize("make,inputs", MODELS)
+def test_checkpoint_round_trip_rebuilds_an_identical_model(make, inputs, tmp_path):
+    torch.manual_seed(0)
+    model = make().eval()
+    path = tmp_path / "gaze.pt"
+    torch.save(to_checkpoint(model), path)
+    torch.manual_seed(123)  # a different init, so equality comes from the stored weights
+    rebuilt = from_checkpoint(path)
+    assert type(rebuilt) is type(model) and not rebuilt.training
+    assert rebuilt.init_kwargs == model.init_kwargs
+    for (k, a), (k2, b) in zip(
+        model.state_dict().items(), rebuilt.state_dict().items(), strict=True
+    ):
+        assert k == k2 and torch.equal(a, b)
+    x = inputs()
+    out_a, out_b = model(*x), rebuilt(*x)
+    for a, b in zip(
+        out_a if isinstance(out_a, tuple) else (out_a,),
+        out_b if isinstance(out_b, tuple) else (out_b,),
+        strict=True,
+    ):
+        assert torch.equal(a, b)
+
+
+def test_checkpoint_errors_are_one_line(tmp_path):
+    ckpt = to_checkpoint(AGILGazeNet())
+    with pytest.raises(
+        CheckpointError, match="holds a atari gaze model \\(agil\\), but a image one"
+    ):
+        from_checkpoint(ckpt, kind="image")
+    ppo = tmp_path / "ppo.pt"
+    torch.save({"policy": {}, "optimizer": {}}, ppo)
+    with pytest.raises(CheckpointError, match="not a gaze-model checkpoint") as err:
+        from_checkpoint(ppo)
+    assert str(ppo) in str(err.value) and "\n" not in str(err.value)
+    with pytest.raises(CheckpointError, match="no such file"):
+        from_checkpoint(tmp_path / "missing.pt")
+    broken = dict(ckpt, state_dict={"encoder.0.weight": torch.zeros(1)})
+    with pytest.raises(CheckpointError, match="cannot rebuild agil"):
+        from_checkpoint(broken)
+
+
+def test_fast_heatmap_learns_to_find_bright_patches():
+    # Each image has one bright 6 x 6 patch on a dark background; the target marks it.
+    rgb = 0.2 * _rand(4, 3, 32, 32)
+    target = torch.zeros(4, 1, 32, 32)
+    for i, (r, c) in enumerate([(4, 4), (20, 8), (8, 22), (22, 22)]):
+        rgb[i, :, r : r + 6, c : c + 6] = 1.0
+        target[i, :, r : r + 6, c : c + 6] = 1.0
+    torch.manual_seed(0)
+    net = FastHeatmap(resolution=32, width=8)
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(60):
+        loss = torch.nn.functional.mse_loss(net(rgb), target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.5 * losses[0]
+    with torch.no_grad():
+        pred = net(rgb)
+    assert pred[target > 0].mean() > 5 * pred[target == 0].mean()
+
+
+def test_agil_learns_to_put_mass_on_the_gaze_target():
+    torch.manual_seed(0)
+    net = AGILGazeNet()
+    frames = _rand(2, 4, 84, 84)
+    target = torch.zeros(2, 1, 84, 84)
+    target[..., 50:60, 20:30] = 1.0
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    first = None
+    for _ in range(15):
+        loss = kl_loss(net(frames), target)
+        first = loss.item() if first is None else first
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert kl_loss(net(frames), target).item() < 0.7 * first

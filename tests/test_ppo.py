@@ -1,0 +1,155 @@
+"""PPO: a tiny run's outputs, atomic checkpoints, exact resume (in-process and after SIGKILL)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from omegaconf import open_dict
+
+from gazebench.runtime import checkpoint as ckpt_mod
+from gazebench.runtime.checkpoint import load_checkpoint, save_checkpoint
+from gazebench.runtime.errors import ConfigError
+from gazebench.runtime.metrics_log import read_metrics
+from gazebench.tasks import train_ppo
+
+
+def _weights(run_dir: Path) -> dict[str, torch.Tensor]:
+    return load_checkpoint(run_dir / "checkpoints" / "latest.pt")["model"]
+
+
+def _assert_same_weights(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+
+def test_tiny_run_writes_summary_metrics_and_two_checkpoints(tiny_cfg):
+    cfg = tiny_cfg()
+    metrics = train_ppo.run(cfg)
+    run_dir = Path(cfg.paths.output_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["frames"] == 256 and summary["updates"] == 4
+    assert summary["metrics"] == metrics
+    rows = read_metrics(run_dir / "metrics.jsonl")
+    assert [r["step"] for r in rows] == [64, 128, 192, 256]
+    for key in ("train/loss_policy", "train/loss_value", "train/entropy", "time/fps"):
+        assert key in rows[-1]
+    assert any("train/success_rate" in r for r in rows)  # 40-step episodes end inside 64 frames/env
+    ckpts = sorted(p.name for p in (run_dir / "checkpoints").glob("update_*.pt"))
+    assert ckpts == ["update_000002.pt", "update_000004.pt"]
+    assert (run_dir / "tb").is_dir() and any((run_dir / "tb").iterdir())
+
+
+def test_resume_matches_uninterrupted_run(tiny_cfg):
+    full = tiny_cfg(sub="full")
+    train_ppo.run(full)
+    full_dir = Path(full.paths.output_dir)
+    first = tiny_cfg(["train.total_frames=128"], sub="first")
+    train_ppo.run(first)
+    resumed = tiny_cfg([f"resume={first.paths.output_dir}"], sub="resumed")
+    metrics = train_ppo.run(resumed)
+    _assert_same_weights(_weights(full_dir), _weights(Path(resumed.paths.output_dir)))
+    assert _metrics_close(metrics, json.loads((full_dir / "summary.json").read_text())["metrics"])
+    rows = read_metrics(Path(resumed.paths.output_dir) / "metrics.jsonl")
+    assert [r["step"] for r in rows] == [64, 128, 192, 256]
+
+
+def _metrics_close(a: dict, b: dict) -> bool:
+    keys = [k for k in a if not k.startswith("time/")]
+    return all(abs(a[k] - b[k]) < 1e-9 for k in keys) and set(keys) == {
+        k for k in b if not k.startswith("time/")
+    }
+
+
+def test_resume_with_a_different_config_is_refused(tiny_cfg):
+    first = tiny_cfg(["train.total_frames=64"], sub="first")
+    train_ppo.run(first)
+    other = tiny_cfg([f"resume={first.paths.output_dir}", "algo.clip_epsilon=0.3"], sub="other")
+    with pytest.raises(ConfigError, match="algo.clip_epsilon"):
+        train_ppo.run(other)
+
+
+def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
+    path = tmp_path / "ck.pt"
+    save_checkpoint(path, {"kind": "ppo", "x": torch.ones(3)})
+
+    def torn_save(obj, f, *a, **k):
+        f.write(b"half a checkpoint")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(ckpt_mod.torch, "save", torn_save)
+    with pytest.raises(OSError):
+        save_checkpoint(path, {"kind": "ppo", "x": torch.zeros(3)})
+    monkeypatch.undo()
+    assert torch.equal(load_checkpoint(path)["x"], torch.ones(3))
+    assert [p.name for p in tmp_path.iterdir()] == ["ck.pt"]  # no temp file left behind
+
+
+def test_sigkill_then_resume_matches_uninterrupted(tmp_path):
+    """A real process killed with SIGKILL mid-run, resumed from its last checkpoint."""
+    exe = str(Path(sys.executable).parent / "gazebench")
+    env = {**os.environ, "GAZEBENCH_RUNS_DIR": str(tmp_path / "runs")}
+    common = ["debug=tiny", "train.total_frames=512", "train.checkpoint_every_updates=1"]
+    ref = subprocess.run(
+        [exe, "train-ppo", *common, "name=ref"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert ref.returncode == 0, ref.stderr
+    ref_dir = Path(ref.stdout.strip().splitlines()[-1].removeprefix("run_dir="))
+
+    proc = subprocess.Popen(
+        [exe, "train-ppo", *common, "name=killed"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    killed_dir = None
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        found = list(
+            (tmp_path / "runs" / "train-ppo").glob("*_killed/checkpoints/update_000003.pt")
+        )
+        if found:
+            killed_dir = found[0].parent.parent
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert killed_dir is not None, "the run never wrote its third checkpoint"
+    assert not (killed_dir / "summary.json").exists()
+
+    res = subprocess.run(
+        [exe, "train-ppo", *common, "name=resumed", f"resume={killed_dir}"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    res_dir = Path(res.stdout.strip().splitlines()[-1].removeprefix("run_dir="))
+    _assert_same_weights(_weights(ref_dir), _weights(res_dir))
+    ref_m = json.loads((ref_dir / "summary.json").read_text())["metrics"]
+    res_m = json.loads((res_dir / "summary.json").read_text())["metrics"]
+    assert _metrics_close(ref_m, res_m)
+
+
+def test_precision_and_minibatch_errors(tiny_cfg):
+    cfg = tiny_cfg(["algo.minibatch_size=4096"])
+    with pytest.raises(ConfigError, match="algo.minibatch_size"):
+        train_ppo.validate(cfg)
+    cfg = tiny_cfg()
+    with open_dict(cfg):
+        cfg.train.precision = "fp8"
+    with pytest.raises(ConfigError, match="train.precision"):
+        train_ppo.validate(cfg)
