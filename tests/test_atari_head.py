@@ -451,3 +451,13 @@ def test_cache_under_skip_keeps_only_rows_with_frames(tmp_path: Path) -> None:
     # The row after the gap gets flow from the frame before the gap.
     want = farneback_flow(arrays.frames[-2], arrays.frames[-1]).transpose(2, 0, 1)
     assert np.allclose(arrays.flow[-1], want, atol=0.02)
+
+
+def test_two_games_share_one_root(tmp_path: Path) -> None:
+    write_atari_head_synth(tmp_path, game="Breakout", trials=1, frames=5, seed=1)
+    write_atari_head_synth(tmp_path, game="MsPacman", trials=1, frames=5, seed=1)
+    games = [ln.split(",")[0] for ln in (tmp_path / "meta_data.csv").read_text().splitlines()[1:]]
+    assert games == ["breakout", "ms_pacman"]
+    for game in ("breakout", "ms_pacman"):
+        with AtariHeadDataset(tmp_path, game) as ds:
+            assert len(ds.trials) == 1 and ds.trials[0].game == game

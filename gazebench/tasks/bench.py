@@ -60,52 +60,26 @@ def _rate(fn: Callable[[], int], seconds: float) -> float:
 
 # -- env ------------------------------------------------------------------------------------------
 def bench_env(cfg: DictConfig) -> dict[str, float]:
-    kwargs = env_kwargs(cfg.env)
-    env = make_single_env(kwargs, reward_config(cfg.reward))
-    n_actions = env.action_space.n
-    rng = np.random.default_rng(int(cfg.seed))
+    from gazebench.envs.kitchen import speed_report
+
+    env = make_single_env(env_kwargs(cfg.env), reward_config(cfg.reward))
     env.reset(seed=int(cfg.seed))
-    raw = env.unwrapped.renderer
-    seconds, repeats = float(cfg.bench.seconds), int(cfg.bench.repeats)
-    poses: list[tuple[float, float, float, float]] = []
-
-    def env_steps() -> int:
-        _, _, term, trunc, _ = env.step(int(rng.integers(n_actions)))
-        poses.append(env.unwrapped.camera_pose())
-        if term or trunc:
-            env.reset()
-        return 1
-
-    pose_i = [0]
-
-    def raw_renders() -> int:
-        # The same scene from the same poses the env just visited: camera move + render + read.
-        x, y, yaw, pitch = poses[pose_i[0] % len(poses)]
-        pose_i[0] += 1
-        raw.set_camera(x, y, yaw, pitch)
-        raw.render_rgb()
-        return 1
-
-    env_rates, raw_rates = [], []
-    for _ in range(repeats):  # interleaved, so drift in machine load hits both alike
-        poses.clear()
-        env_rates.append(_rate(env_steps, seconds))
-        pose_i[0] = 0
-        raw_rates.append(_rate(raw_renders, seconds))
+    # env.step, then the raw render of the very poses those steps visited, in alternating
+    # chunks, so load drift hits both alike; repeated, median taken.
+    n = max(50, int(float(cfg.bench.seconds) * 1000))
+    reports = [speed_report(env, n=n, seed=int(cfg.seed) + i) for i in range(int(cfg.bench.repeats))]
     env.close()
-    raw_fps, step_fps = statistics.median(raw_rates), statistics.median(env_rates)
+    raw_fps = statistics.median(r["raw_fps"] for r in reports)
+    step_fps = statistics.median(r["step_fps"] for r in reports)
+    ratio = statistics.median(r["ratio"] for r in reports)
     res = int(cfg.env.resolution)
-    _say(f"env: scene {res}x{res}, fov {cfg.env.fov_deg}, complexity {cfg.env.complexity}")
-    _say(f"env: raw MuJoCo render (RGB)           {raw_fps:8.0f} frames/s")
-    _say(f"env: env.step (RGB + target mask)      {step_fps:8.0f} steps/s")
-
+    _say(f"env: scene {res}x{res}, fov {cfg.env.fov_deg}, complexity {cfg.env.complexity}, random train layouts")
+    _say(f"env: raw MuJoCo render (RGB)                {raw_fps:8.0f} frames/s")
+    _say(f"env: env.step (RGB + target mask), 1 env    {step_fps:8.0f} steps/s")
     batch = {}
     for workers in sorted({1, int(cfg.bench.workers)}):
-        batch[workers] = _vector_rate(cfg, workers, seconds)
-        _say(
-            f"env: batched env, {int(cfg.env.num_envs)} envs, {workers} worker(s) {batch[workers]:8.0f} steps/s"
-        )
-    ratio = step_fps / raw_fps
+        batch[workers] = _vector_rate(cfg, workers, float(cfg.bench.seconds))
+        _say(f"env: batched env, {int(cfg.env.num_envs)} envs, {workers} worker(s)   {batch[workers]:8.0f} steps/s")
     _say(f"env_step_vs_raw_render={ratio:.3f}")
     return {
         "bench/raw_render_fps": raw_fps,
