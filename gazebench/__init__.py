@@ -5,5 +5,9 @@ import os
 # MuJoCo reads MUJOCO_GL only at its own import, and torchrl imports mujoco, so this must run
 # before anything else in the package (MACHINE-NOTES: headless rendering).
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Mesa's llvmpipe splits each frame over worker threads; for 32-224 px frames the hand-off
+# costs more than it saves and competes with torch for the cores. Rendering in the calling
+# thread measured 1.3-1.6x faster on 2 cores (gazebench bench env). GPU drivers ignore it.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 __version__ = "0.1.0"

@@ -1,7 +1,7 @@
 # How a training run executes: length, precision, threads, checkpoints, logging.
 total_frames: 100000
-# fp32 | bf16 (autocast) | auto (bf16 where the CPU has native bf16)
-precision: auto
+# fp32 | bf16 (autocast; slower than fp32 in the PPO loop on the 2-core CPU, see models/policy.py)
+precision: fp32
 channels_last: true
 # torch intra-op threads; null = all cores
 threads: null

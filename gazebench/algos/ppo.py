@@ -70,6 +70,11 @@ def make_loss(ac: ActorCritic, algo: DictConfig) -> ClipPPOLoss:
     )
 
 
+def make_optimizer(params, algo: DictConfig) -> torch.optim.Optimizer:
+    """Adam; the fused kernel is 4x faster than foreach on CPU for these model sizes."""
+    return torch.optim.Adam(params, lr=float(algo.lr.start), eps=float(algo.adam_eps), fused=True)
+
+
 def learning_rate(algo: DictConfig, progress: float) -> float:
     """lr at `progress` in [0, 1] of training: {kind: constant|linear, start, end}."""
     lr = algo.lr
@@ -163,12 +168,17 @@ def train(
     params = [p for p in ac.parameters() if p.requires_grad]
     # total_frames=-1: the loop stops itself, because the collector closes the env before
     # yielding its last batch, and the final checkpoint needs the envs' state.
+    # The fused rollout module, trust_policy, no trajectory ids and no preallocated buffers:
+    # each cut measurable per-step overhead on 2 cores (bench ppo).
     collector = Collector(
         env,
-        ac.policy,
+        ac.rollout,
         frames_per_batch=frames_per_batch,
         total_frames=-1,
         auto_register_policy_transforms=False,
+        trust_policy=True,
+        track_traj_ids=False,
+        use_buffers=False,
     )
     if rng is not None:
         set_rng_state(rng)

@@ -20,18 +20,10 @@ from gazebench.models.init import orthogonal_
 from gazebench.runtime.errors import ConfigError
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "gelu": nn.GELU}
-PRECISIONS = ("auto", "fp32", "bf16")
-
-
-def resolve_precision(precision: str) -> str:
-    """`auto` picks bf16 autocast where the CPU has native bf16 (AVX512-BF16 or AMX)."""
-    if precision != "auto":
-        return precision
-    try:
-        flags = open("/proc/cpuinfo").read()
-    except OSError:
-        return "fp32"
-    return "bf16" if ("avx512_bf16" in flags or "amx_bf16" in flags) else "fp32"
+# bf16 autocast is offered, but fp32 is the default: in the whole PPO loop (batch-4 rollout
+# forwards, batch-64 updates) autocast's casts cost more than AMX saves here (bench ppo:
+# collect 2.5 vs 1.4 ms/frame, update 1.95 vs 1.6 ms/frame on 2 cores).
+PRECISIONS = ("fp32", "bf16")
 
 
 class PixelEncoder(nn.Module):
@@ -44,7 +36,7 @@ class PixelEncoder(nn.Module):
         super().__init__()
         self.fusion = fusion
         self.out_dim = fusion.out_dim
-        self.precision = resolve_precision(precision)
+        self.precision = precision
         self.channels_last = channels_last
         if channels_last:
             self.fusion.to(memory_format=torch.channels_last)
@@ -56,7 +48,9 @@ class PixelEncoder(nn.Module):
 
     def forward(self, pixels: torch.Tensor, gaze: torch.Tensor | None = None) -> torch.Tensor:
         lead = pixels.shape[:-3]
-        x = pixels.reshape(-1, *pixels.shape[-3:]).permute(0, 3, 1, 2).float().div_(255.0)
+        # Under bf16 autocast the first conv casts its input to bf16 anyway: cast uint8 once.
+        dtype = torch.bfloat16 if self.precision == "bf16" else torch.float32
+        x = pixels.reshape(-1, *pixels.shape[-3:]).permute(0, 3, 1, 2).to(dtype).div_(255.0)
         if not self.channels_last:
             x = x.contiguous()
         g = None
@@ -75,6 +69,24 @@ def _mlp(in_dim: int, sizes: list[int], activation: str) -> tuple[nn.Module, int
     return nn.Sequential(*layers), in_dim
 
 
+class _RolloutStep(nn.Module):
+    """Encoder, sampled action, its log-prob and the value in one call.
+
+    The same networks and the same Categorical as `policy`, without TensorDictSequential's
+    per-module bookkeeping: about 1 ms less per batched env step on a 2-core CPU.
+    """
+
+    def __init__(self, encoder: PixelEncoder, actor_net: nn.Module, critic_net: nn.Module):
+        super().__init__()
+        self.encoder, self.actor_net, self.critic_net = encoder, actor_net, critic_net
+
+    def forward(self, pixels: torch.Tensor, gaze: torch.Tensor | None = None):
+        hidden = self.encoder(pixels, gaze)
+        dist = torch.distributions.Categorical(logits=self.actor_net(hidden), validate_args=False)
+        action = dist.sample()
+        return action, dist.log_prob(action), self.critic_net(hidden)
+
+
 @dataclass
 class ActorCritic:
     """The TorchRL modules PPO needs, sharing one encoder."""
@@ -82,7 +94,8 @@ class ActorCritic:
     encoder: TensorDictModule  # pixels (+ gaze) -> hidden
     actor: ProbabilisticActor  # hidden -> logits, action, log-prob
     critic: ValueOperator  # hidden -> state_value
-    policy: TensorDictSequential  # encoder, actor, critic: what the collector runs
+    policy: TensorDictSequential  # encoder, actor, critic
+    rollout: TensorDictModule  # the same, fused: what the collector runs
 
     def parameters(self):
         return nn.ModuleList([self.encoder, self.actor, self.critic]).parameters()
@@ -121,4 +134,9 @@ def build_actor_critic(
     )
     critic = ValueOperator(critic_net, in_keys=["hidden"])
     policy = TensorDictSequential(encoder, actor, critic)
-    return ActorCritic(encoder, actor, critic, policy)
+    rollout = TensorDictModule(
+        _RolloutStep(encoder_net, actor_net, critic_net),
+        in_keys=in_keys,
+        out_keys=["action", "action_log_prob", "state_value"],
+    )
+    return ActorCritic(encoder, actor, critic, policy, rollout)

@@ -130,7 +130,7 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         torch.manual_seed(seed)
         env = make_vector_env(cfg.env, cfg.reward, seed=seed)
         ac = make_actor_critic(cfg, int(env.action_spec.space.n))
-        opt = torch.optim.Adam(ac.parameters(), lr=algo.lr.start, eps=algo.adam_eps)
+        opt = ppo.make_optimizer(ac.parameters(), algo)
         with MetricLogger(run_dir / "gazebench_ppo", tensorboard=False) as logger:
             start = time.perf_counter()
             ppo.train(env, ac, algo, total, logger, ppo.PPOState(), opt, lambda s: None, 10**9)
@@ -215,6 +215,7 @@ def _compute_limit(cfg: DictConfig) -> tuple[float, dict[str, float]]:
     """Per-frame cost of each part timed alone: env.step, policy forward, one train step."""
     from tensordict import TensorDict
 
+    from gazebench.algos import ppo
     from gazebench.algos.ppo import make_loss
     from gazebench.models.factory import make_actor_critic
 
@@ -250,7 +251,7 @@ def _compute_limit(cfg: DictConfig) -> tuple[float, dict[str, float]]:
     fwd_fps = _rate(forward, seconds)
 
     loss_module = make_loss(ac, algo)
-    opt = torch.optim.Adam(ac.parameters(), lr=algo.lr.start, eps=algo.adam_eps)
+    opt = ppo.make_optimizer(ac.parameters(), algo)
     params = list(ac.parameters())
     with torch.no_grad():
         sample = ac.policy(

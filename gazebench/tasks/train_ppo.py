@@ -15,7 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 from gazebench.algos import ppo
 from gazebench.envs.factory import make_vector_env, validate_env_config
 from gazebench.models.factory import make_actor_critic
-from gazebench.models.policy import PRECISIONS, resolve_precision
+from gazebench.models.policy import PRECISIONS
 from gazebench.runtime.checkpoint import CHECKPOINT_DIR, LATEST, load_checkpoint, save_checkpoint
 from gazebench.runtime.errors import CheckpointError, ConfigError
 from gazebench.runtime.hydra_entry import write_summary
@@ -106,9 +106,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     log.info(
         "policy: %s, precision %s",
         cfg.backbone._target_.rsplit(".", 1)[-1],
-        resolve_precision(cfg.train.precision),
+        cfg.train.precision,
     )
-    optimizer = torch.optim.Adam(ac.parameters(), lr=cfg.algo.lr.start, eps=cfg.algo.adam_eps)
+    optimizer = ppo.make_optimizer(ac.parameters(), cfg.algo)
     state = ppo.PPOState()
     rng = None
     if resume is not None:
