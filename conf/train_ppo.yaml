@@ -8,6 +8,7 @@ defaults:
   - reward: seed000
   - backbone: nature_cnn
   - fusion: none
+  - gaze: none
   - policy: actor_critic
   - algo: ppo
   - train: default

@@ -50,13 +50,7 @@ TASKS: dict[str, Task] = {
         "the Atari issue",
     ),
     "eval": Task("eval", "gazebench.tasks.evaluate", "evaluate a checkpoint on held-out layouts"),
-    "ablate": Task(
-        "ablate",
-        None,
-        "a named ablation preset with seeds, a table and plots",
-        None,
-        "the gaze issue",
-    ),
+    "ablate": Task("ablate", "gazebench.tasks.ablate", "a named ablation preset with seeds, a table and plots"),
     "sweep": Task(
         "train_ppo", "gazebench.tasks.train_ppo", "a Hydra multirun grid over a train config"
     ),
@@ -187,7 +181,28 @@ def main(argv: list[str] | None = None) -> int:
         command, rest = swept
     elif task.positional and rest and "=" not in rest[0] and not rest[0].startswith("-"):
         rest = [f"{task.positional}={rest[0]}", *rest[1:]]
+    elif command == "ablate":
+        rest = _ablate_args(rest)
     return _run_hydra(command, rest)
+
+
+def _ablate_args(rest: list[str]) -> list[str]:
+    """Overrides the ablate config does not own go to every cell (`overrides=[...]`)."""
+    from gazebench.tasks.ablate import OWN_KEYS
+
+    own, cell = [], []
+    for a in rest:
+        key = a.split("=", 1)[0].lstrip("+~").split(".")[0] if "=" in a and not a.startswith("-") else None
+        if key is None or key in OWN_KEYS:
+            own.append(a)
+        else:
+            cell.append(a)
+        if key == "debug":
+            cell.append(a)
+    if not cell:
+        return own
+    quoted = ",".join("'" + c.replace("'", "\\'") + "'" for c in cell)
+    return [*own, f"overrides=[{quoted}]"]
 
 
 def _sweep_args(rest: list[str]) -> tuple[str, list[str]] | int:

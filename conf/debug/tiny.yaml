@@ -20,3 +20,15 @@ episodes: 3
 bench:
   seconds: 0.5
   frames: 256
+# train-tagil: 3 synthetic trials of 40 decisions at 48 px, 2 epochs of batch 16.
+demos:
+  resolution: 48
+  threads: 1
+  synthetic:
+    trials: 3
+    frames: 40
+bc:
+  epochs: 2
+  batch_size: 16
+  threads: 1
+  tensorboard: false

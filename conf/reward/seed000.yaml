@@ -5,3 +5,7 @@ collision_penalty: -0.05
 repeat_collision_penalty: -0.1
 visibility_scale: 1.0
 success_bonus: 10.0
+# Gaze reward, applied in the main process: + gaze_scale * IoU(gaze >= gaze_threshold, target
+# mask) on every non-success step. 0 turns it off.
+gaze_scale: 0.0
+gaze_threshold: 0.3

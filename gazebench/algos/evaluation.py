@@ -11,9 +11,12 @@ import torch
 
 from gazebench.envs.measures import EPISODE_KEYS, EpisodeTracker
 
-# obs batch (B, H, W, 3) uint8 -> actions (B,)
-PolicyFn = Callable[[torch.Tensor], torch.Tensor]
-FrameHook = Callable[[int, int, np.ndarray, dict], None]  # (env index, episode id, obs, info)
+# obs batch (B, H, W, 3) uint8, gaze (B, H, W) in [0, 1] or None -> actions (B,)
+PolicyFn = Callable[[torch.Tensor, torch.Tensor | None], torch.Tensor]
+# obs batch, their infos, their env indices -> gaze heatmaps (B, H, W) in [0, 1]
+GazeFn = Callable[[torch.Tensor, list[dict], list[int]], torch.Tensor]
+# (env index, episode id, obs, info, gaze heatmap or None)
+FrameHook = Callable[[int, int, np.ndarray, dict, np.ndarray | None], None]
 
 
 @dataclass
@@ -53,48 +56,61 @@ def evaluate(
     episodes: int,
     seed: int,
     on_frame: FrameHook | None = None,
+    gaze: GazeFn | None = None,
+    gaze_threshold: float = 0.3,
 ) -> EvalResult:
     """Run `episodes` episodes split over `envs`; episode k always gets the same layout draw.
 
     Env i is reset with seed `seed + i` once and then continues its own RNG stream, so the set
-    of episodes depends only on (seed, number of envs, episodes).
+    of episodes depends only on (seed, number of envs, episodes). With a gaze source, each
+    episode also reports `gaze_iou`: the mean IoU of the heatmap with the target mask over the
+    steps where the target is visible (the gaze-object alignment).
     """
+    from gazebench.gaze.provider import gaze_iou
+
     n = len(envs)
     per_env = [episodes // n + (1 if i < episodes % n else 0) for i in range(n)]
     trackers = [EpisodeTracker() for _ in range(n)]
     done_count = [0] * n
     episode_id = [sum(per_env[:i]) for i in range(n)]
-    obs = [None] * n
+    obs: list = [None] * n
+    infos: list = [None] * n
+    ious: list[list[float]] = [[] for _ in range(n)]
     result = EvalResult()
     for i, env in enumerate(envs):
-        if per_env[i] == 0:
-            continue
-        obs[i], info = env.reset(seed=seed + i)
-        trackers[i].start(info)
-        if on_frame is not None:
-            on_frame(i, episode_id[i], obs[i], info)
+        if per_env[i] > 0:
+            obs[i], infos[i] = env.reset(seed=seed + i)
+            trackers[i].start(infos[i])
     active = [i for i in range(n) if per_env[i] > 0]
     while active:
         batch = torch.from_numpy(np.stack([obs[i] for i in active]))
-        actions = policy(batch).cpu().numpy()
+        heat = gaze(batch, [infos[i] for i in active], active) if gaze is not None else None
+        if heat is not None:
+            masks = torch.from_numpy(np.stack([infos[i]["target_mask"] for i in active]))
+            frame_iou = gaze_iou(heat, masks, gaze_threshold)
+            for k, i in enumerate(active):
+                if masks[k].any():
+                    ious[i].append(float(frame_iou[k]))
+        if on_frame is not None:
+            for k, i in enumerate(active):
+                on_frame(i, episode_id[i], obs[i], infos[i], None if heat is None else heat[k].numpy())
+        actions = policy(batch, heat).cpu().numpy()
         still = []
         for a, i in zip(actions, active, strict=True):
-            obs[i], r, term, trunc, info = envs[i].step(int(a))
-            trackers[i].step(r, info)
-            if on_frame is not None:
-                on_frame(i, episode_id[i], obs[i], info)
+            obs[i], r, term, trunc, infos[i] = envs[i].step(int(a))
+            trackers[i].step(r, infos[i])
             if term or trunc:
-                result.episodes.append(
-                    {"episode": float(episode_id[i]), **trackers[i].finish(info)}
-                )
+                episode = {"episode": float(episode_id[i]), **trackers[i].finish(infos[i])}
+                if gaze is not None:
+                    episode["gaze_iou"] = float(np.mean(ious[i])) if ious[i] else 0.0
+                    ious[i] = []
+                result.episodes.append(episode)
                 done_count[i] += 1
                 episode_id[i] += 1
                 if done_count[i] >= per_env[i]:
                     continue
-                obs[i], info = envs[i].reset()
-                trackers[i].start(info)
-                if on_frame is not None:
-                    on_frame(i, episode_id[i], obs[i], info)
+                obs[i], infos[i] = envs[i].reset()
+                trackers[i].start(infos[i])
             still.append(i)
         active = still
     result.episodes.sort(key=lambda e: e["episode"])

@@ -46,10 +46,10 @@ def make_single_env(kwargs: dict[str, Any], reward: dict[str, Any] | None):
 
 
 def _vector(
-    kwargs: dict[str, Any], reward: dict[str, Any] | None, n: int, with_mask: bool
+    kwargs: dict[str, Any], reward: dict[str, Any] | None, n: int, with_mask: bool, with_segmentation: bool
 ) -> InProcessVectorEnv:
     fns = [functools.partial(make_single_env, kwargs, reward) for _ in range(n)]
-    return InProcessVectorEnv(fns, with_mask=with_mask)
+    return InProcessVectorEnv(fns, with_mask=with_mask, with_segmentation=with_segmentation)
 
 
 def validate_env_config(env_cfg: DictConfig) -> None:
@@ -79,6 +79,7 @@ def make_vector_env(
     reward_cfg: DictConfig | None,
     seed: int,
     with_mask: bool = False,
+    with_segmentation: bool = False,
     num_envs: int | None = None,
     **overrides: Any,
 ) -> EnvBase:
@@ -89,9 +90,25 @@ def make_vector_env(
     n = int(num_envs or env_cfg.num_envs)
     workers = int(env_cfg.workers) if num_envs is None else 1
     if workers == 1:
-        env: EnvBase = _vector(kwargs, reward, n, with_mask)
+        env: EnvBase = _vector(kwargs, reward, n, with_mask, with_segmentation)
     else:
-        make = functools.partial(_vector, kwargs, reward, n // workers, with_mask)
+        make = functools.partial(_vector, kwargs, reward, n // workers, with_mask, with_segmentation)
         env = ParallelEnv(workers, make, serial_for_single=True)
     env.set_seed(seed)
     return env
+
+
+def make_ppo_env(cfg: DictConfig, seed: int, **overrides: Any) -> EnvBase:
+    """The batched env plus, when `gaze` is set, the gaze transform in this (the main) process."""
+    from torchrl.envs import TransformedEnv
+
+    from gazebench.gaze.provider import GazeTransform, make_gaze_source, needs
+
+    env = make_vector_env(cfg.env, cfg.reward, seed=seed, **needs(cfg), **overrides)
+    source = make_gaze_source(cfg.gaze, int(cfg.env.resolution), seed, runs_dir=str(cfg.paths.runs_dir))
+    if source is None:
+        return env
+    reward = cfg.reward
+    return TransformedEnv(
+        env, GazeTransform(source, reward.get("gaze_scale", 0.0), reward.get("gaze_threshold", 0.3))
+    )

@@ -41,6 +41,7 @@ class InProcessVectorEnv(EnvBase):
         self,
         env_fns: Sequence[EnvFactory],
         with_mask: bool = False,
+        with_segmentation: bool = False,
         device: str | torch.device = "cpu",
     ):
         self.envs = [fn() for fn in env_fns]
@@ -52,7 +53,7 @@ class InProcessVectorEnv(EnvBase):
             raise TypeError("InProcessVectorEnv needs a uint8 image Box observation space")
         if not isinstance(first.action_space, gym.spaces.Discrete):
             raise TypeError("InProcessVectorEnv needs a Discrete action space")
-        self.num_envs, self.with_mask = n, with_mask
+        self.num_envs, self.with_mask, self.with_segmentation = n, with_mask, with_segmentation
         h, w, c = obs_space.shape
         obs = {"pixels": Bounded(0, 255, shape=(n, h, w, c), dtype=torch.uint8, device=device)}
         for key, dtype in INFO_KEYS.items():
@@ -61,6 +62,8 @@ class InProcessVectorEnv(EnvBase):
             obs[f"episode_{key}"] = Unbounded(shape=(n,), dtype=torch.float32, device=device)
         if with_mask:
             obs["target_mask"] = Unbounded(shape=(n, h, w), dtype=torch.bool, device=device)
+        if with_segmentation:  # privileged geom id per pixel, -1 for none (gaze=observer)
+            obs["segmentation"] = Unbounded(shape=(n, h, w), dtype=torch.int32, device=device)
         self.observation_spec = Composite(obs, shape=(n,))
         self.action_spec = Categorical(int(first.action_space.n), shape=(n,), device=device)
         self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=device)
@@ -127,6 +130,10 @@ class InProcessVectorEnv(EnvBase):
         if self.with_mask:
             data["target_mask"] = torch.from_numpy(
                 np.stack([self._last_info[i]["target_mask"] for i in range(n)]).astype(bool)
+            )
+        if self.with_segmentation:
+            data["segmentation"] = torch.from_numpy(
+                np.stack([e.unwrapped.renderer.segmentation() for e in self.envs]).astype(np.int32)
             )
         if fresh:
             for k in EPISODE_KEYS:

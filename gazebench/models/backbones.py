@@ -192,10 +192,3 @@ def _weights_enum(arch: str) -> str:
         "resnet34": "ResNet34_Weights",
         "resnet50": "ResNet50_Weights",
     }[arch]
-
-
-def conv_out_hw(backbone: Backbone, in_channels: int, resolution: int) -> tuple[int, int, int]:
-    """Shape (C, h, w) of `backbone.features` for a square input, found by a dry run."""
-    with torch.no_grad():
-        f = backbone.features(torch.zeros(1, in_channels, resolution, resolution))
-    return int(f.shape[1]), int(f.shape[2]), int(f.shape[3])

@@ -54,8 +54,10 @@ class PixelEncoder(nn.Module):
         if not self.channels_last:
             x = x.contiguous()
         g = None
-        if gaze is not None:
-            g = gaze.reshape(-1, *gaze.shape[-3:]).float()
+        if gaze is not None:  # uint8 (.., 1, H, W) from GazeTransform, scaled to [0, 1] like RGB
+            g = gaze.reshape(-1, *gaze.shape[-3:]).to(dtype)
+            if gaze.dtype == torch.uint8:
+                g = g.div_(255.0)
         with self._autocast():
             h = self.fusion(x, g)
         return h.float().reshape(*lead, -1)

@@ -58,6 +58,11 @@ def _jobs(overrides: list[str], multirun: bool) -> list[list[str]]:
     return [list(job) for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
 
 
+def compose_error(e: Exception) -> ConfigError:
+    """A Hydra/OmegaConf composition error as one line."""
+    return ConfigError(one_line(str(e)))
+
+
 def precheck(
     conf_dir: Path, config_name: str, overrides: list[str], multirun: bool, validate: ValidateFn
 ) -> None:
@@ -72,13 +77,13 @@ def precheck(
     try:
         jobs = _jobs(overrides, multirun)
     except (HydraException, OmegaConfBaseException, ValueError) as e:
-        raise ConfigError(one_line(str(e))) from e
+        raise compose_error(e) from e
     with initialize_config_dir(str(conf_dir), version_base="1.3"):
         for job in jobs:
             try:
                 cfg = compose(config_name, overrides=job)
             except (HydraException, OmegaConfBaseException) as e:
-                raise ConfigError(one_line(str(e))) from e
+                raise compose_error(e) from e
             if validate is not None:
                 validate(cfg)
 

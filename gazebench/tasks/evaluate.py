@@ -86,18 +86,36 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     kwargs = env_kwargs(env_cfg)
     envs = [make_single_env(kwargs, reward_config(trained.reward)) for _ in range(n_envs)]
     mode = ExplorationType.DETERMINISTIC if cfg.policy_mode == "greedy" else ExplorationType.RANDOM
+    source = eval_gaze_source(trained, state, int(cfg.seed))
 
     @torch.no_grad()
-    def policy(obs: torch.Tensor) -> torch.Tensor:
+    def policy(obs: torch.Tensor, heat: torch.Tensor | None) -> torch.Tensor:
         td = TensorDict({"pixels": obs}, batch_size=[obs.shape[0]])
+        if heat is not None:
+            td["gaze"] = (heat.clamp(0, 1) * 255).round().to(torch.uint8).unsqueeze(1)
         with set_exploration_type(mode):
             return ac.actor(ac.encoder(td))["action"]
 
-    video = (
-        VideoRecorder(run_dir / "eval.mp4", envs, int(cfg.video_episodes)) if cfg.video else None
-    )
+    def gaze_fn(obs: torch.Tensor, infos: list[dict], idx: list[int]) -> torch.Tensor:
+        extras = None
+        if source.needs_segmentation:
+            seg = np.stack([envs[i].unwrapped.renderer.segmentation() for i in idx]).astype(np.int32)
+            masks = np.stack([info["target_mask"] for info in infos])
+            extras = TensorDict(
+                {"segmentation": torch.from_numpy(seg), "target_mask": torch.from_numpy(masks)},
+                batch_size=[len(idx)],
+            )
+        return source(obs, extras)
+
+    video = VideoRecorder(run_dir / "eval.mp4", envs, int(cfg.video_episodes)) if cfg.video else None
     result = evaluate(
-        envs, policy, int(cfg.episodes), seed=int(cfg.seed), on_frame=video.frame if video else None
+        envs,
+        policy,
+        int(cfg.episodes),
+        seed=int(cfg.seed),
+        on_frame=video.frame if video else None,
+        gaze=gaze_fn if source is not None else None,
+        gaze_threshold=float(trained.reward.get("gaze_threshold", 0.3)),
     )
     for env in envs:
         env.close()
@@ -116,6 +134,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     print_table(metrics, title=f"eval on {cfg.episodes} {cfg.split} episodes")
     write_summary(cfg, metrics, checkpoint=str(cfg.checkpoint))
     return metrics
+
+
+def eval_gaze_source(trained: DictConfig, state: dict, seed: int):
+    """The gaze source the policy was trained with (a learned one from the same gaze.pt)."""
+    from gazebench.gaze.provider import make_gaze_source
+
+    gaze_cfg = trained.get("gaze") or OmegaConf.create({"source": "none"})
+    if gaze_cfg.source == "learned":
+        gaze_cfg = OmegaConf.merge(gaze_cfg, {"checkpoint": state.get("gaze_checkpoint") or gaze_cfg.checkpoint})
+    return make_gaze_source(gaze_cfg, int(trained.env.resolution), seed)
 
 
 def print_table(metrics: dict[str, float], title: str) -> None:
@@ -143,7 +171,7 @@ class VideoRecorder:
         self._writer = imageio.get_writer(str(path), fps=6, codec="libx264", macro_block_size=1)
         self._trajectory: dict[int, list[np.ndarray]] = {}
 
-    def frame(self, env_index: int, episode: int, obs: np.ndarray, info: dict) -> None:
+    def frame(self, env_index: int, episode: int, obs: np.ndarray, info: dict, heat: np.ndarray | None) -> None:
         if episode >= self.episodes or env_index != 0:
             return
         import cv2
@@ -153,6 +181,10 @@ class VideoRecorder:
         traj = self._trajectory.setdefault(episode, [])
         traj.append(np.asarray(info["position"], dtype=np.float32))
         ego = cv2.resize(obs, (self.size, self.size), interpolation=cv2.INTER_NEAREST)
+        if heat is not None:  # the gaze heatmap as a JET overlay
+            colour = cv2.applyColorMap((np.clip(heat, 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_JET)[..., ::-1]
+            colour = cv2.resize(colour, (self.size, self.size), interpolation=cv2.INTER_LINEAR)
+            ego = cv2.addWeighted(ego, 0.6, colour, 0.4, 0.0)
         env = self.envs[env_index].unwrapped
         top = draw_trajectory(top_down_map(env), env, traj)
         top = cv2.resize(top, (int(top.shape[1] * self.size / top.shape[0]), self.size))

@@ -13,7 +13,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from gazebench.algos import ppo
-from gazebench.envs.factory import make_vector_env, validate_env_config
+from gazebench.envs.factory import make_ppo_env, validate_env_config
 from gazebench.models.factory import make_actor_critic
 from gazebench.models.policy import PRECISIONS
 from gazebench.runtime.checkpoint import CHECKPOINT_DIR, LATEST, load_checkpoint, save_checkpoint
@@ -60,8 +60,27 @@ def validate(cfg: DictConfig) -> None:
             f"algo.minibatch_size={cfg.algo.minibatch_size}: must be <= env.num_envs*algo.rollout_steps"
             f"={frames_per_batch}"
         )
+    validate_gaze(cfg)
     if cfg.resume:
         load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND)
+
+
+def validate_gaze(cfg: DictConfig) -> None:
+    """Fusion, gaze source and gaze reward must fit together; a learned source must load."""
+    from hydra.utils import get_class
+
+    from gazebench.gaze.provider import SOURCES, make_gaze_source
+
+    source = require_choice(cfg, "gaze.source", SOURCES)
+    scale = require_number(cfg, "reward.gaze_scale", low=0.0)
+    require_number(cfg, "reward.gaze_threshold", 0.0, 1.0)
+    fusion = cfg.fusion._target_.rsplit(".", 1)[-1]
+    if get_class(cfg.fusion._target_).uses_gaze and source == "none":
+        raise ConfigError(f"fusion ({fusion}) needs a gaze source, but gaze=none: set gaze=learned|observer|saliency")
+    if scale > 0 and source == "none":
+        raise ConfigError(f"reward.gaze_scale={scale:g} needs a gaze source: set gaze=learned|observer|saliency")
+    if source == "learned":
+        make_gaze_source(cfg.gaze, int(cfg.env.resolution), int(cfg.seed), runs_dir=str(cfg.paths.runs_dir))
 
 
 def config_differences(saved: dict, current: dict, prefix: str = "") -> list[str]:
@@ -100,7 +119,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 f"resume={cfg.resume}: that run had a different config ({'; '.join(diffs[:3])})"
             )
 
-    env = make_vector_env(cfg.env, cfg.reward, seed=int(cfg.seed))
+    env = make_ppo_env(cfg, seed=int(cfg.seed))
+    gaze_checkpoint = _gaze_checkpoint_of(env)
     n_actions = int(env.action_spec.space.n)
     ac = make_actor_critic(cfg, n_actions)
     log.info(
@@ -136,6 +156,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "rng": rng_state(),
             "env_state": env.get_state() if hasattr(env, "get_state") else None,
             "n_actions": n_actions,
+            "gaze_checkpoint": gaze_checkpoint,
         }
         path = save_checkpoint(ckpt_dir / f"update_{s.update:06d}.pt", payload)
         _point_latest(path)
@@ -179,6 +200,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         checkpoint=str(ckpt_dir / LATEST),
     )
     return metrics
+
+
+def _gaze_checkpoint_of(env: Any) -> str | None:
+    """The gaze.pt a learned gaze source loaded, recorded so eval uses the very same model."""
+    from gazebench.gaze.provider import GazeTransform, LearnedGaze
+
+    t = getattr(env, "transform", None)
+    if isinstance(t, GazeTransform) and isinstance(t.source, LearnedGaze):
+        return str(t.source.path)
+    return None
 
 
 def _point_latest(path: Path) -> None:

@@ -1,0 +1,15 @@
+# Backbone choice x field of view (the design card's "backbone choices and FOV ablations").
+name: fov
+command: train-ppo
+kind: grid
+base:
+  - experiment=ablation_short
+grid:
+  env.fov_deg: [30, 60, 90]
+  backbone: [nature_cnn, resnet18]
+seeds: 3
+eval_episodes: 20
+metrics:
+  success_rate: success_rate
+  spl: spl
+  episode_length: episode_length

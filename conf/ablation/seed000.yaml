@@ -1,0 +1,17 @@
+# The seed's comparison: no gaze vs channel, bottleneck and weighted fusion of the learned gaze
+# heatmap, each with and without the gaze reward. Needs a train-gaze run (gaze=learned, auto).
+name: seed000
+command: train-ppo
+kind: grid                # grid | ofat (one factor at a time around the first values)
+base:
+  - gaze=learned
+  - experiment=ablation_short
+grid:
+  fusion: [none, channel, bottleneck, weighted]
+  reward.gaze_scale: [0.0, 0.5]
+seeds: 3
+eval_episodes: 20         # 0 = report the final train metrics instead of a held-out eval
+metrics:
+  success_rate: success_rate
+  spl: spl
+  episode_length: episode_length

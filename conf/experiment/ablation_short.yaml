@@ -1,0 +1,4 @@
+# @package _global_
+# The short budget of the ablation presets (debug=tiny, later in the defaults, still shrinks it).
+train:
+  total_frames: 30000

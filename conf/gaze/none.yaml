@@ -1,0 +1,2 @@
+# No gaze heatmap.
+source: none

@@ -1,0 +1,2 @@
+# Bottom-up Itti-Koch saliency computed from the frame.
+source: saliency

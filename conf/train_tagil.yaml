@@ -1,0 +1,44 @@
+# gazebench train-tagil: behavioural cloning from Atari-HEAD-format demonstrations.
+#   gazebench train-tagil                                   # policy=bc on synthetic Breakout
+#   gazebench train-tagil policy=tagil gaze.checkpoint=<train-gaze run> demos.root=<Atari-HEAD>
+defaults:
+  - _self_
+  - hydra: default
+  - paths: default
+  - demos: atari_head
+  - policy: bc
+  - experiment: null
+  - debug: null
+  - optional local: default
+
+task_name: train-tagil
+name: ${policy.name}
+seed: 0
+# A previous run dir (or checkpoint file) to continue; the config must match that run's,
+# except bc.epochs (to extend it), checkpointing, logging, threads and eval.
+resume: null
+gaze:
+  # The frozen gaze net of policy=agil|tagil: a gaze.pt, a train-gaze run dir, or `auto` (the
+  # newest train-gaze run). tagil needs a T-Gaze one (model=tgaze: it has the difficulty head).
+  checkpoint: null
+bc:
+  epochs: 30
+  batch_size: 64
+  optimizer:
+    _target_: torch.optim.Adam
+    _partial_: true
+    lr: 1.0e-4
+  # Early stopping: stop after `patience` epochs whose validation accuracy is not above the
+  # best by more than min_delta; the best epoch's weights are the result.
+  patience: 5
+  min_delta: 0.0
+  checkpoint_every_epochs: 1
+  keep_checkpoints: 3
+  threads: null             # torch intra-op threads; null = all cores
+  tensorboard: true
+eval:
+  rollouts: 0               # N > 0: game score of the cloned policy over N ALE episodes
+  max_steps: 27000          # decisions per episode (108k frames at frameskip 4)
+  frameskip: 4
+  repeat_action_probability: 0.25   # sticky actions, the ALE v5 protocol (Machado et al. 2018)
+  policy_mode: sample       # sample | greedy

@@ -1,0 +1,169 @@
+"""Gaze sources for RL (`gaze=learned|observer|saliency|none`), run once per step on the batch.
+
+`GazeTransform` puts the source on top of the batched env in the main process (never in an
+env worker): it writes `gaze` (uint8, B x 1 x H x W; 255 = the heatmap's 1.0) next to
+`pixels`, and when `reward.gaze_scale > 0` adds scale * IoU(gaze, target mask) to the reward
+of every non-success step (the seed's `_augment_reward`).
+"""
+
+from __future__ import annotations
+
+import abc
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Composite
+from torchrl.envs import Transform
+
+from gazebench.gaze.metrics import iou_at
+from gazebench.runtime.errors import CheckpointError, ConfigError
+
+log = logging.getLogger(__name__)
+SOURCES = ("none", "learned", "observer", "saliency")
+
+
+class GazeSource(abc.ABC):
+    """frames (B, H, W, 3) uint8 [+ extras] -> heatmaps (B, H, W) float32 in [0, 1]."""
+
+    needs_mask = False
+    needs_segmentation = False
+
+    @abc.abstractmethod
+    def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor: ...
+
+
+class LearnedGaze(GazeSource):
+    """A train-gaze image model (e.g. FastHeatmap), frozen, batched over envs."""
+
+    def __init__(self, checkpoint: str | Path, resolution: int, field: str = "gaze.checkpoint"):
+        from gazebench.gaze.models import IMAGE_KIND, from_checkpoint
+
+        self.path = resolve_gaze_checkpoint(checkpoint, field)
+        self.model = from_checkpoint(self.path, kind=IMAGE_KIND)
+        self.model.eval().requires_grad_(False)
+        model_res = int(self.model.init_kwargs.get("out_resolution") or self.model.init_kwargs["resolution"])
+        if model_res != int(resolution):
+            raise ConfigError(
+                f"{field}={self.path}: its heatmaps are {model_res}x{model_res} but env.resolution={resolution}"
+            )
+        log.info("gaze: learned %s from %s", self.model.model_name, self.path)
+
+    @torch.no_grad()
+    def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor:
+        return self.model(pixels.permute(0, 3, 1, 2)).squeeze(1).float()
+
+
+class SaliencyGaze(GazeSource):
+    """Bottom-up Itti-Koch saliency of each frame."""
+
+    def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor:
+        from gazebench.gaze.saliency import itti_koch_saliency_batch
+
+        return torch.from_numpy(np.ascontiguousarray(itti_koch_saliency_batch(pixels.numpy()), dtype=np.float32))
+
+
+class ObserverGaze(GazeSource):
+    """The synthetic observer on privileged segmentation: an upper bound, not a model."""
+
+    needs_mask = True
+    needs_segmentation = True
+
+    def __init__(self, observer_cfg: DictConfig | dict | None, seed: int):
+        from gazebench.gaze.data.observer import make_observer
+
+        self.observer = make_observer(observer_cfg)
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor:
+        if extras is None or "segmentation" not in extras.keys():
+            raise ConfigError("gaze=observer needs the env's segmentation; it is privileged env output")
+        maps = self.observer.heatmaps(
+            pixels.numpy(), extras["segmentation"].numpy(), extras["target_mask"].numpy(), self.rng
+        )
+        return torch.from_numpy(np.asarray(maps, dtype=np.float32)).reshape(pixels.shape[:-1])
+
+
+def resolve_gaze_checkpoint(checkpoint: str | Path | None, field: str = "gaze.checkpoint", runs_dir: str = "runs") -> Path:
+    """A gaze.pt file, a train-gaze run dir, or `auto`: the newest train-gaze run."""
+    if checkpoint in (None, "", "auto"):
+        root = Path(runs_dir) / "train-gaze"
+        found = sorted(root.glob("*/gaze.pt"), key=lambda p: p.stat().st_mtime)
+        if not found:
+            raise ConfigError(
+                f"{field}=auto: no train-gaze run under {root}; run `gazebench train-gaze` first "
+                "or pass gaze.checkpoint=<run dir or gaze.pt>"
+            )
+        return found[-1]
+    p = Path(str(checkpoint)).expanduser()
+    if p.is_dir():
+        p = p / "gaze.pt"
+    if not p.is_file():
+        raise CheckpointError(f"{field}={checkpoint}: no such gaze checkpoint (a gaze.pt or a train-gaze run dir)")
+    return p
+
+
+def make_gaze_source(gaze_cfg: DictConfig, resolution: int, seed: int, runs_dir: str = "runs") -> GazeSource | None:
+    source = gaze_cfg.source
+    if source not in SOURCES:
+        raise ConfigError(f"gaze.source={source!r}: must be one of {', '.join(SOURCES)}")
+    if source == "none":
+        return None
+    if source == "learned":
+        return LearnedGaze(resolve_gaze_checkpoint(gaze_cfg.get("checkpoint"), runs_dir=runs_dir), resolution)
+    if source == "saliency":
+        return SaliencyGaze()
+    return ObserverGaze(gaze_cfg.get("observer"), seed)
+
+
+def gaze_iou(gaze: torch.Tensor, mask: torch.Tensor, threshold: float) -> torch.Tensor:
+    """IoU of the thresholded heatmap with the target mask, per frame (0 where both are empty)."""
+    return iou_at(gaze.float(), mask.float(), threshold=threshold).float().reshape(gaze.shape[0])
+
+
+class GazeTransform(Transform):
+    """Adds `gaze` to every observation and, optionally, the gaze-alignment reward."""
+
+    def __init__(self, source: GazeSource, reward_scale: float = 0.0, threshold: float = 0.3):
+        super().__init__(in_keys=["pixels"], out_keys=["gaze"])
+        self.source, self.reward_scale, self.threshold = source, float(reward_scale), float(threshold)
+
+    def _gaze(self, td: TensorDictBase) -> torch.Tensor:
+        pixels = td["pixels"]
+        heat = self.source(pixels.reshape(-1, *pixels.shape[-3:]), td.reshape(-1) if td.batch_dims else td)
+        td["gaze"] = (heat.clamp(0, 1) * 255).round().to(torch.uint8).reshape(*pixels.shape[:-3], 1, *pixels.shape[-3:-1])
+        return heat
+
+    def _call(self, next_td: TensorDictBase) -> TensorDictBase:
+        heat = self._gaze(next_td)
+        if self.reward_scale > 0:
+            mask = next_td["target_mask"].reshape(heat.shape)
+            bonus = self.reward_scale * gaze_iou(heat, mask, self.threshold)
+            not_success = ~next_td["success"].reshape(-1)
+            next_td["reward"] = next_td["reward"] + (bonus * not_success).reshape(next_td["reward"].shape)
+        return next_td
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        self._gaze(tensordict_reset)
+        return tensordict_reset
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        pix = observation_spec["pixels"]
+        *lead, h, w, _ = pix.shape
+        observation_spec["gaze"] = Bounded(0, 255, shape=(*lead, 1, h, w), dtype=torch.uint8, device=pix.device)
+        return observation_spec
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        self._gaze(tensordict)
+        return tensordict
+
+
+def needs(cfg: DictConfig) -> dict[str, Any]:
+    """What the env must emit for this config's gaze source and reward."""
+    source = cfg.gaze.source
+    scale = float(cfg.reward.get("gaze_scale", 0.0) or 0.0)
+    return {"with_mask": scale > 0 or source == "observer", "with_segmentation": source == "observer"}

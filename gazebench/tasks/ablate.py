@@ -1,0 +1,211 @@
+"""`gazebench ablate ablation=<preset>`: a named grid of train runs with seeds, then a table.
+
+A preset (conf/ablation/*.yaml) names the command, base overrides, the factors and their
+values, the number of seeds and the metrics. Cells run one after another in this process,
+each in `<run dir>/<k>/` with its full config in `.hydra/`, like a Hydra multirun job. The
+aggregate goes to `ablation.csv`, `ablation.md` (mean ± std over seeds) and `ablation.png`.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import logging
+import math
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from gazebench.runtime.errors import ConfigError
+from gazebench.runtime.hydra_entry import write_summary
+from gazebench.runtime.validate import require_choice, require_int
+
+log = logging.getLogger(__name__)
+KINDS = ("grid", "ofat")
+# command -> (config name, task module)
+COMMANDS = {"train-ppo": ("train_ppo", "gazebench.tasks.train_ppo")}
+# Keys of the ablate config itself; the CLI passes every other override to the cells.
+OWN_KEYS = ("ablation", "seed", "name", "overrides", "hydra", "paths", "debug", "task_name")
+
+
+def cells(ablation: DictConfig) -> list[dict[str, Any]]:
+    """The factor settings of each cell (without seeds), in a stable order."""
+    grid = {str(k): list(v) for k, v in ablation.grid.items()}
+    if ablation.kind == "grid":
+        return [dict(zip(grid, values, strict=True)) for values in itertools.product(*grid.values())]
+    base = {k: v[0] for k, v in grid.items()}
+    out = [dict(base)]
+    for key, values in grid.items():
+        for v in values[1:]:
+            out.append({**base, key: v})
+    return out
+
+
+def _fmt(value: Any) -> str:
+    return "null" if value is None else str(value)
+
+
+def cell_overrides(ablation: DictConfig, extra: list[str], cell: dict[str, Any], seed: int) -> list[str]:
+    return [*ablation.base, *extra, *(f"{k}={_fmt(v)}" for k, v in cell.items()), f"seed={seed}"]
+
+
+def validate(cfg: DictConfig) -> None:
+    ab = cfg.ablation
+    require_choice(cfg, "ablation.command", COMMANDS)
+    require_choice(cfg, "ablation.kind", KINDS)
+    require_int(cfg, "ablation.seeds", minimum=1)
+    require_int(cfg, "ablation.eval_episodes", minimum=0)
+    if not ab.grid:
+        raise ConfigError("ablation.grid: needs at least one factor with a list of values")
+    for key, values in ab.grid.items():
+        if not OmegaConf.is_list(values) or len(values) == 0:
+            raise ConfigError(f"ablation.grid.{key}: must be a non-empty list of values")
+    config_name, module_name = COMMANDS[ab.command]
+    module = __import__(module_name, fromlist=["validate"])
+    with _composer() as compose:
+        for cell in cells(ab):
+            for seed in range(int(ab.seeds)):
+                sub = compose(config_name, cell_overrides(ab, list(cfg.overrides), cell, int(cfg.seed) + seed))
+                module.validate(sub)
+
+
+@contextmanager
+def _composer():
+    """compose() inside a running Hydra app, or with its own config dir in tests."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from gazebench.cli import CONF_DIR
+    from gazebench.runtime.hydra_entry import compose_error
+
+    def _compose(name: str, overrides: list[str]) -> DictConfig:
+        try:
+            return compose(name, overrides=overrides)
+        except Exception as e:  # Hydra/OmegaConf composition errors
+            raise compose_error(e) from e
+
+    if GlobalHydra.instance().is_initialized():
+        yield _compose
+    else:
+        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+            yield _compose
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    import importlib
+
+    ab = cfg.ablation
+    run_dir = Path(cfg.paths.output_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config_name, module_name = COMMANDS[ab.command]
+    task = importlib.import_module(module_name)
+    from gazebench.tasks import evaluate
+
+    split = "eval" if int(ab.eval_episodes) > 0 else "train"
+    rows: list[dict[str, Any]] = []
+    job = 0
+    all_cells = cells(ab)
+    with _composer() as compose:
+        for cell in all_cells:
+            for s in range(int(ab.seeds)):
+                seed = int(cfg.seed) + s
+                overrides = cell_overrides(ab, list(cfg.overrides), cell, seed)
+                job_dir = run_dir / str(job)
+                sub = compose(config_name, overrides)
+                with open_dict(sub):
+                    sub.paths.output_dir = str(job_dir)
+                _record(job_dir, sub, overrides)
+                log.info("ablate %s: cell %d/%d seed %d: %s", ab.name, job + 1, len(all_cells) * ab.seeds, seed, cell)
+                metrics = task.run(sub)
+                if split == "eval":
+                    ev = compose("eval", [f"checkpoint={job_dir}", f"episodes={int(ab.eval_episodes)}", f"seed={seed}"])
+                    with open_dict(ev):
+                        ev.paths.output_dir = str(job_dir / "eval")
+                    metrics = evaluate.run(ev)
+                rows.append({"job": job, "seed": seed, **cell, **{k: metrics.get(f"{split}/{v}", math.nan) for k, v in ab.metrics.items()}})
+                job += 1
+    factors = [str(k) for k in ab.grid]
+    table = aggregate(rows, factors, list(ab.metrics))
+    write_tables(run_dir, rows, table, factors, list(ab.metrics), title=f"ablation {ab.name} ({split}, {ab.seeds} seeds)")
+    plot(run_dir / "ablation.png", table, factors, list(ab.metrics))
+    result = {"ablation": str(ab.name), "cells": len(all_cells), "runs": len(rows), "table": table}
+    write_summary(cfg, {"cells": len(all_cells), "runs": len(rows)}, table=table)
+    return result
+
+
+def _record(job_dir: Path, cfg: DictConfig, overrides: list[str]) -> None:
+    hydra_dir = job_dir / ".hydra"
+    hydra_dir.mkdir(parents=True, exist_ok=True)
+    OmegaConf.save(cfg, hydra_dir / "config.yaml")
+    OmegaConf.save(OmegaConf.create(overrides), hydra_dir / "overrides.yaml")
+
+
+def aggregate(rows: list[dict], factors: list[str], metrics: list[str]) -> list[dict[str, Any]]:
+    """One row per cell: each metric's mean and std (ddof=1 when n > 1) over seeds."""
+    out: list[dict[str, Any]] = []
+    keys: list[tuple] = []
+    for r in rows:
+        key = tuple(r[f] for f in factors)
+        if key not in keys:
+            keys.append(key)
+    for key in keys:
+        group = [r for r in rows if tuple(r[f] for f in factors) == key]
+        entry: dict[str, Any] = dict(zip(factors, key, strict=True))
+        entry["n"] = len(group)
+        for m in metrics:
+            vals = np.array([g[m] for g in group], dtype=float)
+            vals = vals[np.isfinite(vals)]
+            entry[f"{m}_mean"] = float(vals.mean()) if len(vals) else math.nan
+            entry[f"{m}_std"] = float(vals.std(ddof=1)) if len(vals) > 1 else 0.0 if len(vals) else math.nan
+        out.append(entry)
+    return out
+
+
+def write_tables(run_dir: Path, rows: list[dict], table: list[dict], factors: list[str], metrics: list[str], title: str) -> None:
+    with (run_dir / "runs.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    with (run_dir / "ablation.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(table[0]))
+        w.writeheader()
+        w.writerows(table)
+    header = [*factors, *metrics, "n"]
+    lines = [f"# {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for t in table:
+        cells_ = [_fmt(t[f]) for f in factors] + [f"{t[m + '_mean']:.3f} ± {t[m + '_std']:.3f}" for m in metrics] + [str(t["n"])]
+        lines.append("| " + " | ".join(cells_) + " |")
+    (run_dir / "ablation.md").write_text("\n".join(lines) + "\n")
+
+    from rich.console import Console
+    from rich.table import Table
+
+    rt = Table(title=title)
+    for h in header:
+        rt.add_column(h, justify="right" if h in metrics or h == "n" else "left")
+    for t in table:
+        rt.add_row(*([_fmt(t[f]) for f in factors] + [f"{t[m + '_mean']:.3f} ± {t[m + '_std']:.3f}" for m in metrics] + [str(t["n"])]))
+    Console().print(rt)
+
+
+def plot(path: Path, table: list[dict], factors: list[str], metrics: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [", ".join(f"{f.split('.')[-1]}={_fmt(t[f])}" for f in factors) for t in table]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4 * len(metrics), 0.4 * len(labels) + 1.5), squeeze=False)
+    for ax, m in zip(axes[0], metrics, strict=True):
+        means = [t[f"{m}_mean"] for t in table]
+        stds = [t[f"{m}_std"] for t in table]
+        ax.barh(range(len(labels)), means, xerr=stds, color="tab:blue", alpha=0.8)
+        ax.set_yticks(range(len(labels)), labels if ax is axes[0][0] else [""] * len(labels), fontsize=8)
+        ax.set_title(m)
+        ax.invert_yaxis()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

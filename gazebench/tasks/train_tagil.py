@@ -1,0 +1,392 @@
+"""`gazebench train-tagil`: behavioural cloning (BC, AGIL, TAGIL) from Atari-HEAD-format data.
+
+`run(cfg)` is callable in-process by tests. Data: `demos.root` in the Atari-HEAD format, or,
+with `demos.root=null`, a synthetic set written once under `demos.cache_dir` (the same
+arguments write the same bytes, so runs and resumptions share it and its preprocessing cache).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import time
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from gazebench.algos import bc
+from gazebench.envs.atari import NUM_ALE_ACTIONS
+from gazebench.gaze.data import ON_ERROR_CHOICES, DatasetError
+from gazebench.gaze.flow import FLOW_MODES
+from gazebench.gaze.models import ATARI_KIND, from_checkpoint
+from gazebench.models.bc_policy import MIN_RESOLUTION, GazePredictor
+from gazebench.runtime.checkpoint import CHECKPOINT_DIR, LATEST, load_checkpoint, save_checkpoint
+from gazebench.runtime.errors import CheckpointError, ConfigError, GazebenchError
+from gazebench.runtime.hydra_entry import write_summary
+from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
+from gazebench.runtime.seeding import rng_state, seed_everything, set_rng_state
+from gazebench.runtime.validate import require_choice, require_int, require_number
+from gazebench.tasks.train_ppo import _config_dict, _point_latest, config_differences
+
+log = logging.getLogger(__name__)
+CHECKPOINT_KIND = "bc_policy"
+# Keys a resumption may change: the run's length, checkpointing, logging, speed, evaluation.
+_RESUME_FREE_KEYS = (
+    "bc.epochs",
+    "bc.checkpoint_every_epochs",
+    "bc.keep_checkpoints",
+    "bc.threads",
+    "bc.tensorboard",
+    "demos.cache_dir",
+    "demos.threads",
+    "eval",
+)
+_MAKE_GAZE = {
+    "tgaze": "gazebench train-gaze model=tgaze dataset=atari_head",
+    "agil": "gazebench train-gaze model=agil dataset=atari_head",
+}
+
+
+def validate(cfg: DictConfig) -> None:
+    d = cfg.demos
+    require_int(cfg, "demos.resolution", minimum=MIN_RESOLUTION)
+    require_int(cfg, "demos.frame_stack", minimum=1)
+    require_choice(cfg, "demos.flow_mode", FLOW_MODES)
+    require_choice(cfg, "demos.on_error", ON_ERROR_CHOICES)
+    require_number(cfg, "demos.val_fraction", 0.0, 1.0, low_inclusive=False, high_inclusive=False)
+    require_int(cfg, "demos.threads", minimum=1)
+    if d.root is None:
+        from gazebench.gaze.data.atari_head import normalise_game_name
+        from gazebench.gaze.data.atari_synth import synth_games
+
+        games = synth_games()
+        if normalise_game_name(str(d.game)) not in {normalise_game_name(g) for g in games}:
+            raise ConfigError(
+                f"demos.game={d.game!r}: no synthetic demonstrator for this game (demos.root=null "
+                f"writes synthetic demonstrations); games with one: {', '.join(games)}; or set "
+                "demos.root=<Atari-HEAD root>"
+            )
+        require_int(cfg, "demos.synthetic.trials", minimum=3)
+        require_int(cfg, "demos.synthetic.frames", minimum=1)
+        require_int(cfg, "demos.synthetic.frameskip", minimum=1)
+    else:
+        with _dataset_errors():
+            _open_dataset(cfg).close()
+    require_int(cfg, "bc.epochs", minimum=1)
+    require_int(cfg, "bc.batch_size", minimum=1)
+    require_int(cfg, "bc.patience", minimum=1)
+    require_number(cfg, "bc.min_delta", low=0.0)
+    require_int(cfg, "bc.checkpoint_every_epochs", minimum=1)
+    require_int(cfg, "bc.keep_checkpoints", minimum=1)
+    require_number(cfg, "bc.optimizer.lr", low=0.0, low_inclusive=False)
+    require_number(cfg, "policy.hard_weight", low=0.0, low_inclusive=False)
+    require_int(cfg, "policy.net.hidden_dim", minimum=1)
+    require_number(cfg, "policy.net.dropout", 0.0, 1.0, high_inclusive=False)
+    require_int(cfg, "eval.rollouts", minimum=0)
+    require_int(cfg, "eval.max_steps", minimum=1)
+    require_int(cfg, "eval.frameskip", minimum=1)
+    require_number(cfg, "eval.repeat_action_probability", 0.0, 1.0)
+    require_choice(cfg, "eval.policy_mode", bc.POLICY_MODES)
+    load_gaze(cfg)
+    if cfg.resume:
+        load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND)
+
+
+@contextmanager
+def _dataset_errors() -> Iterator[None]:
+    """A loader's DatasetError (missing file, bad header or row, truncated archive) becomes a
+    one-line GazebenchError: the CLI prints it, exits 2 and removes the run dir."""
+    try:
+        yield
+    except DatasetError as e:
+        raise GazebenchError(str(e)) from e
+
+
+# -- gaze net --------------------------------------------------------------------------------
+def load_gaze(cfg: DictConfig) -> GazePredictor | None:
+    """The frozen gaze net the policy needs (None for one without gaze), checked against it."""
+    need = bc.gaze_requirement(cfg.policy)
+    policy = cfg.policy.name
+    if need is None:
+        if cfg.gaze.checkpoint is not None:
+            log.info("policy=%s reads no gaze; gaze.checkpoint is not used", policy)
+        return None
+    if cfg.gaze.checkpoint is None:
+        raise ConfigError(
+            f"policy={policy} needs gaze.checkpoint=<train-gaze run>; make one with: "
+            f"{_MAKE_GAZE[need]}"
+        )
+    from gazebench.gaze.provider import resolve_gaze_checkpoint
+
+    path = resolve_gaze_checkpoint(
+        cfg.gaze.checkpoint, field="gaze.checkpoint", runs_dir=str(cfg.paths.runs_dir)
+    )
+    try:
+        gaze = GazePredictor(from_checkpoint(path, kind=ATARI_KIND), source=str(path))
+    except CheckpointError as e:
+        raise CheckpointError(f"gaze.checkpoint: {e}") from e
+    if need == "tgaze" and not gaze.has_difficulty:
+        raise CheckpointError(
+            f"gaze.checkpoint={path}: holds a gaze net without a difficulty head, but "
+            f"policy={policy} needs a T-Gaze one; make one with: {_MAKE_GAZE['tgaze']}"
+        )
+    if gaze.in_frames != int(cfg.demos.frame_stack):
+        raise ConfigError(
+            f"gaze.checkpoint={path}: the gaze net reads {gaze.in_frames} frames but "
+            f"demos.frame_stack={cfg.demos.frame_stack}"
+        )
+    flow_channels = 2 if cfg.demos.flow_mode == "dxdy" else 1
+    if gaze.needs_motion and gaze.flow_channels not in (0, flow_channels):
+        raise ConfigError(
+            f"gaze.checkpoint={path}: the T-Gaze net reads {gaze.flow_channels} flow channel(s) "
+            f"but demos.flow_mode={cfg.demos.flow_mode} gives {flow_channels}; set "
+            f"demos.flow_mode={'dxdy' if gaze.flow_channels == 2 else 'magnitude'}"
+        )
+    log.info("gaze net: %s from %s", type(gaze.model).__name__, path)
+    return gaze
+
+
+# -- demonstrations --------------------------------------------------------------------------
+def synthetic_root(cfg: DictConfig) -> Path:
+    """The synthetic Atari-HEAD set of these settings under demos.cache_dir, written once.
+
+    It is written into a temporary folder and renamed into place, so a concurrent or
+    interrupted run never sees a partial set.
+    """
+    from gazebench.gaze.data.atari_head import META_FILE, normalise_game_name
+    from gazebench.gaze.data.atari_synth import write_atari_head_synth
+
+    s = cfg.demos.synthetic
+    key = f"{normalise_game_name(cfg.demos.game)}-trials{s.trials}-frames{s.frames}"
+    key += f"-frameskip{s.frameskip}-seed{s.seed}"
+    root = Path(cfg.demos.cache_dir) / "atari_head_synth" / key
+    if (root / META_FILE).is_file():
+        return root
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = root.parent / f".{key}-{uuid.uuid4().hex[:8]}"
+    try:
+        log.info("writing synthetic Atari-HEAD demonstrations to %s", root)
+        write_atari_head_synth(
+            tmp,
+            game=str(cfg.demos.game),
+            trials=int(s.trials),
+            frames=int(s.frames),
+            seed=int(s.seed),
+            frameskip=int(s.frameskip),
+        )
+        try:
+            os.rename(tmp, root)
+        except OSError:
+            if not (root / META_FILE).is_file():  # not a concurrent run that finished first
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return root
+
+
+def _open_dataset(cfg: DictConfig, root: Path | None = None):
+    from gazebench.gaze.data.atari_head import AtariHeadDataset
+
+    root = Path(str(cfg.demos.root)).expanduser() if root is None else root
+    return AtariHeadDataset(root, str(cfg.demos.game), on_error=str(cfg.demos.on_error))
+
+
+def load_demos(cfg: DictConfig) -> tuple[bc.Demos, dict[str, Any]]:
+    """Split the trials by chain, preprocess (or open the cache), and pick the valid rows."""
+    from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
+    from gazebench.gaze.data.atari_head import split_trials
+
+    d = cfg.demos
+    synthetic = d.root is None
+    root = synthetic_root(cfg) if synthetic else Path(str(d.root)).expanduser()
+    settings = AtariPreprocessSettings(
+        resolution=int(d.resolution),
+        frame_stack=int(d.frame_stack),
+        flow_mode=str(d.flow_mode),
+        threads=int(d.threads),
+    )
+    with _dataset_errors(), _open_dataset(cfg, root) as dataset:
+        train_trials, val_trials = split_trials(
+            dataset.trials, float(d.val_fraction), int(d.split_seed)
+        )
+        if not val_trials:
+            raise ConfigError(
+                f"demos: the {len(dataset.trials)} trial(s) of {dataset.game} form one load_trial "
+                "chain; validation needs a chain of its own (add trials)"
+            )
+        t0 = time.perf_counter()
+        arrays = load_or_build_cache(dataset, d.cache_dir, settings)
+        log.info(
+            "demonstrations: %d frames, cache %s (%s, %.1f s)",
+            len(arrays),
+            arrays.path,
+            "hit" if arrays.cache_hit else "built",
+            time.perf_counter() - t0,
+        )
+    valid = np.asarray(arrays.valid)
+    train_rows = arrays.rows_of_trials([t.trial_id for t in train_trials])
+    val_rows = arrays.rows_of_trials([t.trial_id for t in val_trials])
+    train_rows, val_rows = train_rows[valid[train_rows]], val_rows[valid[val_rows]]
+    for name, rows in (("train", train_rows), ("validation", val_rows)):
+        if len(rows) == 0:
+            raise ConfigError(f"demos: the {name} trials have no row with an action")
+    info = {
+        "root": str(root),
+        "game": arrays.meta["game"],
+        "synthetic": synthetic,
+        "train_trials": [t.trial_id for t in train_trials],
+        "val_trials": [t.trial_id for t in val_trials],
+        "train_rows": len(train_rows),
+        "val_rows": len(val_rows),
+        "hard_fraction": float(arrays.hard()[np.concatenate([train_rows, val_rows])].mean()),
+        "cache": str(arrays.path),
+        "skipped": int(arrays.meta.get("skipped", 0)),
+    }
+    return bc.Demos(arrays, train_rows, val_rows), info
+
+
+# -- the command -----------------------------------------------------------------------------
+def _resume_config(cfg: DictConfig) -> dict:
+    """The config as compared on resume: the keys a resumption may change left out."""
+    data = _config_dict(cfg)
+    for dotted in _RESUME_FREE_KEYS:
+        *parents, last = dotted.split(".")
+        node = data
+        for p in parents:
+            node = node.get(p, {}) if isinstance(node, dict) else {}
+        if isinstance(node, dict):
+            node.pop(last, None)
+    return data
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    validate(cfg)
+    run_dir = Path(cfg.paths.output_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(int(cfg.bc.threads or os.cpu_count() or 1))
+    seed_everything(int(cfg.seed))
+    resume = (
+        load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND) if cfg.resume else None
+    )
+    config_dict = _resume_config(cfg)
+    if resume is not None:
+        diffs = config_differences(resume["config"], config_dict)
+        if diffs:
+            raise ConfigError(
+                f"resume={cfg.resume}: that run had a different config ({'; '.join(diffs[:3])})"
+            )
+
+    gaze = load_gaze(cfg)
+    demos, data_info = load_demos(cfg)
+    resolution, frame_stack = int(cfg.demos.resolution), int(cfg.demos.frame_stack)
+    policy = instantiate(cfg.policy.net)(
+        in_frames=frame_stack, resolution=resolution, n_actions=NUM_ALE_ACTIONS
+    )
+    optimizer = instantiate(cfg.bc.optimizer)(policy.parameters())
+    generator = torch.Generator().manual_seed(int(cfg.seed))
+    state = bc.BCState()
+    if resume is not None:
+        policy.load_state_dict(resume["model"])
+        optimizer.load_state_dict(resume["optimizer"])
+        generator.set_state(resume["generator"])
+        state = resume["bc_state"]
+        set_rng_state(resume["rng"])
+        copy_metrics_until(
+            Path(resume["run_dir"]) / "metrics.jsonl", run_dir / "metrics.jsonl", state.epoch
+        )
+        log.info("resuming %s at epoch %d", cfg.resume, state.epoch)
+
+    ckpt_dir = run_dir / CHECKPOINT_DIR
+    gaze_path = gaze.source if gaze is not None else None
+
+    def checkpoint(s: bc.BCState) -> None:
+        payload = {
+            "kind": CHECKPOINT_KIND,
+            "config": config_dict,
+            "run_dir": str(run_dir),
+            "model": policy.state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "generator": generator.get_state(),
+            "bc_state": s,
+            "rng": rng_state(),
+            # what rebuilds the policy for evaluation: net config, input shape, gaze net
+            "policy": OmegaConf.to_container(cfg.policy, resolve=True),
+            "in_frames": frame_stack,
+            "resolution": resolution,
+            "n_actions": NUM_ALE_ACTIONS,
+            "gaze_checkpoint": gaze_path,
+        }
+        path = save_checkpoint(ckpt_dir / f"epoch_{s.epoch:05d}.pt", payload)
+        _point_latest(path)
+        for old in sorted(ckpt_dir.glob("epoch_*.pt"))[: -int(cfg.bc.keep_checkpoints)]:
+            old.unlink(missing_ok=True)
+
+    started = time.perf_counter()
+    logger = MetricLogger(
+        run_dir,
+        tensorboard=bool(cfg.bc.tensorboard),
+        purge_step=state.epoch + 1 if resume else None,
+    )
+    try:
+        metrics = bc.train(
+            policy,
+            gaze,
+            demos,
+            optimizer,
+            cfg.bc,
+            float(cfg.policy.hard_weight),
+            logger,
+            state,
+            generator,
+            checkpoint,
+        )
+        # the result is the best epoch's policy (early stopping keeps it)
+        policy.load_state_dict(state.best_model)
+        if int(cfg.eval.rollouts) > 0:
+            scores = bc.rollout_scores(
+                policy,
+                gaze,
+                str(cfg.demos.game),
+                int(cfg.eval.rollouts),
+                cfg.eval,
+                resolution,
+                frame_stack,
+                str(cfg.demos.flow_mode),
+                seed=int(cfg.seed),
+            )
+            logger.log(state.epoch, scores)
+            metrics.update(scores)
+    finally:
+        logger.close()
+    metrics.update(
+        {
+            "train/epochs": state.epoch,
+            "train/best_epoch": state.best_epoch,
+            "train/stopped_early": float(state.stopped_early),
+            "time/samples_per_s": state.samples / max(state.wall_s, 1e-9),
+        }
+    )
+    write_summary(
+        cfg,
+        metrics,
+        policy=str(cfg.policy.name),
+        epochs=state.epoch,
+        best_epoch=state.best_epoch,
+        stopped_early=state.stopped_early,
+        samples=state.samples,
+        wall_s=state.wall_s,
+        session_wall_s=time.perf_counter() - started,
+        data=data_info,
+        gaze_checkpoint=gaze_path,
+        resumed_from=str(cfg.resume) if cfg.resume else None,
+        checkpoint=str(ckpt_dir / LATEST),
+    )
+    return metrics
