@@ -142,3 +142,9 @@ def test_run_dirs_are_never_reused(tmp_path):
     rundir._CREATED.clear()
     b = unique_dir(str(tmp_path / "r" / "2026-01-01_00-00-00_ppo"))
     assert a != b and Path(a).is_dir() and Path(b).is_dir()
+
+
+def test_ablate_passes_other_overrides_to_every_cell():
+    args = cli._ablate_args(["ablation=fov", "seed=3", "debug=tiny", "env.complexity=complex", "gaze=saliency"])
+    assert args[:3] == ["ablation=fov", "seed=3", "debug=tiny"]
+    assert args[3] == "overrides=['debug=tiny','env.complexity=complex','gaze=saliency']"

@@ -32,3 +32,15 @@ bc:
   batch_size: 16
   threads: 1
   tensorboard: false
+# train-gaze: two epochs (so two per-epoch checkpoints) on a few generated images or frames.
+gaze_train:
+  epochs: 2
+  batch_size: 8
+  threads: 1
+  images: 2
+dataset:
+  generate:
+    n: 24
+    layouts: 2
+  synth:
+    frames: 40

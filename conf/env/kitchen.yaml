@@ -18,3 +18,4 @@ split: train              # train | test: disjoint layout-seed ranges
 layout_seed: null         # null = a new layout every episode
 success_distance_m: 1.5
 success_visible_fraction: 0.05
+start_max_geodesic_m: null  # start within this geodesic distance of a success cell (easy tasks)

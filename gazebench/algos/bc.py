@@ -277,8 +277,12 @@ def train(
         )
         if state.epoch % every == 0 or state.epoch >= epochs or state.stopped_early:
             checkpoint(state)
-    if state.stopped_early:
-        log.info("early stop: no better validation accuracy for %d epochs", patience)
+    if state.stopped_early and state.epoch < epochs:
+        log.info(
+            "early stop at epoch %d: no better validation accuracy for %d epochs",
+            state.epoch,
+            patience,
+        )
     return dict(state.best_metrics)
 
 

@@ -44,7 +44,10 @@ class LearnedGaze(GazeSource):
         from gazebench.gaze.models import IMAGE_KIND, from_checkpoint
 
         self.path = resolve_gaze_checkpoint(checkpoint, field)
-        self.model = from_checkpoint(self.path, kind=IMAGE_KIND)
+        try:
+            self.model = from_checkpoint(self.path, kind=IMAGE_KIND)
+        except CheckpointError as e:
+            raise CheckpointError(f"{field}={self.path}: {_describe(self.path) or e}") from e
         self.model.eval().requires_grad_(False)
         model_res = int(self.model.init_kwargs.get("out_resolution") or self.model.init_kwargs["resolution"])
         if model_res != int(resolution):
@@ -101,10 +104,23 @@ def resolve_gaze_checkpoint(checkpoint: str | Path | None, field: str = "gaze.ch
         return found[-1]
     p = Path(str(checkpoint)).expanduser()
     if p.is_dir():
+        if not (p / "gaze.pt").exists() and (p / "checkpoints").is_dir():
+            raise CheckpointError(f"{field}={checkpoint}: is a policy run dir, not a train-gaze run (no gaze.pt)")
         p = p / "gaze.pt"
     if not p.is_file():
         raise CheckpointError(f"{field}={checkpoint}: no such gaze checkpoint (a gaze.pt or a train-gaze run dir)")
     return p
+
+
+def _describe(path: Path) -> str | None:
+    """Name the kind of a gazebench checkpoint that is not an image gaze model, if it is one."""
+    from gazebench.runtime.checkpoint import load_checkpoint
+
+    try:
+        state = load_checkpoint(path)
+    except CheckpointError:
+        return None
+    return f"is a {state['kind']!r} checkpoint, not an image gaze model (make one with `gazebench train-gaze`)"
 
 
 def make_gaze_source(gaze_cfg: DictConfig, resolution: int, seed: int, runs_dir: str = "runs") -> GazeSource | None:

@@ -187,7 +187,7 @@ class VideoRecorder:
             ego = cv2.addWeighted(ego, 0.6, colour, 0.4, 0.0)
         env = self.envs[env_index].unwrapped
         top = draw_trajectory(top_down_map(env), env, traj)
-        top = cv2.resize(top, (int(top.shape[1] * self.size / top.shape[0]), self.size))
+        top = cv2.resize(top, (int(top.shape[1] * self.size / top.shape[0]) // 2 * 2, self.size))  # x264: even sizes
         self._writer.append_data(np.concatenate([ego, top], axis=1))
 
     def close(self) -> None:

@@ -87,6 +87,7 @@ _DEFAULTS: dict[str, Any] = {
     "layout_seed": None,
     "success_distance_m": 1.5,
     "success_visible_fraction": 0.05,
+    "start_max_geodesic_m": None,
     "reward": None,
     "render_mode": None,
 }
@@ -151,6 +152,9 @@ def validate_kitchen_args(**kwargs: Any) -> dict[str, Any]:
     sv = a["success_visible_fraction"]
     if not _is_real(sv) or not 0.0 < float(sv) <= 1.0:
         raise ValueError(f"env.success_visible_fraction={sv!r}: must be in (0, 1]")
+    sg = a["start_max_geodesic_m"]
+    if sg is not None and (not _is_real(sg) or float(sg) <= 0.0):
+        raise ValueError(f"env.start_max_geodesic_m={sg!r}: must be null or a positive number of metres")
     rw = a["reward"]
     if rw is not None and not callable(rw):
         raise ValueError(
@@ -194,6 +198,7 @@ class KitchenSearchEnv(gym.Env):
         layout_seed: int | None = None,
         success_distance_m: float = 1.5,
         success_visible_fraction: float = 0.05,
+        start_max_geodesic_m: float | None = None,
         reward: Callable[[StepState, StepState], float] | None = None,
         render_mode: str | None = None,
     ) -> None:
@@ -213,6 +218,7 @@ class KitchenSearchEnv(gym.Env):
             layout_seed=layout_seed,
             success_distance_m=success_distance_m,
             success_visible_fraction=success_visible_fraction,
+            start_max_geodesic_m=start_max_geodesic_m,
             reward=reward,
             render_mode=render_mode,
         )
@@ -226,6 +232,8 @@ class KitchenSearchEnv(gym.Env):
         self.success_distance_m = float(a["success_distance_m"])
         self.success_visible_fraction = float(a["success_visible_fraction"])
         self.render_mode = a["render_mode"]
+        sg = a["start_max_geodesic_m"]
+        self.start_max_geodesic_m = None if sg is None else float(sg)
         self.reward_fn = a["reward"] if a["reward"] is not None else Seed000Reward()
         self.layout_config = LayoutConfig(
             complexity=a["complexity"],
@@ -317,7 +325,13 @@ class KitchenSearchEnv(gym.Env):
         else:
             validate_kitchen_args(split=self.split, layout_seed=layout_seed)
         self._load(self.layout_for(int(layout_seed)))
-        starts = np.argwhere(self.layout.nav.start)
+        nav_grid = self.layout.nav
+        admissible = nav_grid.start
+        if self.start_max_geodesic_m is not None:
+            # Curriculum / easy-task starts: within this geodesic distance of a success cell.
+            near = admissible & (nav_grid.to_goal_m <= self.start_max_geodesic_m)
+            admissible = near if near.any() else admissible
+        starts = np.argwhere(admissible)
         start = starts[int(self.np_random.integers(len(starts)))]
         self._cell = (int(start[0]), int(start[1]))
         self.start_cell = self._cell

@@ -1,0 +1,13 @@
+# Fixation data in the SALICON layout (gazebench/gaze/data/salicon.py): images/{train,val},
+# fixations/{train,val}/*.mat (a `gaze` entry per observer), optional maps/{train,val}. The
+# real SALICON release and a kitchen-gaze set (`gazebench data kitchen-gaze`) read the same.
+defaults:
+  - /kitchen_gaze@generate: default
+  - _self_
+
+name: salicon
+root: null                # null: write a kitchen-gaze set (see `generate`) into <run_dir>/kitchen_gaze first
+resolution: ${env.resolution}  # model input and heatmap size; a PPO env using the model must match
+sigma_px: 19.0            # fixation blur in pixels of the original image, where maps/ has no map
+use_maps: true            # prefer maps/ where present
+# generate: the kitchen-gaze keys (conf/kitchen_gaze/default.yaml), used when root is null

@@ -1,0 +1,38 @@
+# gazebench train-gaze: a gaze model on fixation data. Image heatmap models train on SALICON-
+# layout data, the Atari nets (AGIL, T-Gaze) on Atari-HEAD:
+#   gazebench train-gaze                                    # fast_heatmap on a generated kitchen-gaze set
+#   gazebench train-gaze model=resnet_heatmap dataset.root=data/salicon loss=kl
+#   gazebench train-gaze model=tgaze dataset=atari_head dataset.root=data/atari_head smote=feature
+defaults:
+  - _self_
+  - hydra: default
+  - paths: default
+  - env: kitchen          # views of a generated kitchen-gaze set; the image models' resolution
+  - model: fast_heatmap   # fast_heatmap | resnet_heatmap | agil | tgaze
+  - dataset: salicon      # salicon (image models) | atari_head (agil, tgaze)
+  - experiment: null
+  - debug: null
+  - optional local: default
+
+task_name: train-gaze
+name: ${model.name}
+seed: 0
+loss: ${model.default_loss}  # image models: mse (the seed's) | kl; agil and tgaze: kl
+smote: none               # tgaze: none | feature | temporal (see gazebench/gaze/train.py)
+gaze_train:
+  epochs: 10
+  batch_size: 32
+  lr: 1.0e-3
+  weight_decay: 0.0       # L2 on all weights (the difficulty head has its own below)
+  threads: null           # torch threads; null = all cores
+  tensorboard: true
+  images: 4               # validation examples shown as frame | prediction | target
+  keep_checkpoints: 3     # per-epoch checkpoints kept under checkpoints/
+difficulty:               # tgaze's difficulty head (TAGIL)
+  kl_weight: 0.3          # loss = 0.3*KL + 0.7*FL, TAGIL §3
+  focal_weight: 0.7
+  focal_alpha: 0.25       # focal loss, Lin et al. 2017
+  focal_gamma: 2.0
+  weight_decay: 1.0e-4    # L2 on the difficulty head
+  smote_ratio: 0.5        # hard:easy ratio after oversampling (smote != none)
+  smote_k_neighbors: 5    # SMOTE's neighbours (smote=feature)

@@ -1,0 +1,557 @@
+"""Training loops of the gaze models, read top to bottom: image heatmap models on SALICON-layout
+data, and the Atari gaze nets (AGIL, T-Gaze with its difficulty head) on cached Atari-HEAD
+arrays. `gazebench.tasks.train_gaze` builds the data and models from config and calls them.
+
+Every epoch ends with a validation pass logged as `eval/...` (epoch 0 is the untrained model,
+so a run of one epoch still shows whether validation loss fell) and frame | prediction |
+target images in TensorBoard.
+
+Class imbalance of the difficulty head (hard states are rare) is handled by SMOTE (Chawla et
+al. 2002) in one of two places:
+
+- `smote="feature"`: at the start of each epoch the combined T-Gaze features of every training
+  row are computed (no gradient), and imbalanced-learn's SMOTE interpolates new hard samples
+  between hard rows and their nearest hard neighbours until hard:easy = `smote_ratio`. Each
+  batch's focal loss also covers its share of these synthetic features, passed through
+  `TGaze.difficulty_from_features`. They are constants, so only the head learns from them.
+- `smote="temporal"`: new hard samples interpolate the inputs (frames, flow, saliency, gaze
+  map) of a hard row with a temporal neighbour in the same trial segment,
+  x = (1 - lam) x_hard + lam x_neighbour, lam ~ U(0, 0.5), so the sample stays closer to the
+  hard state whose label it takes (as the TAGIL reference code does on frames).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from gazebench.gaze.data.atari_cache import AtariHeadArrays
+from gazebench.gaze.losses import focal_loss, kl_loss, mse_heatmap_loss
+from gazebench.gaze.metrics import IOU_THRESHOLD, all_metrics
+from gazebench.gaze.models import GazeModel, TGaze
+from gazebench.runtime.metrics_log import MetricLogger
+
+IMAGE_LOSSES = ("mse", "kl")
+SMOTE_MODES = ("none", "feature", "temporal")
+# Metrics of all_metrics that mean something for probability maps of the Atari nets.
+ATARI_GAZE_METRICS = ("kl", "cc", "nss", "auc_judd", "sim", f"iou@{IOU_THRESHOLD:g}")
+# lam of temporal SMOTE is drawn from U(0, this): nearer the hard frame than its neighbour.
+TEMPORAL_LAMBDA_MAX = 0.5
+
+EpochHook = Callable[[int, dict[str, float]], None]
+
+
+@dataclass(frozen=True)
+class GazeTrainSettings:
+    """How one train-gaze run trains (gaze_train.* in conf/train_gaze.yaml)."""
+
+    epochs: int
+    batch_size: int
+    lr: float
+    weight_decay: float
+    images: int  # validation examples shown in TensorBoard per epoch
+    seed: int
+
+
+@dataclass(frozen=True)
+class DifficultySettings:
+    """T-Gaze's difficulty head (model.difficulty.* in conf/model/tgaze.yaml)."""
+
+    hard_threshold_ms: float
+    kl_weight: float
+    focal_weight: float
+    focal_alpha: float
+    focal_gamma: float
+    weight_decay: float
+    smote: str
+    smote_ratio: float
+    smote_k_neighbors: int
+
+
+class _Mean:
+    """Means of named scores over batches, weighted by batch size, NaN batches left out."""
+
+    def __init__(self) -> None:
+        self.sums: dict[str, float] = {}
+        self.counts: dict[str, float] = {}
+
+    def add(self, scores: dict[str, float], n: int) -> None:
+        for k, v in scores.items():
+            if math.isfinite(v):
+                self.sums[k] = self.sums.get(k, 0.0) + v * n
+                self.counts[k] = self.counts.get(k, 0.0) + n
+            else:
+                self.sums.setdefault(k, 0.0)
+                self.counts.setdefault(k, 0.0)
+
+    def means(self) -> dict[str, float]:
+        return {k: self.sums[k] / self.counts[k] if self.counts[k] else math.nan for k in self.sums}
+
+
+def side_by_side(frames: torch.Tensor, preds: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """(N, 3|1, H, W) frames and (N, 1, H, W) maps -> one (3, N*H, 3*W) image in [0, 1]: a row
+    per example, frame | prediction | target. Maps are max-normalised for display."""
+
+    def rgb(x: torch.Tensor) -> torch.Tensor:
+        return x.expand(-1, 3, -1, -1) if x.shape[1] == 1 else x
+
+    def scaled(m: torch.Tensor) -> torch.Tensor:
+        peak = m.flatten(1).amax(dim=1).clamp(min=1e-12).view(-1, 1, 1, 1)
+        return rgb(m / peak)
+
+    rows = torch.cat([rgb(frames), scaled(preds), scaled(targets)], dim=3)  # (N, 3, H, 3W)
+    return torch.cat(list(rows), dim=1).clamp(0, 1)
+
+
+def _optimizer(model: GazeModel, settings: GazeTrainSettings, head_decay: float | None):
+    if isinstance(model, TGaze) and head_decay is not None:
+        groups = model.param_groups(head_decay)
+        groups[0]["weight_decay"] = settings.weight_decay
+    else:
+        groups = [{"params": model.parameters(), "weight_decay": settings.weight_decay}]
+    return torch.optim.Adam(groups, lr=settings.lr)
+
+
+# --- image heatmap models -------------------------------------------------------------------
+
+
+def image_loss(name: str) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+    """The loss of an image heatmap model: MSE (the seed's) or KL of the maps as distributions."""
+    if name == "mse":
+        return mse_heatmap_loss
+    if name == "kl":
+        return lambda pred, target: kl_loss(pred, target, pred_is="probs")
+    raise ValueError(f"loss must be one of {', '.join(IMAGE_LOSSES)}, got {name!r}")
+
+
+@torch.no_grad()
+def evaluate_image_model(
+    model: GazeModel, loader: DataLoader, loss_name: str, n_images: int = 0
+) -> tuple[dict[str, float], torch.Tensor | None]:
+    """Validation loss and every saliency metric (`all_metrics`), as `eval/...`; and the
+    side-by-side image of the first `n_images` examples."""
+    model.eval()
+    loss_fn = image_loss(loss_name)
+    mean = _Mean()
+    shown: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
+    for image, heatmap, fixations in loader:
+        pred = model(image)
+        scores = {"loss": float(loss_fn(pred, heatmap))}
+        scores.update(all_metrics(pred, heatmap, fixations))
+        mean.add(scores, len(image))
+        if sum(len(s[0]) for s in shown) < n_images:
+            shown.append((image, pred, heatmap))
+    picture = None
+    if shown:
+        frames, preds, targets = (torch.cat(parts)[:n_images] for parts in zip(*shown, strict=True))
+        picture = side_by_side(frames, preds, targets)
+    return {f"eval/{k}": v for k, v in mean.means().items()}, picture
+
+
+def train_image_model(
+    model: GazeModel,
+    train_set: Dataset,
+    val_set: Dataset,
+    loss_name: str,
+    settings: GazeTrainSettings,
+    logger: MetricLogger,
+    on_epoch: EpochHook | None = None,
+) -> dict[str, float]:
+    """Train an image heatmap model; returns the last epoch's train and eval metrics."""
+    loss_fn = image_loss(loss_name)
+    generator = torch.Generator().manual_seed(settings.seed)
+    train_loader = DataLoader(
+        train_set, batch_size=settings.batch_size, shuffle=True, generator=generator
+    )
+    val_loader = DataLoader(val_set, batch_size=settings.batch_size)
+    optimizer = _optimizer(model, settings, None)
+
+    def validate(epoch: int) -> dict[str, float]:
+        metrics, picture = evaluate_image_model(model, val_loader, loss_name, settings.images)
+        if picture is not None:
+            logger.image("gaze/val_frame_prediction_target", picture, epoch)
+        return metrics
+
+    metrics = validate(0)
+    logger.log(0, metrics)
+    for epoch in range(1, settings.epochs + 1):
+        # train
+        model.train()
+        t0, total, seen = time.perf_counter(), 0.0, 0
+        for image, heatmap, _ in train_loader:
+            loss = loss_fn(model(image), heatmap)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total += loss.item() * len(image)
+            seen += len(image)
+        train_s = time.perf_counter() - t0
+        # validate
+        metrics = {
+            "train/loss": total / max(seen, 1),
+            "time/epoch_s": train_s,
+            "time/samples_per_s": seen / max(train_s, 1e-9),
+            **validate(epoch),
+        }
+        logger.log(epoch, metrics)
+        if on_epoch is not None:
+            on_epoch(epoch, metrics)
+    return metrics
+
+
+# --- Atari gaze nets ------------------------------------------------------------------------
+
+
+@dataclass
+class AtariGazeData:
+    """Cached arrays and the rows of each split (rows with a gaze map)."""
+
+    arrays: AtariHeadArrays
+    train_rows: np.ndarray
+    val_rows: np.ndarray
+    val_fixations: np.ndarray  # (len(val_rows), R, R) bool: pixels holding a gaze sample
+    hard: np.ndarray  # (len(arrays),) bool: reaction time above the threshold
+
+
+@dataclass
+class _Samples:
+    """Training samples: real rows (j == i, lam == 0) and SMOTE-interpolated ones."""
+
+    i: np.ndarray
+    j: np.ndarray
+    lam: np.ndarray
+    hard: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.i)
+
+    def take(self, idx: np.ndarray) -> _Samples:
+        return _Samples(self.i[idx], self.j[idx], self.lam[idx], self.hard[idx])
+
+
+def atari_inputs(
+    arrays: AtariHeadArrays,
+    rows: np.ndarray,
+    other: np.ndarray | None = None,
+    lam: np.ndarray | None = None,
+) -> dict[str, torch.Tensor]:
+    """Float tensors of rows: frames (B, K, R, R) in [0, 1], flow (B, C, R, R), saliency and
+    gaze (B, 1, R, R); with `other` and `lam`, each is (1 - lam) x[rows] + lam x[other]."""
+
+    def gather(r: np.ndarray) -> dict[str, np.ndarray]:
+        order = np.argsort(r, kind="stable")  # sorted reads are faster on memory maps
+        inv = np.empty_like(order)
+        inv[order] = np.arange(len(order))
+        s = r[order]
+        return {
+            "frames": (arrays.stacks(s).astype(np.float32) / 255.0)[inv],
+            "flow": np.asarray(arrays.flow[s], dtype=np.float32)[inv],
+            "saliency": np.asarray(arrays.saliency[s], dtype=np.float32)[inv][:, None],
+            "gaze": np.asarray(arrays.gaze[s], dtype=np.float32)[inv][:, None],
+        }
+
+    x = gather(np.asarray(rows))
+    if other is not None and lam is not None and np.any(lam > 0):
+        y = gather(np.asarray(other))
+        w = np.asarray(lam, dtype=np.float32).reshape(-1, 1, 1, 1)
+        x = {k: (1.0 - w) * x[k] + w * y[k] for k in x}
+    return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in x.items()}
+
+
+def _forward(model: GazeModel, x: dict[str, torch.Tensor]):
+    """(log_probs, difficulty_logits or None, features or None) of an AGIL or T-Gaze net."""
+    if isinstance(model, TGaze):
+        return model(x["frames"], x["flow"], x["saliency"])
+    return model(x["frames"]), None, None
+
+
+def smote_features(
+    features: np.ndarray, hard: np.ndarray, ratio: float, k_neighbors: int, seed: int
+) -> np.ndarray:
+    """New hard-state feature vectors (M, D) so that (hard + M) / easy = `ratio` (imbalanced-
+    learn's SMOTE, `sampling_strategy=ratio`). Needs two hard rows to interpolate; with one,
+    SMOTE's interpolation degenerates to copies of it; with none, or a ratio already met,
+    there is nothing to add."""
+    hard = np.asarray(hard, dtype=bool)
+    n_hard, n_easy = int(hard.sum()), int((~hard).sum())
+    n_new = int(ratio * n_easy) - n_hard
+    if n_hard == 0 or n_easy == 0 or n_new <= 0:
+        return np.zeros((0, features.shape[1]), dtype=features.dtype)
+    if n_hard == 1:
+        return np.repeat(features[hard], n_new, axis=0)
+    from imblearn.over_sampling import SMOTE
+
+    sampler = SMOTE(
+        sampling_strategy=ratio, k_neighbors=min(k_neighbors, n_hard - 1), random_state=seed
+    )
+    resampled, _ = sampler.fit_resample(features, hard.astype(np.int64))
+    return resampled[len(features) :]  # imblearn appends the synthetic rows
+
+
+def temporal_neighbours(arrays: AtariHeadArrays) -> tuple[np.ndarray, np.ndarray]:
+    """(prev_ok, next_ok): whether row r - 1 / r + 1 is in r's trial segment (same trial, and
+    no change of a known episode id; the cache's segment rule)."""
+    trial = np.asarray(arrays.trial_id)
+    episode = np.asarray(arrays.episode_id)
+    same = (trial[1:] == trial[:-1]) & ~(
+        (episode[1:] != episode[:-1]) & (episode[1:] >= 0) & (episode[:-1] >= 0)
+    )
+    prev_ok = np.concatenate([[False], same])
+    next_ok = np.concatenate([same, [False]])
+    return prev_ok, next_ok
+
+
+def temporal_smote(
+    rows: np.ndarray,
+    hard: np.ndarray,
+    prev_ok: np.ndarray,
+    next_ok: np.ndarray,
+    ratio: float,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """New hard samples (i, j, lam) among `rows`: i a hard row, j its previous or next row in
+    the same segment (and in `rows`), lam ~ U(0, 0.5), so that (hard + M) / easy = `ratio`."""
+    rows = np.asarray(rows)
+    member = np.zeros(len(hard) + 1, dtype=bool)
+    member[rows] = True
+    is_hard = hard[rows]
+    n_new = int(ratio * int((~is_hard).sum())) - int(is_hard.sum())
+    candidates = rows[is_hard]
+    has_prev = prev_ok[candidates] & member[np.maximum(candidates - 1, 0)]
+    has_next = next_ok[candidates] & member[candidates + 1]
+    usable = has_prev | has_next
+    candidates, has_prev, has_next = candidates[usable], has_prev[usable], has_next[usable]
+    empty = np.zeros(0, dtype=np.int64)
+    if n_new <= 0 or not len(candidates):
+        return empty, empty, np.zeros(0, dtype=np.float32)
+    pick = rng.integers(len(candidates), size=n_new)
+    i = candidates[pick]
+    go_next = np.where(has_prev[pick] & has_next[pick], rng.random(n_new) < 0.5, has_next[pick])
+    j = np.where(go_next, i + 1, i - 1)
+    lam = rng.uniform(0.0, TEMPORAL_LAMBDA_MAX, size=n_new).astype(np.float32)
+    return i, j, lam
+
+
+@torch.no_grad()
+def _features_of(model: TGaze, arrays: AtariHeadArrays, rows: np.ndarray, batch: int) -> np.ndarray:
+    model.eval()
+    out = []
+    for s in range(0, len(rows), batch):
+        out.append(_forward(model, atari_inputs(arrays, rows[s : s + batch]))[2].numpy())
+    return np.concatenate(out) if out else np.zeros((0, model.feature_dim), np.float32)
+
+
+def _atari_loss(
+    log_probs: torch.Tensor,
+    gaze: torch.Tensor,
+    logits: torch.Tensor | None,
+    hard: torch.Tensor,
+    diff: DifficultySettings | None,
+) -> tuple[torch.Tensor, dict[str, float]]:
+    kl = kl_loss(log_probs, gaze)  # AGIL's KL, eps 1e-10
+    if logits is None or diff is None:
+        return kl, {"kl": kl.item()}
+    fl = focal_loss(logits, hard, alpha=diff.focal_alpha, gamma=diff.focal_gamma)
+    # 0.3*KL + 0.7*FL, TAGIL §3 (weights in config)
+    return diff.kl_weight * kl + diff.focal_weight * fl, {"kl": kl.item(), "focal": fl.item()}
+
+
+@torch.no_grad()
+def evaluate_atari_model(
+    model: GazeModel,
+    data: AtariGazeData,
+    batch_size: int,
+    diff: DifficultySettings | None,
+    n_images: int = 0,
+) -> tuple[dict[str, float], torch.Tensor | None]:
+    """Validation: loss, gaze metrics (IoU@0.3, KL, CC, NSS, AUC-Judd, SIM) of the predicted
+    distribution, and for T-Gaze difficulty accuracy, recall on hard states and the fraction
+    predicted hard."""
+    model.eval()
+    mean = _Mean()
+    correct = hard_total = hard_found = predicted_hard = 0
+    picture = None
+    rows = data.val_rows
+    for s in range(0, len(rows), batch_size):
+        r = rows[s : s + batch_size]
+        x = atari_inputs(data.arrays, r)
+        log_probs, logits, _ = _forward(model, x)
+        hard = torch.from_numpy(data.hard[r])
+        loss, parts = _atari_loss(log_probs, x["gaze"], logits, hard, diff)
+        probs = log_probs.exp()
+        fixations = torch.from_numpy(data.val_fixations[s : s + batch_size]).float()[:, None]
+        scores = all_metrics(probs, x["gaze"], fixations)
+        mean.add(
+            {"loss": float(loss), **parts, **{k: scores[k] for k in ATARI_GAZE_METRICS}}, len(r)
+        )
+        if logits is not None:
+            pred_hard = logits.argmax(dim=1).bool()
+            correct += int((pred_hard == hard).sum())
+            hard_total += int(hard.sum())
+            hard_found += int((pred_hard & hard).sum())
+            predicted_hard += int(pred_hard.sum())
+        if picture is None and n_images > 0:
+            k = min(n_images, len(r))
+            picture = side_by_side(x["frames"][:k, -1:], probs[:k], x["gaze"][:k])
+    metrics = {f"eval/{k}": v for k, v in mean.means().items()}
+    if diff is not None and len(rows):
+        metrics["eval/difficulty_accuracy"] = correct / len(rows)
+        metrics["eval/hard_recall"] = hard_found / hard_total if hard_total else math.nan
+        metrics["eval/predicted_hard_fraction"] = predicted_hard / len(rows)
+        metrics["eval/hard_fraction"] = hard_total / len(rows)
+    return metrics, picture
+
+
+def train_atari_model(
+    model: GazeModel,
+    data: AtariGazeData,
+    settings: GazeTrainSettings,
+    diff: DifficultySettings | None,
+    logger: MetricLogger,
+    on_epoch: EpochHook | None = None,
+) -> dict[str, float]:
+    """Train AGIL (KL) or T-Gaze (weighted KL + focal loss, optional SMOTE); returns the last
+    epoch's train and eval metrics."""
+    rng = np.random.default_rng(settings.seed)
+    optimizer = _optimizer(model, settings, diff.weight_decay if diff else None)
+    real = _Samples(
+        data.train_rows,
+        data.train_rows,
+        np.zeros(len(data.train_rows), dtype=np.float32),
+        data.hard[data.train_rows],
+    )
+    smote = diff.smote if diff is not None else "none"
+    neighbours = temporal_neighbours(data.arrays) if smote == "temporal" else None
+
+    def validate(epoch: int) -> dict[str, float]:
+        metrics, picture = evaluate_atari_model(
+            model, data, settings.batch_size, diff, settings.images
+        )
+        if picture is not None:
+            logger.image("gaze/val_frame_prediction_target", picture, epoch)
+        return metrics
+
+    metrics = validate(0)
+    logger.log(0, metrics)
+    for epoch in range(1, settings.epochs + 1):
+        t0 = time.perf_counter()
+        # oversample hard states
+        samples, synthetic = real, np.zeros((0, 1), dtype=np.float32)
+        if smote == "temporal":
+            i, j, lam = temporal_smote(
+                data.train_rows, data.hard, *neighbours, diff.smote_ratio, rng
+            )
+            samples = _Samples(
+                np.concatenate([real.i, i]),
+                np.concatenate([real.j, j]),
+                np.concatenate([real.lam, lam]),
+                np.concatenate([real.hard, np.ones(len(i), dtype=bool)]),
+            )
+        elif smote == "feature":
+            features = _features_of(model, data.arrays, data.train_rows, settings.batch_size)
+            synthetic = smote_features(
+                features,
+                real.hard,
+                diff.smote_ratio,
+                diff.smote_k_neighbors,
+                int(rng.integers(2**31)),
+            )
+        samples = samples.take(rng.permutation(len(samples)))
+        n_batches = max(1, math.ceil(len(samples) / settings.batch_size))
+        synthetic = synthetic[rng.permutation(len(synthetic))]
+        synthetic_parts = np.array_split(synthetic, n_batches)
+        # train
+        model.train()
+        totals = _Mean()
+        labels_seen = hard_seen = 0
+        for b in range(n_batches):
+            batch = samples.take(
+                np.arange(b * settings.batch_size, min((b + 1) * settings.batch_size, len(samples)))
+            )
+            x = atari_inputs(data.arrays, batch.i, batch.j, batch.lam)
+            log_probs, logits, _ = _forward(model, x)
+            hard = torch.from_numpy(batch.hard)
+            if logits is not None and len(synthetic_parts[b]):
+                extra = model.difficulty_from_features(torch.from_numpy(synthetic_parts[b]))
+                logits = torch.cat([logits, extra])
+                hard = torch.cat([hard, torch.ones(len(extra), dtype=torch.bool)])
+            loss, parts = _atari_loss(log_probs, x["gaze"], logits, hard, diff)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            totals.add({"loss": loss.item(), **parts}, len(batch))
+            labels_seen += len(hard)
+            hard_seen += int(hard.sum())
+        train_s = time.perf_counter() - t0
+        # validate
+        metrics = {f"train/{k}": v for k, v in totals.means().items()}
+        if diff is not None:
+            metrics["train/hard_fraction"] = hard_seen / max(labels_seen, 1)
+        metrics.update(
+            {
+                "time/epoch_s": train_s,
+                "time/samples_per_s": len(samples) / max(train_s, 1e-9),
+                **validate(epoch),
+            }
+        )
+        logger.log(epoch, metrics)
+        if on_epoch is not None:
+            on_epoch(epoch, metrics)
+    return metrics
+
+
+def atari_fixation_maps(
+    labels_by_trial: dict[int, Any], arrays: AtariHeadArrays, rows: np.ndarray
+) -> np.ndarray:
+    """(len(rows), R, R) bool maps of the pixels holding a gaze sample (for NSS and AUC-Judd),
+    from each trial's `AtariHeadLabels` matched to the cached rows by frame id."""
+    from gazebench.envs.atari import ATARI_FRAME_HEIGHT, ATARI_FRAME_WIDTH
+    from gazebench.gaze.heatmap import rescale_points
+
+    r = int(arrays.frames.shape[-1])
+    maps = np.zeros((len(rows), r, r), dtype=bool)
+    index = {
+        tid: {fid: k for k, fid in enumerate(labels.frame_ids)}
+        for tid, labels in labels_by_trial.items()
+    }
+    trial_ids = np.asarray(arrays.trial_id)[rows]
+    frame_ids = np.asarray(arrays.frame_id)[rows]
+    for n, (tid, fid) in enumerate(zip(trial_ids, frame_ids, strict=True)):
+        labels = labels_by_trial[int(tid)]
+        pts = rescale_points(
+            labels.gaze(index[int(tid)][str(fid)]),
+            (ATARI_FRAME_WIDTH, ATARI_FRAME_HEIGHT),
+            (r, r),
+        )
+        col = np.clip(np.floor(pts[:, 0]).astype(int), 0, r - 1)
+        row = np.clip(np.floor(pts[:, 1]).astype(int), 0, r - 1)
+        maps[n, row, col] = True
+    return maps
+
+
+__all__ = [
+    "ATARI_GAZE_METRICS",
+    "AtariGazeData",
+    "DifficultySettings",
+    "GazeTrainSettings",
+    "IMAGE_LOSSES",
+    "SMOTE_MODES",
+    "atari_fixation_maps",
+    "atari_inputs",
+    "evaluate_atari_model",
+    "evaluate_image_model",
+    "image_loss",
+    "side_by_side",
+    "smote_features",
+    "temporal_neighbours",
+    "temporal_smote",
+    "train_atari_model",
+    "train_image_model",
+]

@@ -1,0 +1,413 @@
+"""`gazebench train-gaze`: train a gaze model. `run(cfg)` is callable in-process by tests.
+
+- Image heatmap models (`model=fast_heatmap|resnet_heatmap`) train on SALICON-layout data
+  (`dataset=salicon dataset.root=...`); with `dataset.root=null` a kitchen-gaze set is written
+  into the run dir first, so the command works offline out of the box.
+- Atari gaze nets (`model=agil|tgaze`) train on Atari-HEAD (`dataset=atari_head
+  dataset.root=... dataset.game=breakout`), split by load_trial chains and preprocessed into a
+  cache; with `dataset.root=null` synthetic demonstrations are written into the run dir first.
+
+Outputs in the run dir: `gaze.pt` (`gazebench.gaze.models.to_checkpoint`: the model's name,
+kind "image" or "atari", constructor kwargs and weights, plus the input resolution, the final
+metrics and the config; load it with `from_checkpoint(path, kind=...)`), one checkpoint of the
+same format per epoch under checkpoints/, metrics.jsonl, TensorBoard logs and summary.json.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from hydra.utils import get_class, instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from gazebench.gaze.data import ON_ERROR_CHOICES, DatasetError
+from gazebench.gaze.models import ATARI_KIND, GAZE_MODELS, IMAGE_KIND, GazeModel, to_checkpoint
+from gazebench.gaze.train import (
+    IMAGE_LOSSES,
+    SMOTE_MODES,
+    AtariGazeData,
+    DifficultySettings,
+    GazeTrainSettings,
+    atari_fixation_maps,
+    train_atari_model,
+    train_image_model,
+)
+from gazebench.runtime.checkpoint import CHECKPOINT_DIR, save_checkpoint
+from gazebench.runtime.errors import ConfigError, GazebenchError
+from gazebench.runtime.hydra_entry import write_summary
+from gazebench.runtime.metrics_log import MetricLogger
+from gazebench.runtime.seeding import seed_everything
+from gazebench.runtime.validate import require_choice, require_int, require_number
+
+log = logging.getLogger(__name__)
+GAZE_FILE = "gaze.pt"
+DATASET_KINDS = {"salicon": IMAGE_KIND, "atari_head": ATARI_KIND}
+# Keys of a conf/model/*.yaml that describe the model rather than construct it.
+_MODEL_META_KEYS = ("name", "default_loss")
+# The smallest input each model's convolutions accept: AGIL's encoder (8/4, 4/2, 3/1) needs 36
+# px; ResNet18 downsamples 32 times; FastHeatmap 8 times.
+_MIN_RESOLUTION = {"fast_heatmap": 8, "resnet_heatmap": 32, "agil": 36, "tgaze": 36}
+_FLOW_CHANNELS = {"dxdy": 2, "magnitude": 1}
+# A synthetic Atari-HEAD set chains trial 2 to trial 1, so it needs 3 trials for two chains.
+_MIN_SYNTH_TRIALS = 3
+
+
+def _model_class(cfg: DictConfig) -> type[GazeModel]:
+    target = OmegaConf.select(cfg, "model._target_")
+    try:
+        cls = get_class(str(target))
+    except Exception as e:  # hydra raises ImportError or ValueError wrapped variously
+        raise ConfigError(f"model._target_={target!r}: cannot be imported") from e
+    if cls not in GAZE_MODELS.values():
+        raise ConfigError(
+            f"model._target_={target!r}: not a gaze model; known: {', '.join(GAZE_MODELS)}"
+        )
+    return cls
+
+
+def _require_bool(cfg: DictConfig, key: str) -> None:
+    value = OmegaConf.select(cfg, key)
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key}={value!r}: must be true or false")
+
+
+def _validate_image_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
+    require_int(cfg, "dataset.resolution", minimum=_MIN_RESOLUTION[cls.model_name])
+    require_number(cfg, "dataset.sigma_px", low=0.0)
+    _require_bool(cfg, "dataset.use_maps")
+    root = OmegaConf.select(cfg, "dataset.root")
+    if root is not None:
+        if not Path(str(root)).is_dir():
+            raise ConfigError(f"dataset.root={root}: no such folder")
+        return
+    from gazebench.envs.factory import validate_env_config
+    from gazebench.gaze.data.kitchen_gaze import validate_kitchen_gaze_config
+
+    validate_env_config(cfg.env)
+    validate_kitchen_gaze_config(cfg, "dataset.generate.")
+
+
+def _validate_atari_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
+    from gazebench.gaze.data.atari_head import normalise_game_name
+    from gazebench.gaze.data.atari_synth import synth_games
+    from gazebench.gaze.flow import FLOW_MODES
+
+    require_int(cfg, "dataset.resolution", minimum=_MIN_RESOLUTION[cls.model_name])
+    require_int(cfg, "dataset.frame_stack", minimum=1)
+    require_number(
+        cfg, "dataset.val_fraction", 0.0, 1.0, low_inclusive=False, high_inclusive=False
+    )
+    flow_mode = require_choice(cfg, "dataset.flow_mode", FLOW_MODES)
+    require_choice(cfg, "dataset.on_error", ON_ERROR_CHOICES)
+    require_int(cfg, "dataset.threads", minimum=1)
+    require_number(cfg, "dataset.hard_threshold_ms", low=0.0)
+    if OmegaConf.select(cfg, "dataset.gaze_sigma_px") is not None:
+        require_number(cfg, "dataset.gaze_sigma_px", low=0.0)
+    if cls.model_name == "tgaze":
+        flow = require_int(cfg, "model.flow_channels", minimum=0)
+        if flow not in (0, _FLOW_CHANNELS[flow_mode]):
+            raise ConfigError(
+                f"model.flow_channels={flow}: dataset.flow_mode={flow_mode} gives "
+                f"{_FLOW_CHANNELS[flow_mode]} flow channels (or use 0 to drop the branch)"
+            )
+        require_choice(cfg, "model.saliency_channels", (0, 1))
+    root = OmegaConf.select(cfg, "dataset.root")
+    if root is not None:
+        if not Path(str(root)).is_dir():
+            raise ConfigError(f"dataset.root={root}: no such folder")
+        return
+    games = synth_games()
+    game = str(OmegaConf.select(cfg, "dataset.synth.game"))
+    if normalise_game_name(game) not in {normalise_game_name(g) for g in games}:
+        raise ConfigError(
+            f"dataset.game={game!r}: has no synthetic demonstrator to generate data with "
+            f"(dataset.root=null); choose one of {', '.join(games)} or set dataset.root"
+        )
+    trials = require_int(cfg, "dataset.synth.trials", minimum=1)
+    if trials < _MIN_SYNTH_TRIALS:
+        raise ConfigError(
+            f"dataset.synth.trials={trials}: a synthetic set needs >= {_MIN_SYNTH_TRIALS} trials "
+            "for a train/val split by load_trial chains (trial 2 continues trial 1)"
+        )
+    require_int(cfg, "dataset.synth.frames", minimum=1)
+    require_int(cfg, "dataset.synth.frameskip", minimum=1)
+    require_number(cfg, "dataset.synth.repeat_action_probability", 0.0, 1.0)
+
+
+def validate(cfg: DictConfig) -> None:
+    name = require_choice(cfg, "model.name", GAZE_MODELS)
+    cls = _model_class(cfg)
+    if cls.model_name != name:
+        raise ConfigError(f"model.name={name!r}: model._target_ builds {cls.model_name}")
+    dataset = require_choice(cfg, "dataset.name", DATASET_KINDS)
+    if cls.kind != DATASET_KINDS[dataset]:
+        fits = [d for d, k in DATASET_KINDS.items() if k == cls.kind]
+        models = [m for m, c in GAZE_MODELS.items() if c.kind == DATASET_KINDS[dataset]]
+        raise ConfigError(
+            f"model={name} is an {cls.kind} gaze model and cannot train on dataset={dataset} "
+            f"({DATASET_KINDS[dataset]} data); use dataset={'|'.join(fits)} or "
+            f"model={'|'.join(models)}"
+        )
+    loss = require_choice(cfg, "loss", IMAGE_LOSSES)
+    if cls.kind == ATARI_KIND and loss != "kl":
+        raise ConfigError(
+            f"loss={loss}: model={name} predicts a spatial log-softmax and trains with loss=kl"
+        )
+    smote = require_choice(cfg, "smote", SMOTE_MODES)
+    if smote != "none" and name != "tgaze":
+        raise ConfigError(
+            f"smote={smote}: only model=tgaze has a difficulty head to oversample hard states for"
+        )
+    require_int(cfg, "gaze_train.epochs", minimum=1)
+    require_int(cfg, "gaze_train.batch_size", minimum=1)
+    require_number(cfg, "gaze_train.lr", low=0.0, low_inclusive=False)
+    require_number(cfg, "gaze_train.weight_decay", low=0.0)
+    require_int(cfg, "gaze_train.images", minimum=0)
+    require_int(cfg, "gaze_train.keep_checkpoints", minimum=1)
+    _require_bool(cfg, "gaze_train.tensorboard")
+    if OmegaConf.select(cfg, "gaze_train.threads") is not None:
+        require_int(cfg, "gaze_train.threads", minimum=1)
+    if name == "tgaze":
+        for key in ("kl_weight", "focal_weight", "focal_gamma", "weight_decay"):
+            require_number(cfg, f"difficulty.{key}", low=0.0)
+        require_number(cfg, "difficulty.focal_alpha", 0.0, 1.0)
+        require_number(cfg, "difficulty.smote_ratio", 0.0, 1.0, low_inclusive=False)
+        require_int(cfg, "difficulty.smote_k_neighbors", minimum=1)
+    if cls.kind == IMAGE_KIND:
+        _validate_image_dataset(cfg, cls)
+    else:
+        _validate_atari_dataset(cfg, cls)
+
+
+@contextlib.contextmanager
+def _dataset_errors() -> Iterator[None]:
+    """A dataset problem (a missing folder, an empty split, a bad row) is one line, exit 2."""
+    try:
+        yield
+    except DatasetError as e:
+        raise GazebenchError(str(e)) from e
+
+
+def _image_data(cfg: DictConfig, run_dir: Path) -> tuple[Any, Any, dict[str, Any]]:
+    from gazebench.envs.factory import env_kwargs
+    from gazebench.gaze.data.kitchen_gaze import kitchen_gaze_from_config
+    from gazebench.gaze.data.salicon import SaliconDataset
+
+    ds = cfg.dataset
+    info: dict[str, Any] = {"name": ds.name}
+    if ds.root is None:
+        root = run_dir / "kitchen_gaze"
+        t0 = time.perf_counter()
+        written = kitchen_gaze_from_config(ds.generate, env_kwargs(cfg.env), root, int(cfg.seed))
+        log.info(
+            "wrote a kitchen-gaze set to %s in %.1f s: %s images, target visible in %s",
+            root,
+            time.perf_counter() - t0,
+            written.counts,
+            written.target_visible,
+        )
+        info["generated"] = True
+    else:
+        root = Path(str(ds.root))
+        info["generated"] = False
+    info["root"] = str(root)
+    kwargs = {"resolution": int(ds.resolution), "sigma_px": float(ds.sigma_px)}
+    train = SaliconDataset(root, "train", use_maps=bool(ds.use_maps), **kwargs)
+    val = SaliconDataset(root, "val", use_maps=bool(ds.use_maps), **kwargs)
+    info["images"] = {"train": len(train), "val": len(val)}
+    return train, val, info
+
+
+def _atari_data(cfg: DictConfig, run_dir: Path) -> tuple[AtariGazeData, dict[str, Any]]:
+    from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
+    from gazebench.gaze.data.atari_head import AtariHeadDataset, split_trials
+    from gazebench.gaze.data.atari_synth import write_atari_head_synth
+
+    ds = cfg.dataset
+    info: dict[str, Any] = {"name": ds.name, "game": str(ds.game)}
+    if ds.root is None:
+        root = run_dir / "atari_head"
+        s = ds.synth
+        write_atari_head_synth(
+            root,
+            game=str(s.game),
+            trials=int(s.trials),
+            frames=int(s.frames),
+            seed=int(cfg.seed),
+            frameskip=int(s.frameskip),
+            repeat_action_probability=float(s.repeat_action_probability),
+            as_zip=bool(s.as_zip),
+        )
+        # A set made for this run only caches inside it, not in the shared cache.
+        cache_dir = run_dir / "cache"
+        info["generated"] = True
+    else:
+        root, cache_dir = Path(str(ds.root)), Path(str(ds.cache_dir))
+        info["generated"] = False
+    info["root"] = str(root)
+    settings = AtariPreprocessSettings(
+        resolution=int(ds.resolution),
+        frame_stack=int(ds.frame_stack),
+        flow_mode=str(ds.flow_mode),
+        gaze_sigma_px=None if ds.gaze_sigma_px is None else float(ds.gaze_sigma_px),
+        threads=int(ds.threads),
+    )
+    with AtariHeadDataset(root, str(ds.game), on_error=str(ds.on_error)) as dataset:
+        train_trials, val_trials = split_trials(
+            dataset.trials, float(ds.val_fraction), int(cfg.seed)
+        )
+        if not val_trials:
+            chains = len({t.chain_id for t in dataset.trials})
+            raise DatasetError(
+                f"dataset split 'val' of {root} (game {dataset.game}) is empty: its "
+                f"{len(dataset.trials)} trials form {chains} load_trial chain(s), and a split "
+                "needs at least two"
+            )
+        t0 = time.perf_counter()
+        arrays = load_or_build_cache(dataset, cache_dir, settings)
+        log.info(
+            "Atari-HEAD cache %s (%s, %.1f s): %d frames",
+            arrays.path,
+            "hit" if arrays.cache_hit else "built",
+            time.perf_counter() - t0,
+            len(arrays),
+        )
+        has_gaze = np.asarray(arrays.has_gaze)
+        trial_id = np.asarray(arrays.trial_id)
+
+        def rows_of(trials: list) -> np.ndarray:
+            return np.flatnonzero(np.isin(trial_id, [t.trial_id for t in trials]) & has_gaze)
+
+        train_rows, val_rows = rows_of(train_trials), rows_of(val_trials)
+        for split, rows in (("train", train_rows), ("val", val_rows)):
+            if not len(rows):
+                raise DatasetError(
+                    f"dataset split '{split}' of {root} (game {dataset.game}) is empty: "
+                    "none of its frames has gaze samples"
+                )
+        labels = {t.trial_id: dataset.read_labels(t) for t in val_trials}
+        val_fixations = atari_fixation_maps(labels, arrays, val_rows)
+    hard = arrays.hard(float(ds.hard_threshold_ms))
+    info.update(
+        {
+            "cache": str(arrays.path),
+            "trials": {
+                "train": [t.trial_id for t in train_trials],
+                "val": [t.trial_id for t in val_trials],
+            },
+            "frames": {"train": int(len(train_rows)), "val": int(len(val_rows))},
+            "hard_fraction": {
+                "train": float(hard[train_rows].mean()),
+                "val": float(hard[val_rows].mean()),
+            },
+        }
+    )
+    return AtariGazeData(arrays, train_rows, val_rows, val_fixations, hard), info
+
+
+def _build_model(cfg: DictConfig) -> GazeModel:
+    from hydra.errors import InstantiationException
+
+    kwargs = OmegaConf.to_container(cfg.model, resolve=True)
+    for key in _MODEL_META_KEYS:
+        kwargs.pop(key, None)
+    try:
+        return instantiate(kwargs)
+    except InstantiationException as e:
+        if isinstance(e.__cause__, GazebenchError):  # e.g. a model.weights file that is missing
+            raise e.__cause__ from None
+        raise
+
+
+def _prune(ckpt_dir: Path, keep: int) -> None:
+    for old in sorted(ckpt_dir.glob("epoch_*.pt"))[:-keep]:
+        old.unlink(missing_ok=True)
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    run_dir = Path(cfg.paths.output_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(int(cfg.gaze_train.threads or os.cpu_count() or 1))
+    seed_everything(int(cfg.seed))
+    cls = _model_class(cfg)
+    started = time.perf_counter()
+    model = _build_model(cfg)  # first: a bad model.weights fails before any data is written
+    with _dataset_errors():
+        if cls.kind == IMAGE_KIND:
+            train_set, val_set, data_info = _image_data(cfg, run_dir)
+        else:
+            atari, data_info = _atari_data(cfg, run_dir)
+    settings = GazeTrainSettings(
+        epochs=int(cfg.gaze_train.epochs),
+        batch_size=int(cfg.gaze_train.batch_size),
+        lr=float(cfg.gaze_train.lr),
+        weight_decay=float(cfg.gaze_train.weight_decay),
+        images=int(cfg.gaze_train.images),
+        seed=int(cfg.seed),
+    )
+    config = OmegaConf.to_container(cfg, resolve=True)
+    config.pop("paths", None)
+    resolution = int(cfg.dataset.resolution)
+
+    def payload(epoch: int, metrics: dict[str, float]) -> dict[str, Any]:
+        return {
+            **to_checkpoint(model),
+            "resolution": resolution,
+            "epoch": epoch,
+            "metrics": {k: float(v) for k, v in metrics.items()},
+            "config": config,
+        }
+
+    ckpt_dir = run_dir / CHECKPOINT_DIR
+    keep = int(cfg.gaze_train.keep_checkpoints)
+
+    def on_epoch(epoch: int, metrics: dict[str, float]) -> None:
+        save_checkpoint(ckpt_dir / f"epoch_{epoch:03d}.pt", payload(epoch, metrics))
+        _prune(ckpt_dir, keep)
+
+    log.info("gaze model: %s (%s), data: %s", cls.model_name, cls.kind, data_info)
+    logger = MetricLogger(run_dir, tensorboard=bool(cfg.gaze_train.tensorboard))
+    try:
+        with _dataset_errors():
+            if cls.kind == IMAGE_KIND:
+                metrics = train_image_model(
+                    model, train_set, val_set, str(cfg.loss), settings, logger, on_epoch
+                )
+            else:
+                diff = None
+                if cls.model_name == "tgaze":
+                    d = cfg.difficulty
+                    diff = DifficultySettings(
+                        hard_threshold_ms=float(cfg.dataset.hard_threshold_ms),
+                        kl_weight=float(d.kl_weight),
+                        focal_weight=float(d.focal_weight),
+                        focal_alpha=float(d.focal_alpha),
+                        focal_gamma=float(d.focal_gamma),
+                        weight_decay=float(d.weight_decay),
+                        smote=str(cfg.smote),
+                        smote_ratio=float(d.smote_ratio),
+                        smote_k_neighbors=int(d.smote_k_neighbors),
+                    )
+                metrics = train_atari_model(model, atari, settings, diff, logger, on_epoch)
+    finally:
+        logger.close()
+    gaze_path = save_checkpoint(run_dir / GAZE_FILE, payload(settings.epochs, metrics))
+    write_summary(
+        cfg,
+        metrics,
+        model=cls.model_name,
+        kind=cls.kind,
+        gaze_checkpoint=str(gaze_path),
+        epochs=settings.epochs,
+        dataset=data_info,
+        wall_s=time.perf_counter() - started,
+    )
+    return metrics

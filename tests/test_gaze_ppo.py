@@ -1,0 +1,117 @@
+"""Gaze in PPO: sources, the gaze reward, train/eval with fusion, and the bad-input cases."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+
+from gazebench.gaze.models import AGILGazeNet, FastHeatmap, to_checkpoint
+from gazebench.gaze.provider import GazeSource, GazeTransform, gaze_iou
+from gazebench.runtime.errors import CheckpointError, ConfigError
+from gazebench.tasks import ablate, evaluate, train_ppo
+
+
+class FixedGaze(GazeSource):
+    def __init__(self, heat: torch.Tensor):
+        self.heat = heat
+
+    def __call__(self, pixels, extras=None):
+        return self.heat.expand(pixels.shape[0], *self.heat.shape[-2:])
+
+
+def _gaze_file(tmp_path: Path, model) -> Path:
+    path = tmp_path / "gaze_run" / "gaze.pt"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(to_checkpoint(model), path)
+    return path
+
+
+def test_gaze_reward_is_scale_times_iou_on_non_success_steps():
+    heat = torch.zeros(4, 4)
+    heat[:2, :2] = 1.0  # gaze on the top-left 2x2 block
+    mask = torch.zeros(2, 4, 4, dtype=torch.bool)
+    mask[:, :2, :] = True  # target on the top two rows: IoU = 4 / 8
+    td = TensorDict(
+        {
+            "pixels": torch.zeros(2, 4, 4, 3, dtype=torch.uint8),
+            "target_mask": mask,
+            "success": torch.tensor([False, True]),
+            "reward": torch.tensor([[0.1], [0.1]]),
+        },
+        [2],
+    )
+    out = GazeTransform(FixedGaze(heat), reward_scale=2.0, threshold=0.3)._call(td)
+    assert out["reward"][0].item() == pytest.approx(0.1 + 2.0 * 0.5)
+    assert out["reward"][1].item() == pytest.approx(0.1)  # success steps get no gaze bonus
+    assert out["gaze"].shape == (2, 1, 4, 4) and out["gaze"].dtype == torch.uint8
+    assert out["gaze"][0, 0, 0, 0] == 255 and out["gaze"][0, 0, 3, 3] == 0
+    assert gaze_iou(heat.expand(2, 4, 4), ~mask, 0.3).tolist() == pytest.approx([0.0, 0.0])
+
+
+def test_train_and_eval_with_weighted_fusion_and_learned_gaze(tiny_cfg, tmp_path):
+    gaze_pt = _gaze_file(tmp_path, FastHeatmap(resolution=32))
+    cfg = tiny_cfg(["fusion=weighted", "gaze=learned", f"gaze.checkpoint={gaze_pt.parent}", "reward.gaze_scale=0.5"])
+    train_ppo.run(cfg)
+    run_dir = Path(cfg.paths.output_dir)
+    ev = tiny_cfg([f"checkpoint={run_dir}", "episodes=2", "video=true", "video_episodes=1"], sub="eval", config_name="eval")
+    metrics = evaluate.run(ev)
+    assert 0.0 <= metrics["eval/gaze_iou"] <= 1.0
+    out = json.loads((Path(ev.paths.output_dir) / "eval.json").read_text())
+    assert all("gaze_iou" in e for e in out["episodes"]) and len(out["episodes"]) == 2
+    assert (Path(ev.paths.output_dir) / "eval.mp4").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("fusion", ["channel", "bottleneck", "weighted"])
+def test_fusion_without_gaze_is_refused(tiny_cfg, fusion):
+    with pytest.raises(ConfigError, match="needs a gaze source"):
+        train_ppo.validate(tiny_cfg([f"fusion={fusion}"]))
+
+
+def test_learned_gaze_of_the_wrong_kind_is_refused(tiny_cfg, tmp_path):
+    atari = _gaze_file(tmp_path, AGILGazeNet())
+    with pytest.raises(CheckpointError, match="atari"):
+        train_ppo.validate(tiny_cfg(["fusion=weighted", "gaze=learned", f"gaze.checkpoint={atari}"]))
+    ppo_run = tiny_cfg(["train.total_frames=64"], sub="ppo")
+    train_ppo.run(ppo_run)
+    with pytest.raises(CheckpointError, match="policy run dir"):
+        train_ppo.validate(tiny_cfg(["gaze=learned", f"gaze.checkpoint={ppo_run.paths.output_dir}"], sub="x"))
+    with pytest.raises(CheckpointError, match="'ppo' checkpoint"):
+        ckpt = Path(ppo_run.paths.output_dir) / "checkpoints" / "latest.pt"
+        train_ppo.validate(tiny_cfg(["gaze=learned", f"gaze.checkpoint={ckpt}"], sub="y"))
+
+
+def test_heatmap_resolution_must_match_env(tiny_cfg, tmp_path):
+    gaze_pt = _gaze_file(tmp_path, FastHeatmap(resolution=48))
+    with pytest.raises(ConfigError, match="48x48.*env.resolution=32"):
+        train_ppo.validate(tiny_cfg(["fusion=weighted", "gaze=learned", f"gaze.checkpoint={gaze_pt}"]))
+
+
+def test_auto_checkpoint_without_a_gaze_run_names_the_command(tiny_cfg, tmp_path, monkeypatch):
+    cfg = tiny_cfg(["fusion=weighted", "gaze=learned"])
+    cfg.paths.runs_dir = str(tmp_path / "empty_runs")
+    with pytest.raises(ConfigError, match="gazebench train-gaze"):
+        train_ppo.validate(cfg)
+
+
+def test_tiny_ablation_writes_its_table(tiny_cfg):
+    cfg = tiny_cfg(
+        ["ablation=seed000", "ablation.seeds=2", "ablation.eval_episodes=0", "ablation.grid.fusion=[none,weighted]",
+         "overrides=['debug=tiny','gaze=saliency','train.total_frames=128']"],
+        sub="ablate",
+        config_name="ablate",
+    )
+    ablate.validate(cfg)
+    result = ablate.run(cfg)
+    run_dir = Path(cfg.paths.output_dir)
+    assert result["runs"] == 2 * 2 * 2
+    table = (run_dir / "ablation.md").read_text()
+    assert "success_rate" in table and "±" in table
+    rows = (run_dir / "ablation.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 4  # header + fusion x gaze_scale cells
+    assert (run_dir / "ablation.png").stat().st_size > 0
+    assert OmegaConf.load(run_dir / "7" / ".hydra" / "config.yaml").seed == 1

@@ -1,0 +1,277 @@
+"""train-tagil: tiny BC / AGIL / TAGIL runs, TAGIL's weighted loss, exact resume, bad input,
+and the ablation statistics."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+from omegaconf import OmegaConf
+from scipy import stats
+
+from gazebench.algos import bc
+from gazebench.algos.stats import mean_std_table, welch_ttest
+from gazebench.gaze.models import AGILGazeNet, FastHeatmap, TGaze, to_checkpoint
+from gazebench.models.bc_policy import GazePredictor, ImitationPolicy, gaze_mask
+from gazebench.runtime.checkpoint import load_checkpoint
+from gazebench.runtime.errors import CheckpointError, ConfigError, GazebenchError
+from gazebench.runtime.hydra_entry import execute
+from gazebench.runtime.metrics_log import read_metrics
+from gazebench.tasks import train_tagil
+
+
+@pytest.fixture(scope="module")
+def shared(tmp_path_factory):
+    """One cache dir (synthetic demonstrations + preprocessing) and gaze checkpoints for all."""
+    d = tmp_path_factory.mktemp("tagil")
+    torch.manual_seed(0)
+    torch.save(to_checkpoint(TGaze()), d / "tgaze.pt")
+    torch.save(to_checkpoint(AGILGazeNet()), d / "agil.pt")
+    torch.save(to_checkpoint(FastHeatmap()), d / "image.pt")
+    return d
+
+
+@pytest.fixture
+def cfg_for(tiny_cfg, shared):
+    def _make(overrides: list[str] | None = None, sub: str = "run"):
+        return tiny_cfg(
+            [f"demos.cache_dir={shared / 'cache'}", *(overrides or [])],
+            sub=sub,
+            config_name="train_tagil",
+        )
+
+    return _make
+
+
+def _summary(cfg) -> dict:
+    return json.loads((Path(cfg.paths.output_dir) / "summary.json").read_text())
+
+
+# -- tiny runs --------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("policy", "gaze"), [("bc", None), ("agil", "agil.pt"), ("tagil", "tgaze.pt")]
+)
+def test_tiny_run_of_each_policy(cfg_for, shared, policy, gaze):
+    overrides = [f"policy={policy}"]
+    if gaze:
+        overrides.append(f"gaze.checkpoint={shared / gaze}")
+    if policy == "tagil":  # one short ALE rollout, through the T-Gaze flow + saliency path
+        overrides += ["eval.rollouts=1", "eval.max_steps=8"]
+    cfg = cfg_for(overrides)
+    metrics = train_tagil.run(cfg)
+    run_dir = Path(cfg.paths.output_dir)
+
+    assert 0.0 <= metrics["eval/accuracy"] <= 1.0
+    assert metrics["train/epochs"] == 2
+    summary = _summary(cfg)
+    assert summary["metrics"]["eval/accuracy"] == metrics["eval/accuracy"]
+    assert summary["policy"] == policy
+    # The split is by load_trial chain: trial 181 continues 150, so they stay together.
+    data = summary["data"]
+    train, val = set(data["train_trials"]), set(data["val_trials"])
+    assert data["synthetic"] and train.isdisjoint(val) and train | val == {150, 181, 212}
+    assert {150, 181} <= train or {150, 181} <= val
+    rows = read_metrics(run_dir / "metrics.jsonl")
+    assert [r["step"] for r in rows if "eval/accuracy" in r] == [1, 2]
+    ckpt = load_checkpoint(run_dir, kind=train_tagil.CHECKPOINT_KIND)
+    assert ckpt["bc_state"].epoch == 2 and ckpt["policy"]["name"] == policy
+    if policy == "tagil":
+        assert metrics["eval/episode_length"] == 8 and "eval/score_mean" in metrics
+        # the untrained T-Gaze's difficulty head decides every weight: all alpha or all 1
+        assert metrics["train/mean_weight"] in (1.0, 2.0)
+        assert "train/predicted_hard_fraction" in metrics
+        assert ckpt["gaze_checkpoint"] == str(shared / gaze)
+    else:
+        assert metrics["train/mean_weight"] == 1.0
+
+
+def test_early_stopping_keeps_the_best_epoch(cfg_for):
+    # min_delta 1: no epoch can beat the first by more than 1, so patience 1 stops at epoch 2.
+    cfg = cfg_for(["bc.epochs=10", "bc.patience=1", "bc.min_delta=1.0"])
+    metrics = train_tagil.run(cfg)
+    assert metrics["train/epochs"] == 2 and metrics["train/best_epoch"] == 1
+    assert metrics["train/stopped_early"] == 1.0
+    first = read_metrics(Path(cfg.paths.output_dir) / "metrics.jsonl")[0]
+    assert metrics["eval/accuracy"] == first["eval/accuracy"]
+
+
+# -- TAGIL's weighted cross-entropy -----------------------------------------------------------
+def _tgaze_predicting(hard: bool) -> GazePredictor:
+    net = TGaze(dropout=0.0)
+    last = net.difficulty_head[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([0.0, 8.0] if hard else [8.0, 0.0]))
+    return GazePredictor(net)
+
+
+def test_weighted_ce_weights_states_predicted_hard():
+    logits = torch.tensor([[2.0, 0.0, -1.0], [0.5, 1.5, 0.0]])
+    actions = torch.tensor([1, 1])
+    ce = F.cross_entropy(logits, actions, reduction="none")
+    # P(hard) 0.9 -> weight alpha = 2; 0.2 -> 1: mean(2 * ce0, ce1)
+    loss, weights = bc.bc_loss(logits, actions, torch.tensor([[0.9], [0.2]]), 2.0)
+    assert weights.tolist() == [2.0, 1.0]
+    assert loss.item() == pytest.approx((2 * ce[0] + ce[1]).item() / 2)
+    plain, ones = bc.bc_loss(logits, actions, None, 2.0)
+    assert ones.tolist() == [1.0, 1.0] and plain.item() == pytest.approx(ce.mean().item())
+
+
+def test_weights_come_from_the_tgaze_difficulty_head():
+    torch.manual_seed(0)
+    policy = ImitationPolicy(4, 48, 18, True, True, 32, 0.0)
+    frames = torch.randint(0, 256, (3, 4, 48, 48), dtype=torch.uint8)
+    flow, saliency = torch.randn(3, 2, 48, 48), torch.rand(3, 1, 48, 48)
+    actions = torch.tensor([0, 3, 17])
+    losses = {}
+    for hard in (True, False):
+        logits, p_hard = bc.forward(policy, _tgaze_predicting(hard), frames, flow, saliency)
+        loss, weights = bc.bc_loss(logits, actions, p_hard, 2.0)
+        assert weights.tolist() == ([2.0] * 3 if hard else [1.0] * 3)
+        losses[hard] = (loss.item(), F.cross_entropy(logits, actions).item())
+    assert losses[True][0] == pytest.approx(2 * losses[True][1])
+    assert losses[False][0] == pytest.approx(losses[False][1])
+    # TAGIL's policy reads P(hard): the two predictions give different logits
+    assert losses[True][1] != pytest.approx(losses[False][1])
+
+
+def test_gaze_stream_reads_frames_times_the_gaze_mask():
+    log_probs = torch.log_softmax(torch.randn(2, 1 * 48 * 48), dim=1).view(2, 1, 48, 48)
+    mask = gaze_mask(log_probs)
+    assert mask.amax(dim=(1, 2, 3)).tolist() == pytest.approx([1.0, 1.0]) and mask.min() > 0
+    torch.manual_seed(0)
+    agil = ImitationPolicy(4, 48, 18, True, False, 32, 0.0)
+    frames = torch.randint(0, 256, (2, 4, 48, 48), dtype=torch.uint8)
+    assert not torch.allclose(agil(frames, mask), agil(frames, torch.ones_like(mask)))
+    bc_net = ImitationPolicy(4, 48, 18, False, False, 32, 0.0)
+    assert bc_net.gaze_tower is None and bc_net(frames).shape == (2, 18)
+
+
+# -- resume -----------------------------------------------------------------------------------
+def test_resume_matches_uninterrupted_run(cfg_for):
+    common = ["policy.net.dropout=0.5"]  # dropout draws from the global RNG, which must resume
+    full = cfg_for([*common, "bc.epochs=4"], sub="full")
+    full_metrics = train_tagil.run(full)
+    first = cfg_for([*common, "bc.epochs=2"], sub="first")
+    train_tagil.run(first)
+    resumed = cfg_for([*common, "bc.epochs=4", f"resume={first.paths.output_dir}"], sub="resumed")
+    metrics = train_tagil.run(resumed)
+
+    a = load_checkpoint(Path(full.paths.output_dir))
+    b = load_checkpoint(Path(resumed.paths.output_dir))
+    assert a["model"].keys() == b["model"].keys()
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k
+    assert {k: v for k, v in metrics.items() if not k.startswith("time/")} == {
+        k: v for k, v in full_metrics.items() if not k.startswith("time/")
+    }
+    rows = read_metrics(Path(resumed.paths.output_dir) / "metrics.jsonl")
+    full_rows = read_metrics(Path(full.paths.output_dir) / "metrics.jsonl")
+    assert [r["step"] for r in rows] == [1, 2, 3, 4]
+    assert [r["train/loss"] for r in rows] == [r["train/loss"] for r in full_rows]
+
+
+def test_resume_with_a_different_config_is_refused(cfg_for):
+    first = cfg_for(["bc.epochs=1"], sub="first")
+    train_tagil.run(first)
+    other = cfg_for([f"resume={first.paths.output_dir}", "bc.batch_size=8"], sub="other")
+    with pytest.raises(ConfigError, match="bc.batch_size"):
+        train_tagil.run(other)
+
+
+# -- bad input --------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("policy", "command"),
+    [
+        ("agil", "gazebench train-gaze model=agil dataset=atari_head"),
+        ("tagil", "gazebench train-gaze model=tgaze dataset=atari_head"),
+    ],
+)
+def test_gaze_policy_without_a_gaze_checkpoint_names_the_command(cfg_for, policy, command):
+    with pytest.raises(ConfigError) as e:
+        train_tagil.validate(cfg_for([f"policy={policy}"]))
+    assert f"policy={policy} needs gaze.checkpoint=" in str(e.value) and command in str(e.value)
+
+
+def test_tagil_refuses_a_gaze_net_without_difficulty_head(cfg_for, shared):
+    with pytest.raises(CheckpointError, match="difficulty head.*model=tgaze"):
+        train_tagil.validate(cfg_for(["policy=tagil", f"gaze.checkpoint={shared / 'agil.pt'}"]))
+    with pytest.raises(CheckpointError, match="gaze.checkpoint.*image"):
+        train_tagil.validate(cfg_for(["policy=agil", f"gaze.checkpoint={shared / 'image.pt'}"]))
+
+
+def test_game_without_a_demonstrator_is_refused(cfg_for):
+    with pytest.raises(ConfigError, match=r"demos.game='Pong'.*Breakout, MsPacman"):
+        train_tagil.validate(cfg_for(["demos.game=Pong"]))
+
+
+def test_missing_meta_data_csv_is_one_line(cfg_for, tmp_path):
+    with pytest.raises(GazebenchError, match="meta_data.csv: file not found"):
+        train_tagil.validate(cfg_for([f"demos.root={tmp_path}"]))
+
+
+def test_wrong_label_header_exits_2_with_one_line(cfg_for, shared, tmp_path, capsys):
+    root = tmp_path / "broken"
+    shutil.copytree(train_tagil.synthetic_root(cfg_for()), root)
+    label = sorted((root / "breakout").glob("*.txt"))[0]
+    lines = label.read_text().splitlines(keepends=True)
+    label.write_text("frame,episode,score\n" + "".join(lines[1:]))
+    cfg = cfg_for([f"demos.root={root}", f"demos.cache_dir={tmp_path / 'cache'}"])
+    with pytest.raises(GazebenchError, match=label.name):
+        train_tagil.run(cfg)
+    with pytest.raises(SystemExit) as e:
+        execute(cfg, train_tagil.run, train_tagil.validate)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and label.name in err and "header" in err
+
+
+# -- ablation statistics ----------------------------------------------------------------------
+def test_welch_ttest_matches_a_hand_computed_example():
+    a, b = [1.0, 2.0, 3.0, 4.0], [3.0, 5.0, 7.0]
+    # means 2.5, 5; sample variances 5/3, 4; se^2 = 5/12 + 4/3 = 1.75
+    t_hand = -2.5 / math.sqrt(1.75)
+    df_hand = 1.75**2 / ((5 / 12) ** 2 / 3 + (4 / 3) ** 2 / 2)  # Welch-Satterthwaite: 3.2347
+    t, p = welch_ttest(a, b)
+    assert t == pytest.approx(t_hand) and t == pytest.approx(-1.889822, abs=1e-6)
+    assert p == pytest.approx(2 * stats.t.sf(abs(t_hand), df_hand))
+    assert p == pytest.approx(0.148471, abs=1e-6)
+    with pytest.raises(ValueError):
+        welch_ttest([1.0], b)
+
+
+def test_mean_std_table_groups_in_order_of_appearance():
+    rows = [
+        {"game": "breakout", "policy": "tagil", "seed": 0, "eval/accuracy": 0.5},
+        {"game": "breakout", "policy": "agil", "seed": 0, "eval/accuracy": 0.4},
+        {"game": "breakout", "policy": "tagil", "seed": 1, "eval/accuracy": 0.7},
+        {"game": "breakout", "policy": "tagil", "seed": 2, "eval/accuracy": 0.6},
+        {"game": "breakout", "policy": "agil", "seed": 1, "eval/accuracy": None},
+    ]
+    table = mean_std_table(rows, ["game", "policy"], "eval/accuracy")
+    assert [(r["game"], r["policy"], r["n"]) for r in table] == [
+        ("breakout", "tagil", 3),
+        ("breakout", "agil", 1),
+    ]
+    assert table[0]["mean"] == pytest.approx(0.6)
+    assert table[0]["std"] == pytest.approx(0.1)  # sqrt((0.01 + 0.01 + 0) / 2)
+    assert table[1]["mean"] == pytest.approx(0.4) and math.isnan(table[1]["std"])
+    assert table[0]["metric"] == "eval/accuracy"
+
+
+# -- benchmark --------------------------------------------------------------------------------
+def test_bench_tagil_reports_samples_per_second():
+    params = OmegaConf.create(
+        {"policy": "tagil", "batch_size": 16, "resolution": 48, "frames": 32, "seconds": 0.1}
+    )
+    params.threads, params.seed = 1, 0
+    rate = bc.bench_tagil(params)
+    assert np.isfinite(rate) and rate > 0
+    with pytest.raises(ConfigError, match="missing seed"):
+        bc.bench_tagil({k: v for k, v in params.items() if k != "seed"})
