@@ -17,10 +17,11 @@ defaults:
 task_name: bench
 name: ${suite}
 seed: 0
-suite: all                # env | ppo | all
+suite: all                # env | ppo | gaze | all
 bench:
   seconds: 3.0            # per timed block
   repeats: 3              # env: interleaved raw/env blocks, median taken
   frames: 2048            # ppo: frames per contender, after one warm-up update each
   workers: 2              # env: the "all workers" figure
   sb3_vec_env: dummy      # dummy (SB3's default) | subproc
+  gaze_checkpoint: auto   # gaze: the learned model to time (auto = newest train-gaze run)

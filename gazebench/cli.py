@@ -43,11 +43,7 @@ TASKS: dict[str, Task] = {
         "train_ppo", "gazebench.tasks.train_ppo", "PPO on a visual env (KitchenSearch)"
     ),
     "train-tagil": Task(
-        "train_tagil",
-        None,
-        "behavioural cloning from demonstrations (BC, AGIL, TAGIL)",
-        None,
-        "the Atari issue",
+        "train_tagil", "gazebench.tasks.train_tagil", "behavioural cloning from demonstrations (BC, AGIL, TAGIL)"
     ),
     "eval": Task("eval", "gazebench.tasks.evaluate", "evaluate a checkpoint on held-out layouts"),
     "ablate": Task("ablate", "gazebench.tasks.ablate", "a named ablation preset with seeds, a table and plots"),

@@ -43,7 +43,7 @@ def test_unknown_command_exits_2_and_lists_valid_ones(capsys):
 
 
 def test_unlanded_command_says_not_available(capsys):
-    assert cli.main(["train-tagil", "policy=tagil"]) == 2
+    assert cli.main(["report", "runs/"]) == 2
     err = capsys.readouterr().err
     assert "not available yet" in err and len(err.strip().splitlines()) == 1
 

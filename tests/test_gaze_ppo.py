@@ -115,3 +115,21 @@ def test_tiny_ablation_writes_its_table(tiny_cfg):
     assert len(rows) == 1 + 4  # header + fusion x gaze_scale cells
     assert (run_dir / "ablation.png").stat().st_size > 0
     assert OmegaConf.load(run_dir / "7" / ".hydra" / "config.yaml").seed == 1
+
+
+def test_weighted_fusion_processor_stride_upsamples_smooth_weights():
+    import functools
+
+    from gazebench.models.backbones import NatureCNN
+    from gazebench.models.fusion import WeightedFusion
+
+    torch.manual_seed(0)
+    full = WeightedFusion(functools.partial(NatureCNN), 32, processor_stride=1)
+    pooled = WeightedFusion(functools.partial(NatureCNN), 32, processor_stride=4)
+    pooled.load_state_dict(full.state_dict())
+    yy, xx = torch.meshgrid(torch.arange(32.0), torch.arange(32.0), indexing="ij")
+    gaze = torch.exp(-((yy - 12) ** 2 + (xx - 20) ** 2) / (2 * 6.0**2)).expand(2, 1, 32, 32)
+    w_full, w_pooled = full.weights(gaze, (32, 32)), pooled.weights(gaze, (32, 32))
+    assert w_pooled.shape == w_full.shape == (2, 3, 32, 32)
+    assert (w_full - w_pooled).abs().max() < 0.05  # a blurred heatmap loses little at stride 4
+    assert pooled(torch.rand(2, 3, 32, 32), gaze).shape == (2, 512)

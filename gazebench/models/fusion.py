@@ -165,8 +165,12 @@ class WeightedFusion(Fusion):
 
     A gaze processor (conv 1->16->32, 3x3, ReLU; then 1x1 to 3 channels and a sigmoid) gives
     weights in (0, 1) per pixel and colour channel; the backbone sees weights * rgb.
-    `processor_channels` sets the widths of the two 3x3 convs: the default is the seed's, and
-    since they run at full resolution they cost several times NatureCNN's convs.
+
+    `processor_stride` runs the processor on the heatmap average-pooled by that factor and
+    upsamples its weights bilinearly. At stride 1 (the seed's form) the two 3x3 convs at full
+    resolution cost several times NatureCNN itself; a gaze heatmap is a Gaussian-blurred map
+    with no detail at the 4-pixel scale, so stride 4 keeps the weights (almost) unchanged at
+    1/16 of the cost. `processor_channels` sets the widths of the two 3x3 convs.
     """
 
     uses_gaze = True
@@ -176,9 +180,13 @@ class WeightedFusion(Fusion):
         backbone: BackboneFactory,
         resolution: int,
         processor_channels: Sequence[int] = (16, 32),
+        processor_stride: int = 1,
     ):
         super().__init__()
         c1, c2 = (int(c) for c in processor_channels)
+        if int(processor_stride) < 1:
+            raise ValueError(f"fusion.processor_stride={processor_stride}: must be an integer >= 1")
+        self.stride = int(processor_stride)
         self.backbone = backbone(in_channels=3, resolution=resolution)
         self.gaze_processor = nn.Sequential(
             nn.Conv2d(1, c1, 3, padding=1),
@@ -190,6 +198,12 @@ class WeightedFusion(Fusion):
         )
         self.out_dim = self.backbone.out_dim
 
+    def weights(self, gaze: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        if self.stride == 1:
+            return self.gaze_processor(gaze)
+        w = self.gaze_processor(F.avg_pool2d(gaze, self.stride, ceil_mode=True))
+        return F.interpolate(w, size=size, mode="bilinear", align_corners=False)
+
     def forward(self, rgb: torch.Tensor, gaze: torch.Tensor | None = None) -> torch.Tensor:
-        weights = self.gaze_processor(_require_gaze(self, gaze).to(rgb.dtype))
+        weights = self.weights(_require_gaze(self, gaze).to(rgb.dtype), tuple(rgb.shape[-2:]))
         return self.backbone(weights * rgb)

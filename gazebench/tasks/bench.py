@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, open_dict
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.envs.factory import (
     env_kwargs,
@@ -32,7 +32,7 @@ from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
 from gazebench.runtime.validate import require_choice, require_int, require_number
 
 log = logging.getLogger(__name__)
-SUITES = ("env", "ppo", "all")
+SUITES = ("env", "ppo", "gaze", "all")
 
 
 def validate(cfg: DictConfig) -> None:
@@ -112,11 +112,67 @@ def _vector_rate(cfg: DictConfig, workers: int, seconds: float) -> float:
 
 
 # -- ppo ------------------------------------------------------------------------------------------
-def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
+def _ppo_fps(cfg: DictConfig, frames: int, log_dir: Path) -> float:
+    """gazebench PPO training frames/s (env, gaze source, rollout, GAE, updates), after a
+    warm-up update that pays for oneDNN primitive creation and the allocator."""
     from gazebench.algos import ppo
+    from gazebench.envs.factory import make_ppo_env
     from gazebench.models.factory import make_actor_critic
     from gazebench.runtime.metrics_log import MetricLogger
 
+    def once(total: int) -> float:
+        torch.manual_seed(int(cfg.seed))
+        env = make_ppo_env(cfg, seed=int(cfg.seed))
+        ac = make_actor_critic(cfg, int(env.action_spec.space.n))
+        opt = ppo.make_optimizer(ac.parameters(), cfg.algo)
+        with MetricLogger(log_dir, tensorboard=False) as logger:
+            start = time.perf_counter()
+            ppo.train(env, ac, cfg.algo, total, logger, ppo.PPOState(), opt, lambda s: None, 10**9)
+            elapsed = time.perf_counter() - start
+        env.close()
+        return total / elapsed
+
+    once(int(cfg.env.num_envs) * int(cfg.algo.rollout_steps))
+    return once(frames)
+
+
+def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
+    """Training frames/s with fusion=weighted gaze=learned vs fusion=none, same run."""
+    from gazebench.cli import CONF_DIR
+    from gazebench.gaze.models import FastHeatmap, to_checkpoint
+    from gazebench.gaze.provider import resolve_gaze_checkpoint
+    from gazebench.runtime.errors import ConfigError
+
+    frames = max(int(cfg.bench.frames), int(cfg.env.num_envs) * int(cfg.algo.rollout_steps))
+    res = int(cfg.env.resolution)
+    try:
+        gaze_pt = str(resolve_gaze_checkpoint(cfg.bench.gaze_checkpoint, runs_dir=str(cfg.paths.runs_dir)))
+        note = gaze_pt
+    except ConfigError:
+        # Speed does not depend on the weights: time the CPU default model, freshly initialised.
+        gaze_pt = str(run_dir / "fast_heatmap_random_init.pt")
+        torch.save(to_checkpoint(FastHeatmap(resolution=res)), gaze_pt)
+        note = "FastHeatmap, random init (no train-gaze run found; timing only)"
+    variants = {}
+    for name, fusion, gaze in (("none", "none", {"source": "none"}), ("weighted", "weighted", {"source": "learned", "checkpoint": gaze_pt})):
+        with open_dict(cfg):
+            v = cfg.copy()
+            v.fusion = OmegaConf.load(CONF_DIR / "fusion" / f"{fusion}.yaml")
+            v.gaze = OmegaConf.create(gaze)
+        variants[name] = _ppo_fps(v, frames, run_dir / f"gaze_{name}")
+    _say(f"gaze: learned gaze model: {note}")
+    _say(f"gaze: PPO fusion=none                     {variants['none']:8.1f} frames/s")
+    _say(f"gaze: PPO fusion=weighted gaze=learned    {variants['weighted']:8.1f} frames/s")
+    ratio = variants["weighted"] / variants["none"]
+    _say(f"gaze_fps_vs_none={ratio:.3f}")
+    return {
+        "bench/ppo_fps_fusion_none": variants["none"],
+        "bench/ppo_fps_weighted_learned": variants["weighted"],
+        "bench/gaze_fps_vs_none": ratio,
+    }
+
+
+def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     algo, frames = cfg.algo, int(cfg.bench.frames)
     n_envs = int(cfg.env.num_envs)
     frames_per_update = n_envs * int(algo.rollout_steps)
@@ -126,20 +182,7 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         f"{cfg.env.resolution}x{cfg.env.resolution}, {frames} frames each after one warm-up update"
     )
 
-    def run_gazebench(total: int, seed: int) -> float:
-        torch.manual_seed(seed)
-        env = make_vector_env(cfg.env, cfg.reward, seed=seed)
-        ac = make_actor_critic(cfg, int(env.action_spec.space.n))
-        opt = ppo.make_optimizer(ac.parameters(), algo)
-        with MetricLogger(run_dir / "gazebench_ppo", tensorboard=False) as logger:
-            start = time.perf_counter()
-            ppo.train(env, ac, algo, total, logger, ppo.PPOState(), opt, lambda s: None, 10**9)
-            elapsed = time.perf_counter() - start
-        env.close()
-        return total / elapsed
-
-    run_gazebench(frames_per_update, int(cfg.seed))  # warm-up: oneDNN primitives, allocator
-    ours = run_gazebench(frames, int(cfg.seed))
+    ours = _ppo_fps(cfg, frames, run_dir / "gazebench_ppo")
     _say(f"ppo: gazebench PPO (TorchRL)           {ours:8.1f} frames/s")
 
     sb3 = _sb3_fps(cfg, frames, frames_per_update)
@@ -286,6 +329,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         results.update(bench_env(cfg))
     if cfg.suite in ("ppo", "all"):
         results.update(bench_ppo(cfg, run_dir))
+    if cfg.suite in ("gaze", "all"):
+        results.update(bench_gaze(cfg, run_dir))
     write_json_atomic(run_dir / "bench.json", results)
     write_summary(cfg, results)
     return results

@@ -128,7 +128,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 overwrite=bool(cfg.overwrite),
             )
         except ValueError as e:  # an existing game folder (overwrite=false)
-            raise ConfigError(f"out={out}: {str(e).replace('overwrite=True', 'overwrite=true')}") from e
+            raise ConfigError(
+                f"out={out}: {str(e).replace('overwrite=True', 'overwrite=true')}"
+            ) from e
         print(f"dataset={out}")
         result = {
             "dataset": str(out),

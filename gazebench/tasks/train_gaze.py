@@ -102,9 +102,7 @@ def _validate_atari_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
 
     require_int(cfg, "dataset.resolution", minimum=_MIN_RESOLUTION[cls.model_name])
     require_int(cfg, "dataset.frame_stack", minimum=1)
-    require_number(
-        cfg, "dataset.val_fraction", 0.0, 1.0, low_inclusive=False, high_inclusive=False
-    )
+    require_number(cfg, "dataset.val_fraction", 0.0, 1.0, low_inclusive=False, high_inclusive=False)
     flow_mode = require_choice(cfg, "dataset.flow_mode", FLOW_MODES)
     require_choice(cfg, "dataset.on_error", ON_ERROR_CHOICES)
     require_int(cfg, "dataset.threads", minimum=1)

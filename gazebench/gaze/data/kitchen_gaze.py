@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from gazebench.gaze.data.observer import KitchenObserver, part_kind_map
+from gazebench.gaze.data.observer import KitchenObserver, make_observer, part_kind_map
 from gazebench.gaze.data.salicon import write_salicon_sample
 from gazebench.gaze.heatmap import fixation_heatmap
 from gazebench.gaze.saliency import itti_koch_saliency_batch
@@ -80,7 +80,11 @@ def _near_target_pose(layout: Any, rng: np.random.Generator) -> tuple[tuple[int,
     tx, ty, tz = layout.target_centre
     heading = round(math.atan2(ty - y, tx - x) / (math.pi / 4)) % 8
     elevation = math.degrees(math.atan2(tz - CAMERA_HEIGHT_M, math.hypot(tx - x, ty - y)))
-    pitch = float(np.clip(round(elevation / PITCH_STEP_DEG) * PITCH_STEP_DEG, -PITCH_LIMIT_DEG, PITCH_LIMIT_DEG))
+    pitch = float(
+        np.clip(
+            round(elevation / PITCH_STEP_DEG) * PITCH_STEP_DEG, -PITCH_LIMIT_DEG, PITCH_LIMIT_DEG
+        )
+    )
     return cell, int(heading), pitch
 
 
@@ -123,7 +127,9 @@ def write_kitchen_gaze(
         raise ValueError("pitches_deg: must list at least one pitch")
     counts = split_counts(n, val_fraction)
     lo, hi = seed_range("train")
-    picked = np.random.default_rng([seed, _STREAM_LAYOUTS]).choice(hi - lo, size=layouts, replace=False)
+    picked = np.random.default_rng([seed, _STREAM_LAYOUTS]).choice(
+        hi - lo, size=layouts, replace=False
+    )
     by_split = _split_layouts([int(lo + s) for s in picked], val_fraction)
 
     env = KitchenSearchEnv(**{**env_kwargs, "split": "train", "layout_seed": None})
@@ -186,20 +192,6 @@ def write_kitchen_gaze(
     )
 
 
-def build_observer(section: Any, prefix: str) -> KitchenObserver:
-    """Instantiate `section.observer`; a bad value is a one-line ConfigError naming its key."""
-    from hydra.errors import InstantiationException
-    from hydra.utils import instantiate
-
-    from gazebench.runtime.errors import ConfigError
-
-    try:
-        return instantiate(section.observer)
-    except InstantiationException as e:
-        cause = e.__cause__ if isinstance(e.__cause__, ValueError) else e
-        raise ConfigError(f"{prefix}observer.{' '.join(str(cause).split())}") from e
-
-
 def validate_kitchen_gaze_config(cfg: Any, prefix: str = "") -> None:
     """One-line ConfigErrors for the kitchen-gaze keys under `prefix` ("" or "dataset.generate.")."""
     from omegaconf import OmegaConf
@@ -208,7 +200,9 @@ def validate_kitchen_gaze_config(cfg: Any, prefix: str = "") -> None:
     from gazebench.runtime.validate import require_int, require_number
 
     require_int(cfg, f"{prefix}n", minimum=2)
-    require_number(cfg, f"{prefix}val_fraction", 0.0, 1.0, low_inclusive=False, high_inclusive=False)
+    require_number(
+        cfg, f"{prefix}val_fraction", 0.0, 1.0, low_inclusive=False, high_inclusive=False
+    )
     require_int(cfg, f"{prefix}layouts", minimum=1)
     require_number(cfg, f"{prefix}near_target_fraction", 0.0, 1.0)
     require_int(cfg, f"{prefix}observers", minimum=1)
@@ -219,13 +213,17 @@ def validate_kitchen_gaze_config(cfg: Any, prefix: str = "") -> None:
     if (
         not OmegaConf.is_list(pitches)
         or not len(pitches)
-        or any(isinstance(p, bool) or not isinstance(p, int | float) or p not in allowed for p in pitches)
+        or any(
+            isinstance(p, bool) or not isinstance(p, int | float) or p not in allowed
+            for p in pitches
+        )
     ):
         raise ConfigError(
             f"{prefix}pitches_deg={pitches}: must be a non-empty list of pitches from "
             f"{', '.join(f'{a:g}' for a in allowed)}"
         )
-    build_observer(OmegaConf.select(cfg, prefix.rstrip(".")) if prefix else cfg, prefix)
+    section = OmegaConf.select(cfg, prefix.rstrip(".")) if prefix else cfg
+    make_observer(section.observer, field=f"{prefix}observer")
 
 
 def kitchen_gaze_from_config(
@@ -237,7 +235,7 @@ def kitchen_gaze_from_config(
     `dataset.generate`."""
     return write_kitchen_gaze(
         out_dir,
-        build_observer(section, ""),
+        make_observer(section.observer),
         env_kwargs,
         n=int(section.n),
         val_fraction=float(section.val_fraction),
@@ -251,7 +249,6 @@ def kitchen_gaze_from_config(
 
 __all__ = [
     "INDEX_FILE",
-    "build_observer",
     "validate_kitchen_gaze_config",
     "KitchenGazeResult",
     "kitchen_gaze_from_config",

@@ -175,6 +175,12 @@ class KitchenObserver:
             dens[2] = sal
         else:
             codes = np.asarray(part_kinds).ravel().astype(np.int64)
+            if codes.size and codes.max() >= len(PART_KINDS):
+                raise ValueError(
+                    f"part_kinds holds code {int(codes.max())}, but codes index PART_KINDS "
+                    f"(0..{len(PART_KINDS) - 1}, -1 for nothing): pass part_kind_map(env), not "
+                    "the renderer's raw geom ids"
+                )
             known = codes >= 0
             on = np.zeros(h * w)
             on[known] = self.context_weights[codes[known]]
@@ -274,11 +280,46 @@ class KitchenObserver:
         return maps[:, None]
 
 
+OBSERVER_CONFIG = "observer/kitchen.yaml"
+
+
+def make_observer(
+    cfg: Mapping[str, Any] | None, seed: int = 0, field: str = "observer"
+) -> KitchenObserver:
+    """A KitchenObserver from a config node like conf/observer/kitchen.yaml (built through its
+    `_target_`, or from plain keyword arguments without one). None takes that file's values,
+    with `seed` for its `${seed}`. A bad value is a one-line ConfigError naming `field`."""
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate
+    from omegaconf import DictConfig, OmegaConf
+
+    from gazebench.runtime.errors import ConfigError
+
+    if cfg is None:
+        from gazebench.cli import CONF_DIR
+
+        root = OmegaConf.create({"seed": int(seed)})
+        root.observer = OmegaConf.load(CONF_DIR / OBSERVER_CONFIG)
+        cfg = root.observer
+    node = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    try:
+        if "_target_" in node:
+            return instantiate(node)
+        return KitchenObserver(**node)
+    except (InstantiationException, TypeError, ValueError) as e:
+        cause = e.__cause__ if isinstance(e, InstantiationException) and e.__cause__ else e
+        detail = " ".join(str(cause).split())
+        sep = "." if isinstance(cause, ValueError) else ": "
+        raise ConfigError(f"{field}{sep}{detail}") from e
+
+
 __all__ = [
     "COMPONENTS",
     "KIND_CODE",
     "KitchenObserver",
     "NO_PART",
+    "OBSERVER_CONFIG",
     "PART_KINDS",
+    "make_observer",
     "part_kind_map",
 ]
