@@ -17,7 +17,7 @@ defaults:
 task_name: bench
 name: ${suite}
 seed: 0
-suite: all                # env | ppo | gaze | all
+suite: all                # env | ppo | gaze | data | all
 bench:
   seconds: 3.0            # per timed block
   repeats: 3              # env: interleaved raw/env blocks, median taken
@@ -25,3 +25,9 @@ bench:
   workers: 2              # env: the "all workers" figure
   sb3_vec_env: dummy      # dummy (SB3's default) | subproc
   gaze_checkpoint: auto   # gaze: the learned model to time (auto = newest train-gaze run)
+  data:                   # data: Atari-HEAD preprocessing and train-tagil speed
+    frames: 600
+    game: Breakout
+    threads: 2
+    tagil_policies: [bc, tagil]
+    tagil: {batch_size: 64, resolution: 84, frames: 256, threads: 2, seed: 0}

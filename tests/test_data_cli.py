@@ -93,7 +93,9 @@ def test_kitchen_gaze_refuses_a_folder_that_holds_a_dataset(kitchen_set, tiny_cf
 
 def test_atari_head_synth_writes_the_atari_head_format(runs_dir, tmp_path, capsys):
     out = tmp_path / "atari"
-    rc = cli.main(["data", "atari-head-synth", "game=MsPacman", "trials=2", "frames=6", f"out={out}"])
+    rc = cli.main(
+        ["data", "atari-head-synth", "game=MsPacman", "trials=2", "frames=6", f"out={out}"]
+    )
     assert rc == 0
     assert (out / META_FILE).is_file()
     with AtariHeadDataset(out, "mspacman") as ds:
@@ -147,9 +149,10 @@ def test_existing_game_folder_is_one_line_and_leaves_no_run_dir(tmp_path, capsys
     out = tmp_path / "atari"
     assert cli.main(["data", "atari-head-synth", "trials=1", "frames=2", f"out={out}"]) == 0
     capsys.readouterr()
-    # Found while writing (after the run dir exists): the run dir is removed, exit 2.
+    # Found while writing (after the run dir exists): the run dir is removed, exit 2. (A
+    # second name: in one process, run dirs of the same second and name are one dir.)
     with pytest.raises(SystemExit) as exited:
-        cli.main(["data", "atari-head-synth", "trials=1", "frames=2", f"out={out}"])
+        cli.main(["data", "atari-head-synth", "trials=1", "frames=2", f"out={out}", "name=again"])
     assert exited.value.code == 2
     err = capsys.readouterr().err.strip()
     assert "overwrite=true" in err and "\n" not in err

@@ -28,11 +28,12 @@ from gazebench.envs.factory import (
     reward_config,
     validate_env_config,
 )
+from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
 from gazebench.runtime.validate import require_choice, require_int, require_number
 
 log = logging.getLogger(__name__)
-SUITES = ("env", "ppo", "gaze", "all")
+SUITES = ("env", "ppo", "gaze", "data", "all")
 
 
 def validate(cfg: DictConfig) -> None:
@@ -42,6 +43,10 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "bench.repeats", minimum=1)
     require_int(cfg, "bench.frames", minimum=1)
     require_int(cfg, "bench.workers", minimum=1)
+    if cfg.suite in ("ppo", "all") and int(cfg.env.resolution) < 36:
+        raise ConfigError(
+            f"env.resolution={cfg.env.resolution}: bench ppo needs >= 36 (Stable-Baselines3's NatureCNN has no padding)"
+        )
 
 
 def _say(line: str) -> None:
@@ -170,6 +175,30 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         "bench/ppo_fps_weighted_learned": variants["weighted"],
         "bench/gaze_fps_vs_none": ratio,
     }
+
+
+def bench_data(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
+    """Atari-HEAD preprocessing (flow + saliency + gaze maps) cold and cached; train-tagil speed."""
+    from gazebench.algos.bc import bench_tagil
+    from gazebench.gaze.data.atari_cache import bench_preprocess
+
+    d = cfg.bench.data
+    r = bench_preprocess(
+        n_frames=int(d.frames), game=str(d.game), threads=int(d.threads), seed=int(cfg.seed),
+        repeats=int(cfg.bench.repeats), workdir=str(run_dir),
+    )
+    _say(f"data: {int(d.frames)} synthetic {d.game} frames, {int(d.threads)} threads, best of {cfg.bench.repeats}")
+    _say(f"data: Farneback flow alone, 1 thread        {r['flow_only_fps']:8.0f} frames/s")
+    _say(f"data: parallel capacity of {int(d.threads)} threads       {r['parallel_capacity']:8.2f}x")
+    _say(f"data: preprocessing, cold (median)          {r['preprocess_cold_fps_median']:8.0f} frames/s")
+    out = {f"bench/{k}": float(v) for k, v in r.items() if isinstance(v, int | float)}
+    for policy in d.tagil_policies:
+        sps = bench_tagil({**OmegaConf.to_container(d.tagil, resolve=True), "policy": policy, "seconds": float(cfg.bench.seconds)})
+        _say(f"data: train-tagil policy={policy:<6} (CPU)      {sps:8.1f} samples/s")
+        out[f"bench/tagil_{policy}_samples_per_s"] = sps
+    _say(f"preprocess_cold_fps={r['preprocess_cold_fps']:.1f}")
+    _say(f"cache_speedup={r['cache_speedup']:.1f}")
+    return out
 
 
 def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
@@ -331,6 +360,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         results.update(bench_ppo(cfg, run_dir))
     if cfg.suite in ("gaze", "all"):
         results.update(bench_gaze(cfg, run_dir))
+    if cfg.suite in ("data", "all"):
+        results.update(bench_data(cfg, run_dir))
     write_json_atomic(run_dir / "bench.json", results)
     write_summary(cfg, results)
     return results

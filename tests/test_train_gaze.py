@@ -1,0 +1,316 @@
+"""train-gaze: tiny image and Atari runs that learn, gaze.pt round trips, SMOTE's balance, and
+one-line errors for an empty split or a model that does not fit the dataset."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import DictConfig
+
+from gazebench.gaze.data.atari_synth import write_atari_head_synth
+from gazebench.gaze.data.salicon import SaliconDataset, write_salicon_sample
+from gazebench.gaze.models import FastHeatmap, TGaze, from_checkpoint
+from gazebench.gaze.train import (
+    atari_inputs,
+    evaluate_image_model,
+    smote_features,
+    temporal_neighbours,
+    temporal_smote,
+)
+from gazebench.runtime.checkpoint import load_checkpoint
+from gazebench.runtime.errors import CheckpointError, ConfigError, GazebenchError
+from gazebench.runtime.hydra_entry import execute
+from gazebench.runtime.metrics_log import read_metrics
+from gazebench.tasks import train_gaze
+
+IMAGE_METRICS = ("mse", "ssim", "kl", "cc", "nss", "auc_judd", "sim", "iou@0.3")
+ATARI_METRICS = ("iou@0.3", "kl", "cc", "nss", "auc_judd")
+DIFFICULTY_METRICS = ("difficulty_accuracy", "hard_recall", "predicted_hard_fraction")
+
+
+@pytest.fixture
+def gaze_cfg(tiny_cfg):
+    def _make(overrides: list[str] | None = None, sub: str = "run") -> DictConfig:
+        return tiny_cfg(overrides, sub=sub, config_name="train_gaze")
+
+    return _make
+
+
+def _run(cfg: DictConfig) -> tuple[Path, dict, list[dict]]:
+    train_gaze.validate(cfg)
+    train_gaze.run(cfg)
+    run_dir = Path(cfg.paths.output_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    return run_dir, summary, read_metrics(run_dir / "metrics.jsonl")
+
+
+@pytest.fixture(scope="module")
+def image_run(tmp_path_factory):
+    """fast_heatmap on a kitchen-gaze set it generates itself (dataset.root=null)."""
+    from conftest import make_cfg
+
+    out = tmp_path_factory.mktemp("image") / "run"
+    return (*_run(make_cfg("train_gaze", ["debug=tiny"], out)),)
+
+
+@pytest.fixture(scope="module")
+def atari(tmp_path_factory):
+    """A synthetic Atari-HEAD root and one preprocessing cache shared by the Atari runs."""
+    d = tmp_path_factory.mktemp("atari")
+    write_atari_head_synth(d / "data", game="Breakout", trials=3, frames=40, seed=0)
+    return d
+
+
+def _atari_cfg(tmp_path_factory, atari: Path, overrides: list[str]) -> DictConfig:
+    from conftest import make_cfg
+
+    return make_cfg(
+        "train_gaze",
+        [
+            "debug=tiny",
+            "dataset=atari_head",
+            f"dataset.root={atari / 'data'}",
+            f"dataset.cache_dir={atari / 'cache'}",
+            *overrides,
+        ],
+        tmp_path_factory.mktemp("run") / "run",
+    )
+
+
+@pytest.fixture(scope="module")
+def tgaze_run(tmp_path_factory, atari):
+    cfg = _atari_cfg(
+        tmp_path_factory, atari, ["model=tgaze", "smote=feature", "gaze_train.epochs=3"]
+    )
+    return (*_run(cfg),)
+
+
+# -- image models -----------------------------------------------------------------------------
+def test_tiny_image_run_validation_loss_falls(image_run):
+    run_dir, summary, rows = image_run
+    assert [r["step"] for r in rows] == [0, 1, 2]  # epoch 0 is the untrained model
+    assert rows[-1]["eval/loss"] < rows[0]["eval/loss"]
+    for key in ("train/loss", *(f"eval/{m}" for m in IMAGE_METRICS)):
+        assert math.isfinite(rows[-1][key]), key
+    assert summary["kind"] == "image" and summary["model"] == "fast_heatmap"
+    assert summary["metrics"]["eval/loss"] == pytest.approx(rows[-1]["eval/loss"])
+    assert summary["dataset"]["generated"] and summary["dataset"]["images"]["val"] > 0
+    # Checkpoints each epoch (debug=tiny writes at least two), TensorBoard pictures.
+    assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == [
+        "epoch_001.pt",
+        "epoch_002.pt",
+    ]
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(run_dir / "tb"))
+    events.Reload()
+    (picture, *_) = events.Images("gaze/val_frame_prediction_target")
+    assert picture.width == 3 * 32 and picture.height == 2 * 32  # frame | pred | target, 2 rows
+
+
+def test_gaze_pt_rebuilds_the_trained_model_with_no_config(image_run):
+    run_dir, summary, _ = image_run
+    model = from_checkpoint(run_dir / "gaze.pt", kind="image")
+    assert isinstance(model, FastHeatmap) and model.resolution == 32
+    state = load_checkpoint(run_dir / "gaze.pt", kind="image")  # the runtime's loader agrees
+    assert state["resolution"] == 32 and state["model"] == "fast_heatmap"
+    with pytest.raises(CheckpointError, match="atari"):
+        from_checkpoint(run_dir / "gaze.pt", kind="atari")
+    # The same weights as the last epoch's checkpoint, and the run's validation loss.
+    last = from_checkpoint(run_dir / "checkpoints" / "epoch_002.pt")
+    x = torch.rand(2, 3, 32, 32)
+    torch.testing.assert_close(model(x), last(x))
+    val = SaliconDataset(
+        summary["dataset"]["root"], "val", resolution=32, sigma_px=19.0, use_maps=True
+    )
+    metrics, _ = evaluate_image_model(model, torch.utils.data.DataLoader(val, batch_size=8), "mse")
+    assert metrics["eval/loss"] == pytest.approx(summary["metrics"]["eval/loss"], rel=1e-5)
+
+
+def test_kl_loss_for_image_models(gaze_cfg):
+    cfg = gaze_cfg(["loss=kl", "gaze_train.epochs=1", "dataset.generate.n=6"])
+    train_gaze.validate(cfg)
+    metrics = train_gaze.run(cfg)
+    assert metrics["eval/loss"] == pytest.approx(metrics["eval/kl"], rel=1e-4)
+
+
+# -- Atari models -----------------------------------------------------------------------------
+def test_tiny_tgaze_run_loss_falls(tgaze_run):
+    run_dir, summary, rows = tgaze_run
+    train = [r for r in rows if "train/loss" in r]
+    assert len(train) == 3
+    assert train[-1]["train/loss"] < train[0]["train/loss"]
+    assert rows[-1]["eval/loss"] < rows[0]["eval/loss"]
+    for key in (*ATARI_METRICS, "difficulty_accuracy", "predicted_hard_fraction"):
+        assert math.isfinite(rows[-1][f"eval/{key}"]), key
+    assert all(f"eval/{k}" in rows[-1] for k in DIFFICULTY_METRICS)
+    assert summary["kind"] == "atari"
+    model = from_checkpoint(run_dir / "gaze.pt", kind="atari")
+    assert isinstance(model, TGaze)
+    with pytest.raises(CheckpointError, match="image"):
+        from_checkpoint(run_dir / "gaze.pt", kind="image")  # what PPO's gaze=learned asks for
+
+
+def test_feature_smote_raises_the_hard_fraction_as_configured(tgaze_run):
+    _, summary, rows = tgaze_run
+    natural = summary["dataset"]["hard_fraction"]["train"]
+    assert 0 < natural < 0.2
+    # smote_ratio 0.5 (hard:easy) -> the difficulty loss sees 1/3 hard states.
+    for r in rows[1:]:
+        assert r["train/hard_fraction"] == pytest.approx(0.5 / 1.5, abs=0.02)
+
+
+def test_temporal_smote_and_agil_runs(tmp_path_factory, atari):
+    _, _, rows = _run(
+        _atari_cfg(
+            tmp_path_factory,
+            atari,
+            ["model=tgaze", "smote=temporal", "difficulty.smote_ratio=0.25"],
+        )
+    )
+    assert rows[-1]["train/hard_fraction"] == pytest.approx(0.25 / 1.25, abs=0.02)
+    _, summary, rows = _run(
+        _atari_cfg(tmp_path_factory, atari, ["model=agil", "gaze_train.epochs=1"])
+    )
+    assert summary["model"] == "agil" and "eval/difficulty_accuracy" not in rows[-1]
+    assert rows[-1]["eval/kl"] < rows[0]["eval/kl"]
+
+
+def test_smote_features_interpolates_hard_samples_to_the_ratio():
+    rng = np.random.default_rng(0)
+    features = rng.normal(size=(200, 8)).astype(np.float32)
+    hard = np.zeros(200, dtype=bool)
+    hard[rng.choice(200, 10, replace=False)] = True
+    new = smote_features(features, hard, ratio=0.5, k_neighbors=5, seed=0)
+    assert len(new) == int(0.5 * 190) - 10
+    assert (10 + len(new)) / 190 == pytest.approx(0.5, abs=1 / 190)
+    # Each new point lies on a segment between two hard samples.
+    h = features[hard]
+    a, b = h[:, None, None, :], h[None, :, None, :]
+    d = b - a
+    t = np.clip(((new[None, None] - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0, 1)
+    dist = np.linalg.norm(a + t[..., None] * d - new[None, None], axis=-1).min(axis=(0, 1))
+    assert dist.max() < 1e-4
+    # Already balanced enough, or no hard sample: nothing to add.
+    assert len(smote_features(features, hard, ratio=0.01, k_neighbors=5, seed=0)) == 0
+    assert len(smote_features(features, np.zeros(200, bool), 0.5, 5, 0)) == 0
+
+
+def test_temporal_smote_pairs_a_hard_row_with_a_neighbour_of_its_trial():
+    arrays = SimpleNamespace(trial_id=np.repeat([1, 2], 20), episode_id=np.full(40, -1))
+    hard = np.zeros(40, dtype=bool)
+    hard[[5, 19, 20, 30]] = True
+    rows = np.setdiff1d(np.arange(40), [31])  # row 31 is in the other split
+    prev_ok, next_ok = temporal_neighbours(arrays)
+    i, j, lam = temporal_smote(rows, hard, prev_ok, next_ok, 0.5, np.random.default_rng(0))
+    n_easy = int((~hard[rows]).sum())
+    assert len(i) == int(0.5 * n_easy) - 4
+    assert set(i) == {5, 19, 20, 30} and np.all(np.abs(j - i) == 1)
+    assert np.all(arrays.trial_id[i] == arrays.trial_id[j]) and np.isin(j, rows).all()
+    assert np.all(j[i == 19] == 18) and np.all(j[i == 20] == 21) and np.all(j[i == 30] == 29)
+    assert lam.min() >= 0 and lam.max() < 0.5
+
+
+def test_atari_inputs_interpolate_every_input(tgaze_run):
+    from gazebench.gaze.data.atari_cache import AtariHeadArrays
+
+    arrays = AtariHeadArrays(Path(tgaze_run[1]["dataset"]["cache"]), cache_hit=True)
+    a, b = atari_inputs(arrays, np.array([5])), atari_inputs(arrays, np.array([6]))
+    mixed = atari_inputs(arrays, np.array([5]), np.array([6]), np.array([0.25]))
+    for key in ("frames", "flow", "saliency", "gaze"):
+        torch.testing.assert_close(mixed[key], 0.75 * a[key] + 0.25 * b[key])
+    assert float(mixed["gaze"].sum()) == pytest.approx(1.0, abs=1e-5)
+
+
+# -- bad input ------------------------------------------------------------------------------
+def test_empty_image_split_is_one_line_exit_2(gaze_cfg, tmp_path, capsys):
+    root = tmp_path / "salicon"
+    for k in range(2):
+        image = np.full((16, 16, 3), 40 * k, np.uint8)
+        write_salicon_sample(root, "train", f"img{k}", image, [np.array([[3.0, 4.0]])])
+    (root / "images" / "val").mkdir()
+    (root / "fixations" / "val").mkdir()
+    cfg = gaze_cfg([f"dataset.root={root}"])
+    with pytest.raises(GazebenchError, match="split 'val'"):
+        train_gaze.run(cfg)
+    with pytest.raises(SystemExit) as exited:
+        execute(cfg, train_gaze.run, train_gaze.validate)
+    assert exited.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("gazebench: error:") and "val" in err and "\n" not in err
+
+
+def test_atari_set_with_one_chain_has_an_empty_val_split(gaze_cfg, tmp_path):
+    write_atari_head_synth(tmp_path / "one", game="Breakout", trials=2, frames=4, seed=0)
+    cfg = gaze_cfg(
+        [
+            "model=agil",
+            "dataset=atari_head",
+            f"dataset.root={tmp_path / 'one'}",
+            f"dataset.cache_dir={tmp_path / 'cache'}",
+        ]
+    )
+    train_gaze.validate(cfg)
+    with pytest.raises(GazebenchError, match="split 'val'.*1 load_trial chain"):
+        train_gaze.run(cfg)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "needles"),
+    [
+        (["model=agil"], ("model=agil", "dataset=salicon", "dataset=atari_head")),
+        (["model=tgaze"], ("model=tgaze", "dataset=salicon")),
+        (["dataset=atari_head"], ("model=fast_heatmap", "dataset=atari_head", "agil")),
+        (["model=resnet_heatmap", "dataset=atari_head"], ("model=resnet_heatmap",)),
+    ],
+)
+def test_model_dataset_mismatch_names_both(gaze_cfg, overrides, needles):
+    with pytest.raises(ConfigError) as err:
+        train_gaze.validate(gaze_cfg(overrides))
+    for needle in needles:
+        assert needle in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "needle"),
+    [
+        (["loss=huber"], "loss='huber'"),
+        (["model=tgaze", "dataset=atari_head", "loss=mse"], "loss=mse"),
+        (["smote=feature"], "smote=feature"),
+        (["model=agil", "dataset=atari_head", "smote=temporal"], "smote=temporal"),
+        (["smote=random"], "smote='random'"),
+        (
+            ["model=tgaze", "dataset=atari_head", "dataset.flow_mode=magnitude"],
+            "model.flow_channels",
+        ),
+        (["model=tgaze", "dataset=atari_head", "dataset.synth.trials=2"], "dataset.synth.trials=2"),
+        (["model=agil", "dataset=atari_head", "dataset.game=pong"], "dataset.game='pong'"),
+        (["model=agil", "dataset=atari_head", "dataset.resolution=32"], "dataset.resolution=32"),
+        (
+            ["model=tgaze", "dataset=atari_head", "difficulty.focal_alpha=2"],
+            "difficulty.focal_alpha",
+        ),
+        (["gaze_train.epochs=0"], "gaze_train.epochs=0"),
+        (["gaze_train.lr=0"], "gaze_train.lr=0"),
+        (["dataset.root=/no/such/folder"], "dataset.root=/no/such/folder"),
+        (["dataset.generate.n=1"], "dataset.generate.n=1"),
+        (["dataset.generate.observer.n_fixations=0"], "dataset.generate.observer.n_fixations"),
+    ],
+)
+def test_bad_values_are_one_line_config_errors(gaze_cfg, overrides, needle):
+    with pytest.raises(ConfigError) as err:
+        train_gaze.validate(gaze_cfg(overrides))
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_bad_model_weights_fail_before_any_data_is_written(gaze_cfg):
+    cfg = gaze_cfg(["model=resnet_heatmap", "model.weights=/no/such/weights.pt"])
+    with pytest.raises(ConfigError, match="model.weights"):
+        train_gaze.run(cfg)
+    assert not (Path(cfg.paths.output_dir) / "kitchen_gaze").exists()
