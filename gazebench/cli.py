@@ -33,11 +33,7 @@ class Task:
 
 TASKS: dict[str, Task] = {
     "train-gaze": Task(
-        "train_gaze",
-        None,
-        "train a gaze model (image heatmap, AGIL or T-Gaze)",
-        None,
-        "the gaze issue",
+        "train_gaze", "gazebench.tasks.train_gaze", "train a gaze model (image heatmap, AGIL or T-Gaze)"
     ),
     "train-ppo": Task(
         "train_ppo", "gazebench.tasks.train_ppo", "PPO on a visual env (KitchenSearch)"

@@ -12,6 +12,6 @@ grid:
 seeds: 3
 eval_episodes: 20         # 0 = report the final train metrics instead of a held-out eval
 metrics:
-  success_rate: success_rate
-  spl: spl
-  episode_length: episode_length
+  success_rate: eval/success_rate
+  spl: eval/spl
+  episode_length: eval/episode_length

@@ -1,2 +1,6 @@
 # The synthetic observer on the env's privileged segmentation: an upper bound, not a model.
+# Its weights are conf/observer/kitchen.yaml (override e.g. gaze.observer.weights.target=0.8).
+defaults:
+  - /observer@observer: kitchen
+  - _self_
 source: observer

@@ -62,7 +62,7 @@ class InProcessVectorEnv(EnvBase):
             obs[f"episode_{key}"] = Unbounded(shape=(n,), dtype=torch.float32, device=device)
         if with_mask:
             obs["target_mask"] = Unbounded(shape=(n, h, w), dtype=torch.bool, device=device)
-        if with_segmentation:  # privileged geom id per pixel, -1 for none (gaze=observer)
+        if with_segmentation:  # privileged part kind per pixel (gaze=observer)
             obs["segmentation"] = Unbounded(shape=(n, h, w), dtype=torch.int32, device=device)
         self.observation_spec = Composite(obs, shape=(n,))
         self.action_spec = Categorical(int(first.action_space.n), shape=(n,), device=device)
@@ -132,9 +132,9 @@ class InProcessVectorEnv(EnvBase):
                 np.stack([self._last_info[i]["target_mask"] for i in range(n)]).astype(bool)
             )
         if self.with_segmentation:
-            data["segmentation"] = torch.from_numpy(
-                np.stack([e.unwrapped.renderer.segmentation() for e in self.envs]).astype(np.int32)
-            )
+            from gazebench.gaze.data.observer import part_kind_map
+
+            data["segmentation"] = torch.from_numpy(np.stack([part_kind_map(e) for e in self.envs]).astype(np.int32))
         if fresh:
             for k in EPISODE_KEYS:
                 data[f"episode_{k}"] = torch.zeros(n, dtype=torch.float32)

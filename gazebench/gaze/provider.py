@@ -79,7 +79,7 @@ class ObserverGaze(GazeSource):
     def __init__(self, observer_cfg: DictConfig | dict | None, seed: int):
         from gazebench.gaze.data.observer import make_observer
 
-        self.observer = make_observer(observer_cfg)
+        self.observer = make_observer(observer_cfg, seed=seed, field="gaze.observer")
         self.rng = np.random.default_rng(seed)
 
     def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor:

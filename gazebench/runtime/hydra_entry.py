@@ -18,7 +18,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from gazebench.runtime.errors import ConfigError, GazebenchError, one_line
-from gazebench.runtime.rundir import register_resolvers, remove_failed_run_dir
+from gazebench.runtime.rundir import forget_reservations, register_resolvers, remove_failed_run_dir
 
 RunFn = Callable[[DictConfig], dict]
 ValidateFn = Callable[[DictConfig], None] | None
@@ -110,6 +110,7 @@ def hydra_main(conf_dir: Path, config_name: str, run: RunFn, validate: ValidateF
     import hydra
 
     register_resolvers()
+    forget_reservations()  # two commands in one process (tests) never share a run dir
 
     @hydra.main(config_path=str(conf_dir), config_name=config_name, version_base="1.3")
     def _entry(cfg: DictConfig) -> None:

@@ -43,6 +43,13 @@ def unique_dir(path: str) -> str:
     return candidate
 
 
+def forget_reservations() -> None:
+    """Start a new command: earlier reservations of this process are not reused by it."""
+    for path in list(_CREATED):
+        os.environ.pop(_env_key(path), None)
+    _CREATED.clear()
+
+
 def sanitize(name: str) -> str:
     """Make a value safe as one path component (e.g. `ALE/Pong-v5` -> `ALE_Pong-v5`)."""
     return re.sub(r"[^A-Za-z0-9._=-]+", "_", str(name)).strip("_") or "run"

@@ -26,7 +26,10 @@ from gazebench.runtime.validate import require_choice, require_int
 log = logging.getLogger(__name__)
 KINDS = ("grid", "ofat")
 # command -> (config name, task module)
-COMMANDS = {"train-ppo": ("train_ppo", "gazebench.tasks.train_ppo")}
+COMMANDS = {
+    "train-ppo": ("train_ppo", "gazebench.tasks.train_ppo"),
+    "train-tagil": ("train_tagil", "gazebench.tasks.train_tagil"),
+}
 # Keys of the ablate config itself; the CLI passes every other override to the cells.
 OWN_KEYS = ("ablation", "seed", "name", "overrides", "hydra", "paths", "debug", "task_name")
 
@@ -104,7 +107,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     task = importlib.import_module(module_name)
     from gazebench.tasks import evaluate
 
-    split = "eval" if int(ab.eval_episodes) > 0 else "train"
+    # Held-out eval of each PPO cell; train-tagil reports validation accuracy itself.
+    split = "eval" if int(ab.eval_episodes) > 0 or ab.command != "train-ppo" else "train"
     rows: list[dict[str, Any]] = []
     job = 0
     all_cells = cells(ab)
@@ -120,20 +124,29 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 _record(job_dir, sub, overrides)
                 log.info("ablate %s: cell %d/%d seed %d: %s", ab.name, job + 1, len(all_cells) * ab.seeds, seed, cell)
                 metrics = task.run(sub)
-                if split == "eval":
+                if int(ab.eval_episodes) > 0 and ab.command == "train-ppo":
                     ev = compose("eval", [f"checkpoint={job_dir}", f"episodes={int(ab.eval_episodes)}", f"seed={seed}"])
                     with open_dict(ev):
                         ev.paths.output_dir = str(job_dir / "eval")
                     metrics = evaluate.run(ev)
-                rows.append({"job": job, "seed": seed, **cell, **{k: metrics.get(f"{split}/{v}", math.nan) for k, v in ab.metrics.items()}})
+                rows.append({"job": job, "seed": seed, **cell, **{k: _metric(metrics, v, split) for k, v in ab.metrics.items()}})
                 job += 1
     factors = [str(k) for k in ab.grid]
     table = aggregate(rows, factors, list(ab.metrics))
-    write_tables(run_dir, rows, table, factors, list(ab.metrics), title=f"ablation {ab.name} ({split}, {ab.seeds} seeds)")
+    tests = significance(rows, factors, ab.ttest) if ab.get("ttest") else []
+    title = f"ablation {ab.name} ({split}, {ab.seeds} seeds)"
+    write_tables(run_dir, rows, table, factors, list(ab.metrics), title=title, tests=tests)
     plot(run_dir / "ablation.png", table, factors, list(ab.metrics))
     result = {"ablation": str(ab.name), "cells": len(all_cells), "runs": len(rows), "table": table}
     write_summary(cfg, {"cells": len(all_cells), "runs": len(rows)}, table=table)
     return result
+
+
+def _metric(metrics: dict, key: str, split: str) -> float:
+    """A preset names `eval/...` keys; with no held-out eval of PPO cells, the train window."""
+    if split == "train" and key.startswith("eval/") and key not in metrics:
+        key = "train/" + key[len("eval/"):]
+    return float(metrics.get(key, math.nan))
 
 
 def _record(job_dir: Path, cfg: DictConfig, overrides: list[str]) -> None:
@@ -144,27 +157,40 @@ def _record(job_dir: Path, cfg: DictConfig, overrides: list[str]) -> None:
 
 
 def aggregate(rows: list[dict], factors: list[str], metrics: list[str]) -> list[dict[str, Any]]:
-    """One row per cell: each metric's mean and std (ddof=1 when n > 1) over seeds."""
-    out: list[dict[str, Any]] = []
-    keys: list[tuple] = []
-    for r in rows:
-        key = tuple(r[f] for f in factors)
-        if key not in keys:
-            keys.append(key)
-    for key in keys:
-        group = [r for r in rows if tuple(r[f] for f in factors) == key]
-        entry: dict[str, Any] = dict(zip(factors, key, strict=True))
-        entry["n"] = len(group)
-        for m in metrics:
-            vals = np.array([g[m] for g in group], dtype=float)
-            vals = vals[np.isfinite(vals)]
-            entry[f"{m}_mean"] = float(vals.mean()) if len(vals) else math.nan
-            entry[f"{m}_std"] = float(vals.std(ddof=1)) if len(vals) > 1 else 0.0 if len(vals) else math.nan
-        out.append(entry)
+    """One row per cell: each metric's mean and sample std over seeds (NaN std for one seed)."""
+    from gazebench.algos.stats import mean_std_table
+
+    finite = [{**r, **{m: r[m] if np.isfinite(r[m]) else None for m in metrics}} for r in rows]
+    table: list[dict[str, Any]] = []
+    for m in metrics:
+        for k, entry in enumerate(mean_std_table(finite, factors, m)):
+            if len(table) <= k:
+                table.append({**{f: entry[f] for f in factors}, "n": entry["n"]})
+            table[k][f"{m}_mean"], table[k][f"{m}_std"] = entry["mean"], entry["std"]
+    return table
+
+
+def significance(rows: list[dict], factors: list[str], ttest: DictConfig) -> list[dict[str, Any]]:
+    """Welch's t-test of `ttest.a` vs `ttest.b` on factor `ttest.factor`, per setting of the
+    other factors (e.g. per game, as TAGIL's Table 2)."""
+    from gazebench.algos.stats import welch_ttest
+
+    others = [f for f in factors if f != ttest.factor]
+    out = []
+    for key in dict.fromkeys(tuple(r[f] for f in others) for r in rows):
+        sel = [r for r in rows if tuple(r[f] for f in others) == key]
+        a = [r[ttest.metric] for r in sel if _fmt(r[ttest.factor]) == _fmt(ttest.a)]
+        b = [r[ttest.metric] for r in sel if _fmt(r[ttest.factor]) == _fmt(ttest.b)]
+        t, p = welch_ttest(a, b) if len(a) > 1 and len(b) > 1 else (math.nan, math.nan)
+        out.append({**dict(zip(others, key, strict=True)), "t": t, "p": p, "n_a": len(a), "n_b": len(b)})
     return out
 
 
-def write_tables(run_dir: Path, rows: list[dict], table: list[dict], factors: list[str], metrics: list[str], title: str) -> None:
+def write_tables(
+    run_dir: Path, rows: list[dict], table: list[dict], factors: list[str], metrics: list[str], title: str,
+    tests: list[dict] | None = None,
+) -> None:
+    tests = tests or []
     with (run_dir / "runs.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
@@ -176,8 +202,12 @@ def write_tables(run_dir: Path, rows: list[dict], table: list[dict], factors: li
     header = [*factors, *metrics, "n"]
     lines = [f"# {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for t in table:
-        cells_ = [_fmt(t[f]) for f in factors] + [f"{t[m + '_mean']:.3f} ± {t[m + '_std']:.3f}" for m in metrics] + [str(t["n"])]
+        cells_ = [_fmt(t[f]) for f in factors] + [_pm(t, m) for m in metrics] + [str(t["n"])]
         lines.append("| " + " | ".join(cells_) + " |")
+    for test in tests:
+        others = [k for k in test if k not in ("t", "p", "n_a", "n_b")]
+        where = ", ".join(f"{k}={_fmt(test[k])}" for k in others) or "all runs"
+        lines.append(f"\nWelch t-test, {where}: t = {test['t']:.3f}, p = {test['p']:.4f} (n = {test['n_a']}, {test['n_b']})")
     (run_dir / "ablation.md").write_text("\n".join(lines) + "\n")
 
     from rich.console import Console
@@ -187,8 +217,16 @@ def write_tables(run_dir: Path, rows: list[dict], table: list[dict], factors: li
     for h in header:
         rt.add_column(h, justify="right" if h in metrics or h == "n" else "left")
     for t in table:
-        rt.add_row(*([_fmt(t[f]) for f in factors] + [f"{t[m + '_mean']:.3f} ± {t[m + '_std']:.3f}" for m in metrics] + [str(t["n"])]))
-    Console().print(rt)
+        rt.add_row(*([_fmt(t[f]) for f in factors] + [_pm(t, m) for m in metrics] + [str(t["n"])]))
+    Console(width=max(100, 16 * len(header))).print(rt)
+    for line in lines:
+        if line.startswith("\nWelch"):
+            print(line.strip())
+
+
+def _pm(t: dict, m: str) -> str:
+    mean, std = t[f"{m}_mean"], t[f"{m}_std"]
+    return f"{mean:.3f} ± {std:.3f}" if np.isfinite(std) else f"{mean:.3f}"
 
 
 def plot(path: Path, table: list[dict], factors: list[str], metrics: list[str]) -> None:

@@ -96,10 +96,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         with set_exploration_type(mode):
             return ac.actor(ac.encoder(td))["action"]
 
+    from gazebench.gaze.data.observer import part_kind_map
+
     def gaze_fn(obs: torch.Tensor, infos: list[dict], idx: list[int]) -> torch.Tensor:
         extras = None
         if source.needs_segmentation:
-            seg = np.stack([envs[i].unwrapped.renderer.segmentation() for i in idx]).astype(np.int32)
+            seg = np.stack([part_kind_map(envs[i]) for i in idx]).astype(np.int32)
             masks = np.stack([info["target_mask"] for info in infos])
             extras = TensorDict(
                 {"segmentation": torch.from_numpy(seg), "target_mask": torch.from_numpy(masks)},
