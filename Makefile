@@ -28,11 +28,11 @@ test: setup ## run the fast test suite (tiny configs, in-process)
 test-all: setup ## run every test, the slow end-to-end ones too
 	$(BIN)/pytest -q -m ""
 
-demo: setup ## the main job on the embedded defaults: train PPO, then evaluate on unseen kitchens
+demo: setup ## the main job: train a gaze model, then PPO with weighted gaze fusion, then eval on unseen kitchens
 	@set -e; \
-	out=$$($(BIN)/gazebench train-ppo experiment=demo | tee /dev/stderr | tail -n 1); \
-	run=$${out#run_dir=}; \
-	$(BIN)/gazebench eval checkpoint=$$run episodes=20 split=test
+	gaze=$$($(BIN)/gazebench train-gaze experiment=demo | tee /dev/stderr | tail -n 1); \
+	ppo=$$($(BIN)/gazebench train-ppo experiment=demo fusion=weighted gaze=learned gaze.checkpoint=$${gaze#run_dir=} | tee /dev/stderr | tail -n 1); \
+	$(BIN)/gazebench eval checkpoint=$${ppo#run_dir=} episodes=20 split=test
 
 bench: setup ## throughput figures: env vs raw render, PPO vs Stable-Baselines3
 	$(BIN)/gazebench bench all

@@ -33,16 +33,22 @@ class Task:
 
 TASKS: dict[str, Task] = {
     "train-gaze": Task(
-        "train_gaze", "gazebench.tasks.train_gaze", "train a gaze model (image heatmap, AGIL or T-Gaze)"
+        "train_gaze",
+        "gazebench.tasks.train_gaze",
+        "train a gaze model (image heatmap, AGIL or T-Gaze)",
     ),
     "train-ppo": Task(
         "train_ppo", "gazebench.tasks.train_ppo", "PPO on a visual env (KitchenSearch)"
     ),
     "train-tagil": Task(
-        "train_tagil", "gazebench.tasks.train_tagil", "behavioural cloning from demonstrations (BC, AGIL, TAGIL)"
+        "train_tagil",
+        "gazebench.tasks.train_tagil",
+        "behavioural cloning from demonstrations (BC, AGIL, TAGIL)",
     ),
     "eval": Task("eval", "gazebench.tasks.evaluate", "evaluate a checkpoint on held-out layouts"),
-    "ablate": Task("ablate", "gazebench.tasks.ablate", "a named ablation preset with seeds, a table and plots"),
+    "ablate": Task(
+        "ablate", "gazebench.tasks.ablate", "a named ablation preset with seeds, a table and plots"
+    ),
     "sweep": Task(
         "train_ppo", "gazebench.tasks.train_ppo", "a Hydra multirun grid over a train config"
     ),
@@ -184,7 +190,11 @@ def _ablate_args(rest: list[str]) -> list[str]:
 
     own, cell = [], []
     for a in rest:
-        key = a.split("=", 1)[0].lstrip("+~").split(".")[0] if "=" in a and not a.startswith("-") else None
+        key = (
+            a.split("=", 1)[0].lstrip("+~").split(".")[0]
+            if "=" in a and not a.startswith("-")
+            else None
+        )
         if key is None or key in OWN_KEYS:
             own.append(a)
         else:

@@ -10,14 +10,34 @@ from gazebench.tasks import bench
 
 
 def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
-    cfg = tiny_cfg(["suite=all", "env.resolution=40", "bench.repeats=1", "bench.seconds=0.2", "bench.data.frames=40", "bench.data.tagil_policies=[bc]",
-                    "bench.data.tagil.frames=40", "bench.data.tagil.resolution=48"], config_name="bench")
+    cfg = tiny_cfg(
+        [
+            "suite=all",
+            "env.resolution=40",
+            "bench.repeats=1",
+            "bench.seconds=0.2",
+            "bench.data.frames=40",
+            "bench.data.tagil_policies=[bc]",
+            "bench.data.tagil.frames=40",
+            "bench.data.tagil.resolution=48",
+        ],
+        config_name="bench",
+    )
     results = bench.run(cfg)
     out = capsys.readouterr().out
-    for line in ("env_step_vs_raw_render", "ppo_fps_vs_sb3", "ppo_fraction_of_compute_limit", "gaze_fps_vs_none",
-                 "preprocess_cold_fps", "cache_speedup"):
+    for line in (
+        "env_step_vs_raw_render",
+        "ppo_fps_vs_sb3",
+        "ppo_fraction_of_compute_limit",
+        "gaze_fps_vs_none",
+        "preprocess_cold_fps",
+        "cache_speedup",
+    ):
         m = re.search(rf"^{line}=([0-9.]+)$", out, re.MULTILINE)
         assert m and float(m.group(1)) > 0, line
     saved = json.loads((Path(cfg.paths.output_dir) / "bench.json").read_text())
     assert saved["bench/ppo_fps_vs_sb3"] == results["bench/ppo_fps_vs_sb3"]
-    assert saved["bench/gaze_fps_vs_none"] == results["bench/ppo_fps_weighted_learned"] / results["bench/ppo_fps_fusion_none"]
+    assert (
+        saved["bench/gaze_fps_vs_none"]
+        == results["bench/ppo_fps_weighted_learned"] / results["bench/ppo_fps_fusion_none"]
+    )

@@ -145,6 +145,8 @@ def test_run_dirs_are_never_reused(tmp_path):
 
 
 def test_ablate_passes_other_overrides_to_every_cell():
-    args = cli._ablate_args(["ablation=fov", "seed=3", "debug=tiny", "env.complexity=complex", "gaze=saliency"])
+    args = cli._ablate_args(
+        ["ablation=fov", "seed=3", "debug=tiny", "env.complexity=complex", "gaze=saliency"]
+    )
     assert args[:3] == ["ablation=fov", "seed=3", "debug=tiny"]
     assert args[3] == "overrides=['debug=tiny','env.complexity=complex','gaze=saliency']"

@@ -55,10 +55,21 @@ def test_gaze_reward_is_scale_times_iou_on_non_success_steps():
 
 def test_train_and_eval_with_weighted_fusion_and_learned_gaze(tiny_cfg, tmp_path):
     gaze_pt = _gaze_file(tmp_path, FastHeatmap(resolution=32))
-    cfg = tiny_cfg(["fusion=weighted", "gaze=learned", f"gaze.checkpoint={gaze_pt.parent}", "reward.gaze_scale=0.5"])
+    cfg = tiny_cfg(
+        [
+            "fusion=weighted",
+            "gaze=learned",
+            f"gaze.checkpoint={gaze_pt.parent}",
+            "reward.gaze_scale=0.5",
+        ]
+    )
     train_ppo.run(cfg)
     run_dir = Path(cfg.paths.output_dir)
-    ev = tiny_cfg([f"checkpoint={run_dir}", "episodes=2", "video=true", "video_episodes=1"], sub="eval", config_name="eval")
+    ev = tiny_cfg(
+        [f"checkpoint={run_dir}", "episodes=2", "video=true", "video_episodes=1"],
+        sub="eval",
+        config_name="eval",
+    )
     metrics = evaluate.run(ev)
     assert 0.0 <= metrics["eval/gaze_iou"] <= 1.0
     out = json.loads((Path(ev.paths.output_dir) / "eval.json").read_text())
@@ -75,11 +86,15 @@ def test_fusion_without_gaze_is_refused(tiny_cfg, fusion):
 def test_learned_gaze_of_the_wrong_kind_is_refused(tiny_cfg, tmp_path):
     atari = _gaze_file(tmp_path, AGILGazeNet())
     with pytest.raises(CheckpointError, match="atari"):
-        train_ppo.validate(tiny_cfg(["fusion=weighted", "gaze=learned", f"gaze.checkpoint={atari}"]))
+        train_ppo.validate(
+            tiny_cfg(["fusion=weighted", "gaze=learned", f"gaze.checkpoint={atari}"])
+        )
     ppo_run = tiny_cfg(["train.total_frames=64"], sub="ppo")
     train_ppo.run(ppo_run)
     with pytest.raises(CheckpointError, match="policy run dir"):
-        train_ppo.validate(tiny_cfg(["gaze=learned", f"gaze.checkpoint={ppo_run.paths.output_dir}"], sub="x"))
+        train_ppo.validate(
+            tiny_cfg(["gaze=learned", f"gaze.checkpoint={ppo_run.paths.output_dir}"], sub="x")
+        )
     with pytest.raises(CheckpointError, match="'ppo' checkpoint"):
         ckpt = Path(ppo_run.paths.output_dir) / "checkpoints" / "latest.pt"
         train_ppo.validate(tiny_cfg(["gaze=learned", f"gaze.checkpoint={ckpt}"], sub="y"))
@@ -88,7 +103,9 @@ def test_learned_gaze_of_the_wrong_kind_is_refused(tiny_cfg, tmp_path):
 def test_heatmap_resolution_must_match_env(tiny_cfg, tmp_path):
     gaze_pt = _gaze_file(tmp_path, FastHeatmap(resolution=48))
     with pytest.raises(ConfigError, match="48x48.*env.resolution=32"):
-        train_ppo.validate(tiny_cfg(["fusion=weighted", "gaze=learned", f"gaze.checkpoint={gaze_pt}"]))
+        train_ppo.validate(
+            tiny_cfg(["fusion=weighted", "gaze=learned", f"gaze.checkpoint={gaze_pt}"])
+        )
 
 
 def test_auto_checkpoint_without_a_gaze_run_names_the_command(tiny_cfg, tmp_path, monkeypatch):
@@ -100,8 +117,13 @@ def test_auto_checkpoint_without_a_gaze_run_names_the_command(tiny_cfg, tmp_path
 
 def test_tiny_ablation_writes_its_table(tiny_cfg):
     cfg = tiny_cfg(
-        ["ablation=seed000", "ablation.seeds=2", "ablation.eval_episodes=0", "ablation.grid.fusion=[none,weighted]",
-         "overrides=['debug=tiny','gaze=saliency','train.total_frames=128']"],
+        [
+            "ablation=seed000",
+            "ablation.seeds=2",
+            "ablation.eval_episodes=0",
+            "ablation.grid.fusion=[none,weighted]",
+            "overrides=['debug=tiny','gaze=saliency','train.total_frames=128']",
+        ],
         sub="ablate",
         config_name="ablate",
     )

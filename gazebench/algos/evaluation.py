@@ -93,7 +93,9 @@ def evaluate(
                     ious[i].append(float(frame_iou[k]))
         if on_frame is not None:
             for k, i in enumerate(active):
-                on_frame(i, episode_id[i], obs[i], infos[i], None if heat is None else heat[k].numpy())
+                on_frame(
+                    i, episode_id[i], obs[i], infos[i], None if heat is None else heat[k].numpy()
+                )
         actions = policy(batch, heat).cpu().numpy()
         still = []
         for a, i in zip(actions, active, strict=True):

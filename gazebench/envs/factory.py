@@ -46,7 +46,11 @@ def make_single_env(kwargs: dict[str, Any], reward: dict[str, Any] | None):
 
 
 def _vector(
-    kwargs: dict[str, Any], reward: dict[str, Any] | None, n: int, with_mask: bool, with_segmentation: bool
+    kwargs: dict[str, Any],
+    reward: dict[str, Any] | None,
+    n: int,
+    with_mask: bool,
+    with_segmentation: bool,
 ) -> InProcessVectorEnv:
     fns = [functools.partial(make_single_env, kwargs, reward) for _ in range(n)]
     return InProcessVectorEnv(fns, with_mask=with_mask, with_segmentation=with_segmentation)
@@ -92,7 +96,9 @@ def make_vector_env(
     if workers == 1:
         env: EnvBase = _vector(kwargs, reward, n, with_mask, with_segmentation)
     else:
-        make = functools.partial(_vector, kwargs, reward, n // workers, with_mask, with_segmentation)
+        make = functools.partial(
+            _vector, kwargs, reward, n // workers, with_mask, with_segmentation
+        )
         env = ParallelEnv(workers, make, serial_for_single=True)
     env.set_seed(seed)
     return env
@@ -105,7 +111,9 @@ def make_ppo_env(cfg: DictConfig, seed: int, **overrides: Any) -> EnvBase:
     from gazebench.gaze.provider import GazeTransform, make_gaze_source, needs
 
     env = make_vector_env(cfg.env, cfg.reward, seed=seed, **needs(cfg), **overrides)
-    source = make_gaze_source(cfg.gaze, int(cfg.env.resolution), seed, runs_dir=str(cfg.paths.runs_dir))
+    source = make_gaze_source(
+        cfg.gaze, int(cfg.env.resolution), seed, runs_dir=str(cfg.paths.runs_dir)
+    )
     if source is None:
         return env
     reward = cfg.reward

@@ -134,7 +134,9 @@ class InProcessVectorEnv(EnvBase):
         if self.with_segmentation:
             from gazebench.gaze.data.observer import part_kind_map
 
-            data["segmentation"] = torch.from_numpy(np.stack([part_kind_map(e) for e in self.envs]).astype(np.int32))
+            data["segmentation"] = torch.from_numpy(
+                np.stack([part_kind_map(e) for e in self.envs]).astype(np.int32)
+            )
         if fresh:
             for k in EPISODE_KEYS:
                 data[f"episode_{k}"] = torch.zeros(n, dtype=torch.float32)

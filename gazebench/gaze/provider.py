@@ -34,7 +34,9 @@ class GazeSource(abc.ABC):
     needs_segmentation = False
 
     @abc.abstractmethod
-    def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor: ...
+    def __call__(
+        self, pixels: torch.Tensor, extras: TensorDictBase | None = None
+    ) -> torch.Tensor: ...
 
 
 class LearnedGaze(GazeSource):
@@ -49,7 +51,9 @@ class LearnedGaze(GazeSource):
         except CheckpointError as e:
             raise CheckpointError(f"{field}={self.path}: {_describe(self.path) or e}") from e
         self.model.eval().requires_grad_(False)
-        model_res = int(self.model.init_kwargs.get("out_resolution") or self.model.init_kwargs["resolution"])
+        model_res = int(
+            self.model.init_kwargs.get("out_resolution") or self.model.init_kwargs["resolution"]
+        )
         if model_res != int(resolution):
             raise ConfigError(
                 f"{field}={self.path}: its heatmaps are {model_res}x{model_res} but env.resolution={resolution}"
@@ -67,7 +71,9 @@ class SaliencyGaze(GazeSource):
     def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor:
         from gazebench.gaze.saliency import itti_koch_saliency_batch
 
-        return torch.from_numpy(np.ascontiguousarray(itti_koch_saliency_batch(pixels.numpy()), dtype=np.float32))
+        return torch.from_numpy(
+            np.ascontiguousarray(itti_koch_saliency_batch(pixels.numpy()), dtype=np.float32)
+        )
 
 
 class ObserverGaze(GazeSource):
@@ -84,14 +90,18 @@ class ObserverGaze(GazeSource):
 
     def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor:
         if extras is None or "segmentation" not in extras.keys():
-            raise ConfigError("gaze=observer needs the env's segmentation; it is privileged env output")
+            raise ConfigError(
+                "gaze=observer needs the env's segmentation; it is privileged env output"
+            )
         maps = self.observer.heatmaps(
             pixels.numpy(), extras["segmentation"].numpy(), extras["target_mask"].numpy(), self.rng
         )
         return torch.from_numpy(np.asarray(maps, dtype=np.float32)).reshape(pixels.shape[:-1])
 
 
-def resolve_gaze_checkpoint(checkpoint: str | Path | None, field: str = "gaze.checkpoint", runs_dir: str = "runs") -> Path:
+def resolve_gaze_checkpoint(
+    checkpoint: str | Path | None, field: str = "gaze.checkpoint", runs_dir: str = "runs"
+) -> Path:
     """A gaze.pt file, a train-gaze run dir, or `auto`: the newest train-gaze run."""
     if checkpoint in (None, "", "auto"):
         root = Path(runs_dir) / "train-gaze"
@@ -105,10 +115,14 @@ def resolve_gaze_checkpoint(checkpoint: str | Path | None, field: str = "gaze.ch
     p = Path(str(checkpoint)).expanduser()
     if p.is_dir():
         if not (p / "gaze.pt").exists() and (p / "checkpoints").is_dir():
-            raise CheckpointError(f"{field}={checkpoint}: is a policy run dir, not a train-gaze run (no gaze.pt)")
+            raise CheckpointError(
+                f"{field}={checkpoint}: is a policy run dir, not a train-gaze run (no gaze.pt)"
+            )
         p = p / "gaze.pt"
     if not p.is_file():
-        raise CheckpointError(f"{field}={checkpoint}: no such gaze checkpoint (a gaze.pt or a train-gaze run dir)")
+        raise CheckpointError(
+            f"{field}={checkpoint}: no such gaze checkpoint (a gaze.pt or a train-gaze run dir)"
+        )
     return p
 
 
@@ -123,14 +137,18 @@ def _describe(path: Path) -> str | None:
     return f"is a {state['kind']!r} checkpoint, not an image gaze model (make one with `gazebench train-gaze`)"
 
 
-def make_gaze_source(gaze_cfg: DictConfig, resolution: int, seed: int, runs_dir: str = "runs") -> GazeSource | None:
+def make_gaze_source(
+    gaze_cfg: DictConfig, resolution: int, seed: int, runs_dir: str = "runs"
+) -> GazeSource | None:
     source = gaze_cfg.source
     if source not in SOURCES:
         raise ConfigError(f"gaze.source={source!r}: must be one of {', '.join(SOURCES)}")
     if source == "none":
         return None
     if source == "learned":
-        return LearnedGaze(resolve_gaze_checkpoint(gaze_cfg.get("checkpoint"), runs_dir=runs_dir), resolution)
+        return LearnedGaze(
+            resolve_gaze_checkpoint(gaze_cfg.get("checkpoint"), runs_dir=runs_dir), resolution
+        )
     if source == "saliency":
         return SaliencyGaze()
     return ObserverGaze(gaze_cfg.get("observer"), seed)
@@ -146,12 +164,23 @@ class GazeTransform(Transform):
 
     def __init__(self, source: GazeSource, reward_scale: float = 0.0, threshold: float = 0.3):
         super().__init__(in_keys=["pixels"], out_keys=["gaze"])
-        self.source, self.reward_scale, self.threshold = source, float(reward_scale), float(threshold)
+        self.source, self.reward_scale, self.threshold = (
+            source,
+            float(reward_scale),
+            float(threshold),
+        )
 
     def _gaze(self, td: TensorDictBase) -> torch.Tensor:
         pixels = td["pixels"]
-        heat = self.source(pixels.reshape(-1, *pixels.shape[-3:]), td.reshape(-1) if td.batch_dims else td)
-        td["gaze"] = (heat.clamp(0, 1) * 255).round().to(torch.uint8).reshape(*pixels.shape[:-3], 1, *pixels.shape[-3:-1])
+        heat = self.source(
+            pixels.reshape(-1, *pixels.shape[-3:]), td.reshape(-1) if td.batch_dims else td
+        )
+        td["gaze"] = (
+            (heat.clamp(0, 1) * 255)
+            .round()
+            .to(torch.uint8)
+            .reshape(*pixels.shape[:-3], 1, *pixels.shape[-3:-1])
+        )
         return heat
 
     def _call(self, next_td: TensorDictBase) -> TensorDictBase:
@@ -160,17 +189,23 @@ class GazeTransform(Transform):
             mask = next_td["target_mask"].reshape(heat.shape)
             bonus = self.reward_scale * gaze_iou(heat, mask, self.threshold)
             not_success = ~next_td["success"].reshape(-1)
-            next_td["reward"] = next_td["reward"] + (bonus * not_success).reshape(next_td["reward"].shape)
+            next_td["reward"] = next_td["reward"] + (bonus * not_success).reshape(
+                next_td["reward"].shape
+            )
         return next_td
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
         self._gaze(tensordict_reset)
         return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         pix = observation_spec["pixels"]
         *lead, h, w, _ = pix.shape
-        observation_spec["gaze"] = Bounded(0, 255, shape=(*lead, 1, h, w), dtype=torch.uint8, device=pix.device)
+        observation_spec["gaze"] = Bounded(
+            0, 255, shape=(*lead, 1, h, w), dtype=torch.uint8, device=pix.device
+        )
         return observation_spec
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -182,4 +217,7 @@ def needs(cfg: DictConfig) -> dict[str, Any]:
     """What the env must emit for this config's gaze source and reward."""
     source = cfg.gaze.source
     scale = float(cfg.reward.get("gaze_scale", 0.0) or 0.0)
-    return {"with_mask": scale > 0 or source == "observer", "with_segmentation": source == "observer"}
+    return {
+        "with_mask": scale > 0 or source == "observer",
+        "with_segmentation": source == "observer",
+    }

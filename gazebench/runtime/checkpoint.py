@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import os
 import pickle
+import shutil
 import tempfile
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import torch
+from omegaconf import DictConfig, OmegaConf
 
-from gazebench.runtime.errors import CheckpointError
+from gazebench.runtime.errors import CheckpointError, ConfigError
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST = "latest.pt"
@@ -66,3 +69,55 @@ def load_checkpoint(path: str | Path, field: str = "checkpoint", kind: str | Non
             f"{field}={p}: is a {state['kind']!r} checkpoint, but a {kind!r} one is needed"
         )
     return state
+
+
+def point_latest(path: Path) -> None:
+    """latest.pt is a hard link to the newest checkpoint, swapped in atomically."""
+    tmp = path.parent / f".{LATEST}.tmp"
+    tmp.unlink(missing_ok=True)
+    try:
+        os.link(path, tmp)
+    except OSError:
+        shutil.copy2(path, tmp)
+    os.replace(tmp, path.parent / LATEST)
+
+
+def prune_checkpoints(ckpt_dir: Path, pattern: str, keep: int) -> None:
+    """Keep the newest `keep` numbered checkpoints matching `pattern` (e.g. `update_*.pt`)."""
+    for old in sorted(Path(ckpt_dir).glob(pattern))[:-keep]:
+        old.unlink(missing_ok=True)
+
+
+def config_for_resume(cfg: DictConfig) -> dict:
+    """The config a checkpoint records, unresolved, without the machine-specific `paths`."""
+    data = OmegaConf.to_container(cfg, resolve=False)
+    data.pop("paths", None)
+    return data
+
+
+def config_differences(
+    saved: dict, current: dict, free_keys: Sequence[str], prefix: str = ""
+) -> list[str]:
+    """Dotted keys whose values differ, ignoring `free_keys` (and everything below them)."""
+    diffs = []
+    for key in sorted(set(saved) | set(current)):
+        dotted = f"{prefix}{key}"
+        if any(dotted == k or dotted.startswith(k + ".") for k in free_keys):
+            continue
+        a, b = saved.get(key), current.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            diffs += config_differences(a, b, free_keys, dotted + ".")
+        elif a != b:
+            diffs.append(f"{dotted}: {a!r} -> {b!r}")
+    return diffs
+
+
+def check_resume_config(
+    resume_arg: Any, saved: dict, cfg: DictConfig, free_keys: Sequence[str]
+) -> None:
+    """`resume=` must point at a run of the same config, but for `free_keys`."""
+    diffs = config_differences(saved, config_for_resume(cfg), free_keys)
+    if diffs:
+        raise ConfigError(
+            f"resume={resume_arg}: that run had a different config ({'; '.join(diffs[:3])})"
+        )

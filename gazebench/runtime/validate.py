@@ -56,3 +56,10 @@ def require_number(
         bracket = ("[" if low_inclusive else "(") + f"{lo}, {hi}" + ("]" if high_inclusive else ")")
         raise ConfigError(f"{key}={value}: must be in {bracket}")
     return float(value)
+
+
+def require_bool(cfg: DictConfig, key: str) -> bool:
+    value = OmegaConf.select(cfg, key)
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key}={value!r}: must be true or false")
+    return value

@@ -38,7 +38,9 @@ def cells(ablation: DictConfig) -> list[dict[str, Any]]:
     """The factor settings of each cell (without seeds), in a stable order."""
     grid = {str(k): list(v) for k, v in ablation.grid.items()}
     if ablation.kind == "grid":
-        return [dict(zip(grid, values, strict=True)) for values in itertools.product(*grid.values())]
+        return [
+            dict(zip(grid, values, strict=True)) for values in itertools.product(*grid.values())
+        ]
     base = {k: v[0] for k, v in grid.items()}
     out = [dict(base)]
     for key, values in grid.items():
@@ -51,7 +53,9 @@ def _fmt(value: Any) -> str:
     return "null" if value is None else str(value)
 
 
-def cell_overrides(ablation: DictConfig, extra: list[str], cell: dict[str, Any], seed: int) -> list[str]:
+def cell_overrides(
+    ablation: DictConfig, extra: list[str], cell: dict[str, Any], seed: int
+) -> list[str]:
     return [*ablation.base, *extra, *(f"{k}={_fmt(v)}" for k, v in cell.items()), f"seed={seed}"]
 
 
@@ -71,7 +75,9 @@ def validate(cfg: DictConfig) -> None:
     with _composer() as compose:
         for cell in cells(ab):
             for seed in range(int(ab.seeds)):
-                sub = compose(config_name, cell_overrides(ab, list(cfg.overrides), cell, int(cfg.seed) + seed))
+                sub = compose(
+                    config_name, cell_overrides(ab, list(cfg.overrides), cell, int(cfg.seed) + seed)
+                )
                 module.validate(sub)
 
 
@@ -122,14 +128,35 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 with open_dict(sub):
                     sub.paths.output_dir = str(job_dir)
                 _record(job_dir, sub, overrides)
-                log.info("ablate %s: cell %d/%d seed %d: %s", ab.name, job + 1, len(all_cells) * ab.seeds, seed, cell)
+                log.info(
+                    "ablate %s: cell %d/%d seed %d: %s",
+                    ab.name,
+                    job + 1,
+                    len(all_cells) * ab.seeds,
+                    seed,
+                    cell,
+                )
                 metrics = task.run(sub)
                 if int(ab.eval_episodes) > 0 and ab.command == "train-ppo":
-                    ev = compose("eval", [f"checkpoint={job_dir}", f"episodes={int(ab.eval_episodes)}", f"seed={seed}"])
+                    ev = compose(
+                        "eval",
+                        [
+                            f"checkpoint={job_dir}",
+                            f"episodes={int(ab.eval_episodes)}",
+                            f"seed={seed}",
+                        ],
+                    )
                     with open_dict(ev):
                         ev.paths.output_dir = str(job_dir / "eval")
                     metrics = evaluate.run(ev)
-                rows.append({"job": job, "seed": seed, **cell, **{k: _metric(metrics, v, split) for k, v in ab.metrics.items()}})
+                rows.append(
+                    {
+                        "job": job,
+                        "seed": seed,
+                        **cell,
+                        **{k: _metric(metrics, v, split) for k, v in ab.metrics.items()},
+                    }
+                )
                 job += 1
     factors = [str(k) for k in ab.grid]
     table = aggregate(rows, factors, list(ab.metrics))
@@ -145,7 +172,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 def _metric(metrics: dict, key: str, split: str) -> float:
     """A preset names `eval/...` keys; with no held-out eval of PPO cells, the train window."""
     if split == "train" and key.startswith("eval/") and key not in metrics:
-        key = "train/" + key[len("eval/"):]
+        key = "train/" + key[len("eval/") :]
     return float(metrics.get(key, math.nan))
 
 
@@ -182,12 +209,19 @@ def significance(rows: list[dict], factors: list[str], ttest: DictConfig) -> lis
         a = [r[ttest.metric] for r in sel if _fmt(r[ttest.factor]) == _fmt(ttest.a)]
         b = [r[ttest.metric] for r in sel if _fmt(r[ttest.factor]) == _fmt(ttest.b)]
         t, p = welch_ttest(a, b) if len(a) > 1 and len(b) > 1 else (math.nan, math.nan)
-        out.append({**dict(zip(others, key, strict=True)), "t": t, "p": p, "n_a": len(a), "n_b": len(b)})
+        out.append(
+            {**dict(zip(others, key, strict=True)), "t": t, "p": p, "n_a": len(a), "n_b": len(b)}
+        )
     return out
 
 
 def write_tables(
-    run_dir: Path, rows: list[dict], table: list[dict], factors: list[str], metrics: list[str], title: str,
+    run_dir: Path,
+    rows: list[dict],
+    table: list[dict],
+    factors: list[str],
+    metrics: list[str],
+    title: str,
     tests: list[dict] | None = None,
 ) -> None:
     tests = tests or []
@@ -207,7 +241,9 @@ def write_tables(
     for test in tests:
         others = [k for k in test if k not in ("t", "p", "n_a", "n_b")]
         where = ", ".join(f"{k}={_fmt(test[k])}" for k in others) or "all runs"
-        lines.append(f"\nWelch t-test, {where}: t = {test['t']:.3f}, p = {test['p']:.4f} (n = {test['n_a']}, {test['n_b']})")
+        lines.append(
+            f"\nWelch t-test, {where}: t = {test['t']:.3f}, p = {test['p']:.4f} (n = {test['n_a']}, {test['n_b']})"
+        )
     (run_dir / "ablation.md").write_text("\n".join(lines) + "\n")
 
     from rich.console import Console
@@ -236,12 +272,16 @@ def plot(path: Path, table: list[dict], factors: list[str], metrics: list[str]) 
     import matplotlib.pyplot as plt
 
     labels = [", ".join(f"{f.split('.')[-1]}={_fmt(t[f])}" for f in factors) for t in table]
-    fig, axes = plt.subplots(1, len(metrics), figsize=(4 * len(metrics), 0.4 * len(labels) + 1.5), squeeze=False)
+    fig, axes = plt.subplots(
+        1, len(metrics), figsize=(4 * len(metrics), 0.4 * len(labels) + 1.5), squeeze=False
+    )
     for ax, m in zip(axes[0], metrics, strict=True):
         means = [t[f"{m}_mean"] for t in table]
         stds = [t[f"{m}_std"] for t in table]
         ax.barh(range(len(labels)), means, xerr=stds, color="tab:blue", alpha=0.8)
-        ax.set_yticks(range(len(labels)), labels if ax is axes[0][0] else [""] * len(labels), fontsize=8)
+        ax.set_yticks(
+            range(len(labels)), labels if ax is axes[0][0] else [""] * len(labels), fontsize=8
+        )
         ax.set_title(m)
         ax.invert_yaxis()
     fig.tight_layout()

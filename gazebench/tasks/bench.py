@@ -72,19 +72,25 @@ def bench_env(cfg: DictConfig) -> dict[str, float]:
     # env.step, then the raw render of the very poses those steps visited, in alternating
     # chunks, so load drift hits both alike; repeated, median taken.
     n = max(50, int(float(cfg.bench.seconds) * 1000))
-    reports = [speed_report(env, n=n, seed=int(cfg.seed) + i) for i in range(int(cfg.bench.repeats))]
+    reports = [
+        speed_report(env, n=n, seed=int(cfg.seed) + i) for i in range(int(cfg.bench.repeats))
+    ]
     env.close()
     raw_fps = statistics.median(r["raw_fps"] for r in reports)
     step_fps = statistics.median(r["step_fps"] for r in reports)
     ratio = statistics.median(r["ratio"] for r in reports)
     res = int(cfg.env.resolution)
-    _say(f"env: scene {res}x{res}, fov {cfg.env.fov_deg}, complexity {cfg.env.complexity}, random train layouts")
+    _say(
+        f"env: scene {res}x{res}, fov {cfg.env.fov_deg}, complexity {cfg.env.complexity}, random train layouts"
+    )
     _say(f"env: raw MuJoCo render (RGB)                {raw_fps:8.0f} frames/s")
     _say(f"env: env.step (RGB + target mask), 1 env    {step_fps:8.0f} steps/s")
     batch = {}
     for workers in sorted({1, int(cfg.bench.workers)}):
         batch[workers] = _vector_rate(cfg, workers, float(cfg.bench.seconds))
-        _say(f"env: batched env, {int(cfg.env.num_envs)} envs, {workers} worker(s)   {batch[workers]:8.0f} steps/s")
+        _say(
+            f"env: batched env, {int(cfg.env.num_envs)} envs, {workers} worker(s)   {batch[workers]:8.0f} steps/s"
+        )
     _say(f"env_step_vs_raw_render={ratio:.3f}")
     return {
         "bench/raw_render_fps": raw_fps,
@@ -146,20 +152,32 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     from gazebench.cli import CONF_DIR
     from gazebench.gaze.models import FastHeatmap, to_checkpoint
     from gazebench.gaze.provider import resolve_gaze_checkpoint
-    from gazebench.runtime.errors import ConfigError
 
     frames = max(int(cfg.bench.frames), int(cfg.env.num_envs) * int(cfg.algo.rollout_steps))
     res = int(cfg.env.resolution)
+    gaze_pt, note = None, ""
     try:
-        gaze_pt = str(resolve_gaze_checkpoint(cfg.bench.gaze_checkpoint, runs_dir=str(cfg.paths.runs_dir)))
-        note = gaze_pt
+        found = resolve_gaze_checkpoint(cfg.bench.gaze_checkpoint, runs_dir=str(cfg.paths.runs_dir))
+        kwargs = torch.load(found, map_location="cpu", weights_only=True).get("kwargs", {})
+        if int(kwargs.get("out_resolution") or kwargs.get("resolution", -1)) == res:
+            gaze_pt, note = str(found), str(found)
+        elif cfg.bench.gaze_checkpoint not in (None, "auto"):
+            raise ConfigError(
+                f"bench.gaze_checkpoint={found}: its heatmaps do not match env.resolution={res}"
+            )
     except ConfigError:
+        if cfg.bench.gaze_checkpoint not in (None, "auto"):
+            raise
+    if gaze_pt is None:
         # Speed does not depend on the weights: time the CPU default model, freshly initialised.
         gaze_pt = str(run_dir / "fast_heatmap_random_init.pt")
         torch.save(to_checkpoint(FastHeatmap(resolution=res)), gaze_pt)
-        note = "FastHeatmap, random init (no train-gaze run found; timing only)"
+        note = f"FastHeatmap, random init (no {res}x{res} train-gaze run found; timing only)"
     variants = {}
-    for name, fusion, gaze in (("none", "none", {"source": "none"}), ("weighted", "weighted", {"source": "learned", "checkpoint": gaze_pt})):
+    for name, fusion, gaze in (
+        ("none", "none", {"source": "none"}),
+        ("weighted", "weighted", {"source": "learned", "checkpoint": gaze_pt}),
+    ):
         with open_dict(cfg):
             v = cfg.copy()
             v.fusion = OmegaConf.load(CONF_DIR / "fusion" / f"{fusion}.yaml")
@@ -184,16 +202,32 @@ def bench_data(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
 
     d = cfg.bench.data
     r = bench_preprocess(
-        n_frames=int(d.frames), game=str(d.game), threads=int(d.threads), seed=int(cfg.seed),
-        repeats=int(cfg.bench.repeats), workdir=str(run_dir),
+        n_frames=int(d.frames),
+        game=str(d.game),
+        threads=int(d.threads),
+        seed=int(cfg.seed),
+        repeats=int(cfg.bench.repeats),
+        workdir=str(run_dir),
     )
-    _say(f"data: {int(d.frames)} synthetic {d.game} frames, {int(d.threads)} threads, best of {cfg.bench.repeats}")
+    _say(
+        f"data: {int(d.frames)} synthetic {d.game} frames, {int(d.threads)} threads, best of {cfg.bench.repeats}"
+    )
     _say(f"data: Farneback flow alone, 1 thread        {r['flow_only_fps']:8.0f} frames/s")
-    _say(f"data: parallel capacity of {int(d.threads)} threads       {r['parallel_capacity']:8.2f}x")
-    _say(f"data: preprocessing, cold (median)          {r['preprocess_cold_fps_median']:8.0f} frames/s")
+    _say(
+        f"data: parallel capacity of {int(d.threads)} threads       {r['parallel_capacity']:8.2f}x"
+    )
+    _say(
+        f"data: preprocessing, cold (median)          {r['preprocess_cold_fps_median']:8.0f} frames/s"
+    )
     out = {f"bench/{k}": float(v) for k, v in r.items() if isinstance(v, int | float)}
     for policy in d.tagil_policies:
-        sps = bench_tagil({**OmegaConf.to_container(d.tagil, resolve=True), "policy": policy, "seconds": float(cfg.bench.seconds)})
+        sps = bench_tagil(
+            {
+                **OmegaConf.to_container(d.tagil, resolve=True),
+                "policy": policy,
+                "seconds": float(cfg.bench.seconds),
+            }
+        )
         _say(f"data: train-tagil policy={policy:<6} (CPU)      {sps:8.1f} samples/s")
         out[f"bench/tagil_{policy}_samples_per_s"] = sps
     _say(f"preprocess_cold_fps={r['preprocess_cold_fps']:.1f}")

@@ -20,7 +20,7 @@ from omegaconf.errors import MissingMandatoryValue
 from gazebench.envs.factory import env_kwargs, validate_env_config
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_summary
-from gazebench.runtime.validate import require_int, require_number
+from gazebench.runtime.validate import require_bool, require_int, require_number
 
 ACTIONS = ("preview-env", "kitchen-gaze", "atari-head-synth")
 
@@ -35,13 +35,6 @@ def _action(cfg: DictConfig) -> str:
             f"data action {action!r}: must be one of {', '.join(ACTIONS)} (gazebench data <action>)"
         )
     return action
-
-
-def _require_bool(cfg: DictConfig, key: str) -> bool:
-    value = OmegaConf.select(cfg, key)
-    if not isinstance(value, bool):
-        raise ConfigError(f"{key}={value!r}: must be true or false")
-    return value
 
 
 def _validate_kitchen_gaze(cfg: DictConfig) -> None:
@@ -70,8 +63,8 @@ def _validate_atari_head_synth(cfg: DictConfig) -> None:
     require_int(cfg, "frames", minimum=1)
     require_int(cfg, "frameskip", minimum=1)
     require_number(cfg, "repeat_action_probability", 0.0, 1.0)
-    _require_bool(cfg, "as_zip")
-    _require_bool(cfg, "overwrite")
+    require_bool(cfg, "as_zip")
+    require_bool(cfg, "overwrite")
 
 
 def validate(cfg: DictConfig) -> None:

@@ -109,7 +109,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             )
         return source(obs, extras)
 
-    video = VideoRecorder(run_dir / "eval.mp4", envs, int(cfg.video_episodes)) if cfg.video else None
+    video = (
+        VideoRecorder(run_dir / "eval.mp4", envs, int(cfg.video_episodes)) if cfg.video else None
+    )
     result = evaluate(
         envs,
         policy,
@@ -144,7 +146,9 @@ def eval_gaze_source(trained: DictConfig, state: dict, seed: int):
 
     gaze_cfg = trained.get("gaze") or OmegaConf.create({"source": "none"})
     if gaze_cfg.source == "learned":
-        gaze_cfg = OmegaConf.merge(gaze_cfg, {"checkpoint": state.get("gaze_checkpoint") or gaze_cfg.checkpoint})
+        gaze_cfg = OmegaConf.merge(
+            gaze_cfg, {"checkpoint": state.get("gaze_checkpoint") or gaze_cfg.checkpoint}
+        )
     return make_gaze_source(gaze_cfg, int(trained.env.resolution), seed)
 
 
@@ -173,7 +177,9 @@ class VideoRecorder:
         self._writer = imageio.get_writer(str(path), fps=6, codec="libx264", macro_block_size=1)
         self._trajectory: dict[int, list[np.ndarray]] = {}
 
-    def frame(self, env_index: int, episode: int, obs: np.ndarray, info: dict, heat: np.ndarray | None) -> None:
+    def frame(
+        self, env_index: int, episode: int, obs: np.ndarray, info: dict, heat: np.ndarray | None
+    ) -> None:
         if episode >= self.episodes or env_index != 0:
             return
         import cv2
@@ -184,12 +190,16 @@ class VideoRecorder:
         traj.append(np.asarray(info["position"], dtype=np.float32))
         ego = cv2.resize(obs, (self.size, self.size), interpolation=cv2.INTER_NEAREST)
         if heat is not None:  # the gaze heatmap as a JET overlay
-            colour = cv2.applyColorMap((np.clip(heat, 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_JET)[..., ::-1]
+            colour = cv2.applyColorMap(
+                (np.clip(heat, 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_JET
+            )[..., ::-1]
             colour = cv2.resize(colour, (self.size, self.size), interpolation=cv2.INTER_LINEAR)
             ego = cv2.addWeighted(ego, 0.6, colour, 0.4, 0.0)
         env = self.envs[env_index].unwrapped
         top = draw_trajectory(top_down_map(env), env, traj)
-        top = cv2.resize(top, (int(top.shape[1] * self.size / top.shape[0]) // 2 * 2, self.size))  # x264: even sizes
+        top = cv2.resize(
+            top, (int(top.shape[1] * self.size / top.shape[0]) // 2 * 2, self.size)
+        )  # x264: even sizes
         self._writer.append_data(np.concatenate([ego, top], axis=1))
 
     def close(self) -> None:

@@ -40,12 +40,12 @@ from gazebench.gaze.train import (
     train_atari_model,
     train_image_model,
 )
-from gazebench.runtime.checkpoint import CHECKPOINT_DIR, save_checkpoint
+from gazebench.runtime.checkpoint import CHECKPOINT_DIR, prune_checkpoints, save_checkpoint
 from gazebench.runtime.errors import ConfigError, GazebenchError
 from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.seeding import seed_everything
-from gazebench.runtime.validate import require_choice, require_int, require_number
+from gazebench.runtime.validate import require_bool, require_choice, require_int, require_number
 
 log = logging.getLogger(__name__)
 GAZE_FILE = "gaze.pt"
@@ -73,16 +73,10 @@ def _model_class(cfg: DictConfig) -> type[GazeModel]:
     return cls
 
 
-def _require_bool(cfg: DictConfig, key: str) -> None:
-    value = OmegaConf.select(cfg, key)
-    if not isinstance(value, bool):
-        raise ConfigError(f"{key}={value!r}: must be true or false")
-
-
 def _validate_image_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
     require_int(cfg, "dataset.resolution", minimum=_MIN_RESOLUTION[cls.model_name])
     require_number(cfg, "dataset.sigma_px", low=0.0)
-    _require_bool(cfg, "dataset.use_maps")
+    require_bool(cfg, "dataset.use_maps")
     root = OmegaConf.select(cfg, "dataset.root")
     if root is not None:
         if not Path(str(root)).is_dir():
@@ -170,7 +164,7 @@ def validate(cfg: DictConfig) -> None:
     require_number(cfg, "gaze_train.weight_decay", low=0.0)
     require_int(cfg, "gaze_train.images", minimum=0)
     require_int(cfg, "gaze_train.keep_checkpoints", minimum=1)
-    _require_bool(cfg, "gaze_train.tensorboard")
+    require_bool(cfg, "gaze_train.tensorboard")
     if OmegaConf.select(cfg, "gaze_train.threads") is not None:
         require_int(cfg, "gaze_train.threads", minimum=1)
     if name == "tgaze":
@@ -325,11 +319,6 @@ def _build_model(cfg: DictConfig) -> GazeModel:
         raise
 
 
-def _prune(ckpt_dir: Path, keep: int) -> None:
-    for old in sorted(ckpt_dir.glob("epoch_*.pt"))[:-keep]:
-        old.unlink(missing_ok=True)
-
-
 def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir = Path(cfg.paths.output_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -369,7 +358,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
     def on_epoch(epoch: int, metrics: dict[str, float]) -> None:
         save_checkpoint(ckpt_dir / f"epoch_{epoch:03d}.pt", payload(epoch, metrics))
-        _prune(ckpt_dir, keep)
+        prune_checkpoints(ckpt_dir, "epoch_*.pt", keep)
 
     log.info("gaze model: %s (%s), data: %s", cls.model_name, cls.kind, data_info)
     logger = MetricLogger(run_dir, tensorboard=bool(cfg.gaze_train.tensorboard))

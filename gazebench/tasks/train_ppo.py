@@ -4,19 +4,27 @@ from __future__ import annotations
 
 import logging
 import os
-import shutil
 import time
 from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from gazebench.algos import ppo
 from gazebench.envs.factory import make_ppo_env, validate_env_config
 from gazebench.models.factory import make_actor_critic
 from gazebench.models.policy import PRECISIONS
-from gazebench.runtime.checkpoint import CHECKPOINT_DIR, LATEST, load_checkpoint, save_checkpoint
+from gazebench.runtime.checkpoint import (
+    CHECKPOINT_DIR,
+    LATEST,
+    check_resume_config,
+    config_for_resume,
+    load_checkpoint,
+    point_latest,
+    prune_checkpoints,
+    save_checkpoint,
+)
 from gazebench.runtime.errors import CheckpointError, ConfigError
 from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
@@ -76,32 +84,17 @@ def validate_gaze(cfg: DictConfig) -> None:
     require_number(cfg, "reward.gaze_threshold", 0.0, 1.0)
     fusion = cfg.fusion._target_.rsplit(".", 1)[-1]
     if get_class(cfg.fusion._target_).uses_gaze and source == "none":
-        raise ConfigError(f"fusion ({fusion}) needs a gaze source, but gaze=none: set gaze=learned|observer|saliency")
+        raise ConfigError(
+            f"fusion ({fusion}) needs a gaze source, but gaze=none: set gaze=learned|observer|saliency"
+        )
     if scale > 0 and source == "none":
-        raise ConfigError(f"reward.gaze_scale={scale:g} needs a gaze source: set gaze=learned|observer|saliency")
+        raise ConfigError(
+            f"reward.gaze_scale={scale:g} needs a gaze source: set gaze=learned|observer|saliency"
+        )
     if source == "learned":
-        make_gaze_source(cfg.gaze, int(cfg.env.resolution), int(cfg.seed), runs_dir=str(cfg.paths.runs_dir))
-
-
-def config_differences(saved: dict, current: dict, prefix: str = "") -> list[str]:
-    """Dotted keys whose values differ, ignoring the keys a resumption may change."""
-    diffs = []
-    for key in sorted(set(saved) | set(current)):
-        dotted = f"{prefix}{key}"
-        if any(dotted == k or dotted.startswith(k + ".") for k in _RESUME_FREE_KEYS):
-            continue
-        a, b = saved.get(key), current.get(key)
-        if isinstance(a, dict) and isinstance(b, dict):
-            diffs += config_differences(a, b, dotted + ".")
-        elif a != b:
-            diffs.append(f"{dotted}: {a!r} -> {b!r}")
-    return diffs
-
-
-def _config_dict(cfg: DictConfig) -> dict:
-    data = OmegaConf.to_container(cfg, resolve=False)
-    data.pop("paths", None)
-    return data
+        make_gaze_source(
+            cfg.gaze, int(cfg.env.resolution), int(cfg.seed), runs_dir=str(cfg.paths.runs_dir)
+        )
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -113,11 +106,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND) if cfg.resume else None
     )
     if resume is not None:
-        diffs = config_differences(resume["config"], _config_dict(cfg))
-        if diffs:
-            raise ConfigError(
-                f"resume={cfg.resume}: that run had a different config ({'; '.join(diffs[:3])})"
-            )
+        check_resume_config(cfg.resume, resume["config"], cfg, _RESUME_FREE_KEYS)
 
     env = make_ppo_env(cfg, seed=int(cfg.seed))
     gaze_checkpoint = _gaze_checkpoint_of(env)
@@ -143,7 +132,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         log.info("resuming %s at update %d (%d frames)", cfg.resume, state.update, state.frames)
 
     ckpt_dir = run_dir / CHECKPOINT_DIR
-    config_dict = _config_dict(cfg)
+    config_dict = config_for_resume(cfg)
 
     def checkpoint(s: ppo.PPOState) -> None:
         payload = {
@@ -159,8 +148,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "gaze_checkpoint": gaze_checkpoint,
         }
         path = save_checkpoint(ckpt_dir / f"update_{s.update:06d}.pt", payload)
-        _point_latest(path)
-        _prune(ckpt_dir, int(cfg.train.keep_checkpoints))
+        point_latest(path)
+        prune_checkpoints(ckpt_dir, "update_*.pt", int(cfg.train.keep_checkpoints))
 
     progress = TrainProgress(
         int(cfg.train.total_frames), enabled=bool(cfg.train.progress), start=state.frames
@@ -210,23 +199,6 @@ def _gaze_checkpoint_of(env: Any) -> str | None:
     if isinstance(t, GazeTransform) and isinstance(t.source, LearnedGaze):
         return str(t.source.path)
     return None
-
-
-def _point_latest(path: Path) -> None:
-    """latest.pt is a hard link to the newest checkpoint, swapped in atomically."""
-    tmp = path.parent / f".{LATEST}.tmp"
-    tmp.unlink(missing_ok=True)
-    try:
-        os.link(path, tmp)
-    except OSError:
-        shutil.copy2(path, tmp)
-    os.replace(tmp, path.parent / LATEST)
-
-
-def _prune(ckpt_dir: Path, keep: int) -> None:
-    numbered = sorted(ckpt_dir.glob("update_*.pt"))
-    for old in numbered[:-keep]:
-        old.unlink(missing_ok=True)
 
 
 def load_policy_checkpoint(path: str, field: str = "checkpoint") -> dict:

@@ -28,18 +28,28 @@ from gazebench.gaze.data import ON_ERROR_CHOICES, DatasetError
 from gazebench.gaze.flow import FLOW_MODES
 from gazebench.gaze.models import ATARI_KIND, from_checkpoint
 from gazebench.models.bc_policy import MIN_RESOLUTION, GazePredictor
-from gazebench.runtime.checkpoint import CHECKPOINT_DIR, LATEST, load_checkpoint, save_checkpoint
+from gazebench.runtime.checkpoint import (
+    CHECKPOINT_DIR,
+    LATEST,
+    check_resume_config,
+    config_for_resume,
+    load_checkpoint,
+    point_latest,
+    prune_checkpoints,
+    save_checkpoint,
+)
 from gazebench.runtime.errors import CheckpointError, ConfigError, GazebenchError
 from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
 from gazebench.runtime.seeding import rng_state, seed_everything, set_rng_state
 from gazebench.runtime.validate import require_choice, require_int, require_number
-from gazebench.tasks.train_ppo import _config_dict, _point_latest, config_differences
 
 log = logging.getLogger(__name__)
 CHECKPOINT_KIND = "bc_policy"
 # Keys a resumption may change: the run's length, checkpointing, logging, speed, evaluation.
 _RESUME_FREE_KEYS = (
+    "resume",
+    "name",
     "bc.epochs",
     "bc.checkpoint_every_epochs",
     "bc.keep_checkpoints",
@@ -254,19 +264,6 @@ def load_demos(cfg: DictConfig) -> tuple[bc.Demos, dict[str, Any]]:
 
 
 # -- the command -----------------------------------------------------------------------------
-def _resume_config(cfg: DictConfig) -> dict:
-    """The config as compared on resume: the keys a resumption may change left out."""
-    data = _config_dict(cfg)
-    for dotted in _RESUME_FREE_KEYS:
-        *parents, last = dotted.split(".")
-        node = data
-        for p in parents:
-            node = node.get(p, {}) if isinstance(node, dict) else {}
-        if isinstance(node, dict):
-            node.pop(last, None)
-    return data
-
-
 def run(cfg: DictConfig) -> dict[str, Any]:
     validate(cfg)
     run_dir = Path(cfg.paths.output_dir)
@@ -276,13 +273,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     resume = (
         load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND) if cfg.resume else None
     )
-    config_dict = _resume_config(cfg)
+    config_dict = config_for_resume(cfg)
     if resume is not None:
-        diffs = config_differences(resume["config"], config_dict)
-        if diffs:
-            raise ConfigError(
-                f"resume={cfg.resume}: that run had a different config ({'; '.join(diffs[:3])})"
-            )
+        check_resume_config(cfg.resume, resume["config"], cfg, _RESUME_FREE_KEYS)
 
     gaze = load_gaze(cfg)
     demos, data_info = load_demos(cfg)
@@ -325,9 +318,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "gaze_checkpoint": gaze_path,
         }
         path = save_checkpoint(ckpt_dir / f"epoch_{s.epoch:05d}.pt", payload)
-        _point_latest(path)
-        for old in sorted(ckpt_dir.glob("epoch_*.pt"))[: -int(cfg.bc.keep_checkpoints)]:
-            old.unlink(missing_ok=True)
+        point_latest(path)
+        prune_checkpoints(ckpt_dir, "epoch_*.pt", int(cfg.bc.keep_checkpoints))
 
     started = time.perf_counter()
     logger = MetricLogger(

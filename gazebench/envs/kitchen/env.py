@@ -154,7 +154,9 @@ def validate_kitchen_args(**kwargs: Any) -> dict[str, Any]:
         raise ValueError(f"env.success_visible_fraction={sv!r}: must be in (0, 1]")
     sg = a["start_max_geodesic_m"]
     if sg is not None and (not _is_real(sg) or float(sg) <= 0.0):
-        raise ValueError(f"env.start_max_geodesic_m={sg!r}: must be null or a positive number of metres")
+        raise ValueError(
+            f"env.start_max_geodesic_m={sg!r}: must be null or a positive number of metres"
+        )
     rw = a["reward"]
     if rw is not None and not callable(rw):
         raise ValueError(
