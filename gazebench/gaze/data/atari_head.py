@@ -19,6 +19,7 @@ no trial held in memory beyond what the caller keeps. Members are checked as tar
 
 from __future__ import annotations
 
+import abc
 import csv
 import io
 import logging
@@ -170,25 +171,25 @@ class AtariHeadTrialData:
     frames: np.ndarray  # (N, ...) as returned by the transform; (N, 210, 160, 3) RGB by default
 
 
-class _GameStorage:
+class _GameStorage(abc.ABC):
     """Files of one game, in a folder or a zip; names are basenames."""
 
     display: str
 
-    def names(self) -> list[str]:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def names(self) -> list[str]: ...
 
-    def open(self, name: str) -> IO[bytes]:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def open(self, name: str) -> IO[bytes]: ...
 
-    def path_of(self, name: str) -> str:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def path_of(self, name: str) -> str: ...
 
-    def signature(self, name: str) -> tuple:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def signature(self, name: str) -> tuple: ...
 
-    def close(self) -> None:
-        pass
+    def close(self) -> None:  # noqa: B027 (a folder has nothing to close; a zip overrides it)
+        return None
 
 
 class _FolderStorage(_GameStorage):
