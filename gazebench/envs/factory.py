@@ -7,7 +7,7 @@ from typing import Any
 
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
-from torchrl.envs import EnvBase, ParallelEnv
+from torchrl.envs import EnvBase
 
 from gazebench.envs.vector import InProcessVectorEnv
 from gazebench.runtime.errors import ConfigError
@@ -96,10 +96,12 @@ def make_vector_env(
     if workers == 1:
         env: EnvBase = _vector(kwargs, reward, n, with_mask, with_segmentation)
     else:
-        make = functools.partial(
-            _vector, kwargs, reward, n // workers, with_mask, with_segmentation
+        from gazebench.envs.subproc import SubprocVectorEnv
+
+        fns = [functools.partial(make_single_env, kwargs, reward) for _ in range(n)]
+        env = SubprocVectorEnv(
+            fns, workers, with_mask=with_mask, with_segmentation=with_segmentation
         )
-        env = ParallelEnv(workers, make, serial_for_single=True)
     env.set_seed(seed)
     return env
 

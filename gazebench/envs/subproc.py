@@ -1,0 +1,154 @@
+"""N envs over W worker processes, stepped in parallel, results in shared memory.
+
+Each worker runs an `InProcessVectorEnv` over its share of the envs and writes its step (or
+reset) tensordict into a shared-memory tensordict that the main process reads; the pipe
+carries only the command and a one-word reply. TorchRL's ParallelEnv does the same job with
+far more per-step machinery: on 2 cores it stepped 4 KitchenSearch envs at 790 steps/s where
+one process managed 1430 (gazebench bench env), so it lost to no parallelism at all.
+
+Rendering is single-threaded and CPU-bound, so W workers render W frames at once while the
+main process waits; the policy forward then runs on the whole batch in the main process.
+"""
+
+from __future__ import annotations
+
+import multiprocessing.connection
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import torch
+import torch.multiprocessing as mp
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase
+
+from gazebench.envs.vector import EnvFactory, InProcessVectorEnv
+
+
+def _worker(
+    conn: multiprocessing.connection.Connection,
+    env_fns: Sequence[EnvFactory],
+    kwargs: dict[str, Any],
+    step_buf: TensorDictBase,
+    reset_buf: TensorDictBase,
+) -> None:
+    torch.set_num_threads(1)  # the main process owns the torch threads
+    env = InProcessVectorEnv(env_fns, **kwargs)
+    try:
+        while True:
+            cmd, arg = conn.recv()
+            if cmd == "step":
+                td = step_buf.empty()
+                td.set("action", arg)
+                step_buf.update_(env._step(td))
+                conn.send("ok")
+            elif cmd == "reset":
+                reset_buf.update_(env._reset(arg))
+                conn.send("ok")
+            elif cmd == "seed":
+                env._set_seed(arg)
+                conn.send("ok")
+            elif cmd == "get_state":
+                conn.send(env.get_state())
+            elif cmd == "load_state":
+                env.load_state(arg)
+                conn.send("ok")
+            elif cmd == "close":
+                break
+    finally:
+        env.close(raise_if_closed=False)
+        conn.close()
+
+
+class SubprocVectorEnv(EnvBase):
+    """Like InProcessVectorEnv (same specs, outputs and exact-resume state), over workers."""
+
+    def __init__(self, env_fns: Sequence[EnvFactory], workers: int, **kwargs: Any):
+        n = len(env_fns)
+        if workers < 1 or n % workers:
+            raise ValueError(f"workers={workers} must divide the number of envs ({n})")
+        # Specs from an unstarted copy in this process (KitchenSearch opens GL only on reset).
+        proto = InProcessVectorEnv(env_fns, **kwargs)
+        super().__init__(device="cpu", batch_size=torch.Size([n]))
+        self.observation_spec = proto.observation_spec.clone()
+        self.action_spec = proto.action_spec.clone()
+        self.reward_spec = proto.reward_spec.clone()
+        proto.close(raise_if_closed=False)
+        self.num_envs, self.workers = n, workers
+        per = n // workers
+        self._slices = [slice(i * per, (i + 1) * per) for i in range(workers)]
+        self._step_buf = self._step_template(proto, n).share_memory_()
+        self._reset_buf = self._reset_template(proto, n).share_memory_()
+        ctx = mp.get_context("spawn")
+        self._conns: list[multiprocessing.connection.Connection] = []
+        self._procs = []
+        for s in self._slices:
+            parent, child = ctx.Pipe()
+            p = ctx.Process(
+                target=_worker,
+                args=(child, list(env_fns[s]), kwargs, self._step_buf[s], self._reset_buf[s]),
+                daemon=True,
+            )
+            p.start()
+            child.close()
+            self._conns.append(parent)
+            self._procs.append(p)
+
+    @staticmethod
+    def _step_template(proto: InProcessVectorEnv, n: int) -> TensorDictBase:
+        td = proto.full_observation_spec.zero()
+        td.update(proto.full_done_spec.zero())
+        td.update(proto.full_reward_spec.zero())
+        return td
+
+    @staticmethod
+    def _reset_template(proto: InProcessVectorEnv, n: int) -> TensorDictBase:
+        td = proto.full_observation_spec.zero()
+        td.update(proto.full_done_spec.zero())
+        return td
+
+    def _call(self, make: Callable[[int, slice], tuple[str, Any]]) -> list[Any]:
+        for i, (conn, s) in enumerate(zip(self._conns, self._slices, strict=True)):
+            conn.send(make(i, s))
+        return [conn.recv() for conn in self._conns]
+
+    def _set_seed(self, seed: int | None) -> None:
+        base = 0 if seed is None else int(seed)
+        self._call(lambda i, s: ("seed", base + s.start))
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict["_reset"].reshape(self.num_envs)
+
+        def cmd(i: int, s: slice) -> tuple[str, Any]:
+            if mask is None:
+                return ("reset", None)
+            sub = self._reset_buf[s].empty()
+            sub.set("_reset", mask[s].reshape(-1, 1).clone())
+            return ("reset", sub)
+
+        self._call(cmd)
+        return self._reset_buf.clone()
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        actions = tensordict["action"].reshape(self.num_envs)
+        self._call(lambda i, s: ("step", actions[s].clone()))
+        return self._step_buf.clone()
+
+    def get_state(self) -> dict:
+        return {"workers": self._call(lambda i, s: ("get_state", None))}
+
+    def load_state(self, state: dict) -> None:
+        parts = state["workers"]
+        self._call(lambda i, s: ("load_state", parts[i]))
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        for conn in self._conns:
+            try:
+                conn.send(("close", None))
+            except (BrokenPipeError, OSError):
+                pass
+        for p in self._procs:
+            p.join(timeout=5)
+        self._conns, self._procs = [], []
+        super().close(raise_if_closed=False)
