@@ -21,13 +21,13 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_summary
-from gazebench.runtime.validate import require_choice, require_int
 
 log = logging.getLogger(__name__)
 KINDS = ("grid", "ofat")
 # command -> (config name, task module)
 COMMANDS = {
     "train-ppo": ("train_ppo", "gazebench.tasks.train_ppo"),
+    "train-gaze": ("train_gaze", "gazebench.tasks.train_gaze"),
     "train-tagil": ("train_tagil", "gazebench.tasks.train_tagil"),
 }
 # Keys of the ablate config itself; the CLI passes every other override to the cells.
@@ -59,26 +59,51 @@ def cell_overrides(
     return [*ablation.base, *extra, *(f"{k}={_fmt(v)}" for k, v in cell.items()), f"seed={seed}"]
 
 
-def validate(cfg: DictConfig) -> None:
-    ab = cfg.ablation
-    require_choice(cfg, "ablation.command", COMMANDS)
-    require_choice(cfg, "ablation.kind", KINDS)
-    require_int(cfg, "ablation.seeds", minimum=1)
-    require_int(cfg, "ablation.eval_episodes", minimum=0)
+def _studies(ab: DictConfig) -> list[tuple[str, DictConfig]]:
+    """The preset's extra studies (run first, e.g. TAGIL's Table 1), then its main grid."""
+    out = []
+    for name, study in (ab.get("studies") or {}).items():
+        merged = OmegaConf.merge(
+            {"kind": "grid", "seeds": ab.seeds, "eval_episodes": 0, "base": []}, study
+        )
+        out.append((str(name), merged))
+    return [*out, ("main", ab)]
+
+
+def _validate_study(name: str, ab: DictConfig, cfg: DictConfig, compose) -> None:
+    field = "ablation" if name == "main" else f"ablation.studies.{name}"
+    if ab.command not in COMMANDS:
+        raise ConfigError(f"{field}.command={ab.command!r}: must be one of {', '.join(COMMANDS)}")
+    if ab.kind not in KINDS:
+        raise ConfigError(f"{field}.kind={ab.kind!r}: must be one of {', '.join(KINDS)}")
+    for key in ("seeds", "eval_episodes"):
+        v = ab.get(key)
+        if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "seeds" else 0):
+            raise ConfigError(
+                f"{field}.{key}={v!r}: must be an integer >= {1 if key == 'seeds' else 0}"
+            )
     if not ab.grid:
-        raise ConfigError("ablation.grid: needs at least one factor with a list of values")
+        raise ConfigError(f"{field}.grid: needs at least one factor with a list of values")
     for key, values in ab.grid.items():
         if not OmegaConf.is_list(values) or len(values) == 0:
-            raise ConfigError(f"ablation.grid.{key}: must be a non-empty list of values")
+            raise ConfigError(f"{field}.grid.{key}: must be a non-empty list of values")
     config_name, module_name = COMMANDS[ab.command]
     module = __import__(module_name, fromlist=["validate"])
-    with _composer() as compose:
-        for cell in cells(ab):
-            for seed in range(int(ab.seeds)):
-                sub = compose(
-                    config_name, cell_overrides(ab, list(cfg.overrides), cell, int(cfg.seed) + seed)
-                )
+    depends = ab.get("checkpoint_from") is not None
+    for cell in cells(ab):
+        for seed in range(int(ab.seeds)):
+            sub = compose(
+                config_name, cell_overrides(ab, list(cfg.overrides), cell, int(cfg.seed) + seed)
+            )
+            if not depends:  # a checkpoint another study has yet to write cannot be checked now
                 module.validate(sub)
+
+
+def validate(cfg: DictConfig) -> None:
+    ab = cfg.ablation
+    with _composer() as compose:
+        for name, study in _studies(ab):
+            _validate_study(name, study, cfg, compose)
 
 
 @contextmanager
@@ -104,69 +129,103 @@ def _composer():
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
-    import importlib
-
     ab = cfg.ablation
     run_dir = Path(cfg.paths.output_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    config_name, module_name = COMMANDS[ab.command]
-    task = importlib.import_module(module_name)
+    done: dict[str, list[dict[str, Any]]] = {}
+    job = 0
+    summary: dict[str, Any] = {}
+    with _composer() as compose:
+        for name, study in _studies(ab):
+            rows, job = _run_study(name, study, cfg, compose, run_dir, job, done)
+            done[name] = rows
+            factors = [str(k) for k in study.grid]
+            metrics = list(study.metrics)
+            table = aggregate(rows, factors, metrics)
+            tests = significance(rows, factors, study.ttest) if study.get("ttest") else []
+            stem = "ablation" if name == "main" else f"ablation_{name}"
+            split = (
+                "eval" if int(study.eval_episodes) > 0 or study.command != "train-ppo" else "train"
+            )
+            title = f"{ab.name}{'' if name == 'main' else ' / ' + name} ({study.command}, {split}, {study.seeds} seeds)"
+            write_tables(
+                run_dir, rows, table, factors, metrics, title=title, tests=tests, stem=stem
+            )
+            plot(run_dir / f"{stem}.png", table, factors, metrics)
+            summary[name] = {"table": table, "tests": tests, "runs": len(rows)}
+    main = summary["main"]
+    result = {
+        "ablation": str(ab.name),
+        "cells": len(cells(ab)),
+        "runs": job,
+        "table": main["table"],
+        "studies": summary,
+    }
+    write_summary(cfg, {"cells": len(cells(ab)), "runs": job}, studies=summary)
+    return result
+
+
+def _source_run(study: DictConfig, done: dict[str, list[dict]], seed: int) -> str:
+    """The run dir of `checkpoint_from.study`'s cell matching `checkpoint_from.cell`, same seed."""
+    src = study.checkpoint_from
+    want = {str(k): _fmt(v) for k, v in src.cell.items()}
+    rows = [r for r in done[str(src.study)] if all(_fmt(r.get(k)) == v for k, v in want.items())]
+    same_seed = [r for r in rows if r["seed"] == seed] or rows
+    if not same_seed:
+        raise ConfigError(
+            f"ablation checkpoint_from: no run of study {src.study!r} matches {dict(want)}"
+        )
+    return str(same_seed[0]["run_dir"])
+
+
+def _run_study(
+    name: str, study: DictConfig, cfg: DictConfig, compose, run_dir: Path, job: int, done: dict
+) -> tuple[list[dict[str, Any]], int]:
+    import importlib
+
     from gazebench.tasks import evaluate
 
-    # Held-out eval of each PPO cell; train-tagil reports validation accuracy itself.
-    split = "eval" if int(ab.eval_episodes) > 0 or ab.command != "train-ppo" else "train"
+    config_name, module_name = COMMANDS[study.command]
+    task = importlib.import_module(module_name)
+    split = "eval" if int(study.eval_episodes) > 0 or study.command != "train-ppo" else "train"
+    all_cells = cells(study)
     rows: list[dict[str, Any]] = []
-    job = 0
-    all_cells = cells(ab)
-    with _composer() as compose:
-        for cell in all_cells:
-            for s in range(int(ab.seeds)):
-                seed = int(cfg.seed) + s
-                overrides = cell_overrides(ab, list(cfg.overrides), cell, seed)
-                job_dir = run_dir / str(job)
-                sub = compose(config_name, overrides)
-                with open_dict(sub):
-                    sub.paths.output_dir = str(job_dir)
-                _record(job_dir, sub, overrides)
-                log.info(
-                    "ablate %s: cell %d/%d seed %d: %s",
-                    ab.name,
-                    job + 1,
-                    len(all_cells) * ab.seeds,
-                    seed,
-                    cell,
+    for cell in all_cells:
+        for s in range(int(study.seeds)):
+            seed = int(cfg.seed) + s
+            overrides = cell_overrides(study, list(cfg.overrides), cell, seed)
+            if study.get("checkpoint_from") is not None:
+                overrides.append(f"{study.checkpoint_from.key}={_source_run(study, done, seed)}")
+            job_dir = run_dir / str(job)
+            sub = compose(config_name, overrides)
+            with open_dict(sub):
+                sub.paths.output_dir = str(job_dir)
+            _record(job_dir, sub, overrides)
+            log.info("ablate %s/%s: job %d, seed %d: %s", cfg.ablation.name, name, job, seed, cell)
+            metrics = task.run(sub)
+            if int(study.eval_episodes) > 0 and study.command == "train-ppo":
+                ev = compose(
+                    "eval",
+                    [
+                        f"checkpoint={job_dir}",
+                        f"episodes={int(study.eval_episodes)}",
+                        f"seed={seed}",
+                    ],
                 )
-                metrics = task.run(sub)
-                if int(ab.eval_episodes) > 0 and ab.command == "train-ppo":
-                    ev = compose(
-                        "eval",
-                        [
-                            f"checkpoint={job_dir}",
-                            f"episodes={int(ab.eval_episodes)}",
-                            f"seed={seed}",
-                        ],
-                    )
-                    with open_dict(ev):
-                        ev.paths.output_dir = str(job_dir / "eval")
-                    metrics = evaluate.run(ev)
-                rows.append(
-                    {
-                        "job": job,
-                        "seed": seed,
-                        **cell,
-                        **{k: _metric(metrics, v, split) for k, v in ab.metrics.items()},
-                    }
-                )
-                job += 1
-    factors = [str(k) for k in ab.grid]
-    table = aggregate(rows, factors, list(ab.metrics))
-    tests = significance(rows, factors, ab.ttest) if ab.get("ttest") else []
-    title = f"ablation {ab.name} ({split}, {ab.seeds} seeds)"
-    write_tables(run_dir, rows, table, factors, list(ab.metrics), title=title, tests=tests)
-    plot(run_dir / "ablation.png", table, factors, list(ab.metrics))
-    result = {"ablation": str(ab.name), "cells": len(all_cells), "runs": len(rows), "table": table}
-    write_summary(cfg, {"cells": len(all_cells), "runs": len(rows)}, table=table)
-    return result
+                with open_dict(ev):
+                    ev.paths.output_dir = str(job_dir / "eval")
+                metrics = evaluate.run(ev)
+            rows.append(
+                {
+                    "job": job,
+                    "seed": seed,
+                    **cell,
+                    **{k: _metric(metrics, v, split) for k, v in study.metrics.items()},
+                    "run_dir": str(job_dir),
+                }
+            )
+            job += 1
+    return rows, job
 
 
 def _metric(metrics: dict, key: str, split: str) -> float:
@@ -223,13 +282,15 @@ def write_tables(
     metrics: list[str],
     title: str,
     tests: list[dict] | None = None,
+    stem: str = "ablation",
 ) -> None:
     tests = tests or []
-    with (run_dir / "runs.csv").open("w", newline="") as f:
+    runs_csv = "runs.csv" if stem == "ablation" else f"runs_{stem.removeprefix('ablation_')}.csv"
+    with (run_dir / runs_csv).open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    with (run_dir / "ablation.csv").open("w", newline="") as f:
+    with (run_dir / f"{stem}.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(table[0]))
         w.writeheader()
         w.writerows(table)
@@ -244,7 +305,7 @@ def write_tables(
         lines.append(
             f"\nWelch t-test, {where}: t = {test['t']:.3f}, p = {test['p']:.4f} (n = {test['n_a']}, {test['n_b']})"
         )
-    (run_dir / "ablation.md").write_text("\n".join(lines) + "\n")
+    (run_dir / f"{stem}.md").write_text("\n".join(lines) + "\n")
 
     from rich.console import Console
     from rich.table import Table
