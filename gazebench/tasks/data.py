@@ -105,21 +105,11 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "target_visible": written.target_visible,
         }
     else:
-        from gazebench.gaze.data.atari_synth import write_atari_head_synth
+        from gazebench.gaze.data.atari_synth import write_synth_from_config
 
         out = Path(cfg.out) if cfg.out else run_dir
         try:
-            written = write_atari_head_synth(
-                out,
-                game=str(cfg.game),
-                trials=int(cfg.trials),
-                frames=int(cfg.frames),
-                seed=int(cfg.seed),
-                frameskip=int(cfg.frameskip),
-                repeat_action_probability=float(cfg.repeat_action_probability),
-                as_zip=bool(cfg.as_zip),
-                overwrite=bool(cfg.overwrite),
-            )
+            written = write_synth_from_config(out, cfg, int(cfg.seed))
         except ValueError as e:  # an existing game folder (overwrite=false)
             raise ConfigError(
                 f"out={out}: {str(e).replace('overwrite=True', 'overwrite=true')}"

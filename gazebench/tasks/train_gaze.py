@@ -221,23 +221,14 @@ def _image_data(cfg: DictConfig, run_dir: Path) -> tuple[Any, Any, dict[str, Any
 def _atari_data(cfg: DictConfig, run_dir: Path) -> tuple[AtariGazeData, dict[str, Any]]:
     from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
     from gazebench.gaze.data.atari_head import AtariHeadDataset, split_trials
-    from gazebench.gaze.data.atari_synth import write_atari_head_synth
+    from gazebench.gaze.data.atari_synth import write_synth_from_config
 
     ds = cfg.dataset
     info: dict[str, Any] = {"name": ds.name, "game": str(ds.game)}
     if ds.root is None:
         root = run_dir / "atari_head"
         s = ds.synth
-        write_atari_head_synth(
-            root,
-            game=str(s.game),
-            trials=int(s.trials),
-            frames=int(s.frames),
-            seed=int(cfg.seed),
-            frameskip=int(s.frameskip),
-            repeat_action_probability=float(s.repeat_action_probability),
-            as_zip=bool(s.as_zip),
-        )
+        write_synth_from_config(root, s, int(cfg.seed), overwrite=False)
         # A set made for this run only caches inside it, not in the shared cache.
         cache_dir = run_dir / "cache"
         info["generated"] = True

@@ -48,6 +48,7 @@ import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -506,3 +507,23 @@ def _write_meta(path: Path, game_key: str, rows: list[list[str]]) -> None:
         writer.writerow(META_HEADER)
         writer.writerows(kept + rows)
     os.replace(tmp, path)
+
+
+_SYNTH_KEYS = (
+    "game",
+    "trials",
+    "frames",
+    "frameskip",
+    "repeat_action_probability",
+    "as_zip",
+    "overwrite",
+)
+
+
+def write_synth_from_config(
+    out_dir: str | os.PathLike, node: Any, seed: int, **overrides: Any
+) -> AtariHeadSynthResult:
+    """write_atari_head_synth with the keys of a conf/atari_synth node (absent keys: defaults)."""
+    kwargs = {k: node[k] for k in _SYNTH_KEYS if k in node and node[k] is not None}
+    kwargs.update(overrides)
+    return write_atari_head_synth(out_dir, seed=int(seed), **kwargs)
