@@ -8,11 +8,17 @@ from gazebench.tasks import ablate
 
 
 def test_tiny_tagil_ablation_writes_both_tables(tiny_cfg):
-    cfg = tiny_cfg(["ablation=tagil", "ablation.seeds=2", "overrides=['debug=tiny']"], sub="ab", config_name="ablate")
+    cfg = tiny_cfg(
+        ["ablation=tagil", "ablation.seeds=2", "overrides=['debug=tiny']"],
+        sub="ab",
+        config_name="ablate",
+    )
     ablate.validate(cfg)
     result = ablate.run(cfg)
     run_dir = Path(cfg.paths.output_dir)
-    assert result["runs"] == 2 * 2 + 3 * 2  # gaze study (agil, tgaze) then bc/agil/tagil, 2 seeds each
+    assert (
+        result["runs"] == 2 * 2 + 3 * 2
+    )  # gaze study (agil, tgaze) then bc/agil/tagil, 2 seeds each
     table1 = (run_dir / "ablation_gaze.md").read_text()
     assert "agil" in table1 and "tgaze" in table1 and "iou" in table1
     table2 = (run_dir / "ablation.md").read_text()
