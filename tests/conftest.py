@@ -25,6 +25,8 @@ def make_cfg(config_name: str, overrides: list[str], out_dir: Path) -> DictConfi
         cfg = compose(config_name, overrides=overrides)
     with open_dict(cfg):
         cfg.paths.output_dir = str(out_dir)
+        # Caches and `auto` look-ups stay inside the test's tmp dir, never the repo's runs/.
+        cfg.paths.runs_dir = str(Path(out_dir).parent / "runs")
     return cfg
 
 

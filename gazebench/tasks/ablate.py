@@ -200,6 +200,9 @@ def _run_study(
             sub = compose(config_name, overrides)
             with open_dict(sub):
                 sub.paths.output_dir = str(job_dir)
+                sub.paths.runs_dir = (
+                    cfg.paths.runs_dir
+                )  # caches and `auto` look-ups as the ablation's
             _record(job_dir, sub, overrides)
             log.info("ablate %s/%s: job %d, seed %d: %s", cfg.ablation.name, name, job, seed, cell)
             metrics = task.run(sub)
