@@ -55,7 +55,9 @@ TASKS: dict[str, Task] = {
     "data": Task(
         "data", "gazebench.tasks.data", "write synthetic datasets, preview envs", "action"
     ),
-    "report": Task("report", None, "tables and figures from finished runs", None, "the gaze issue"),
+    "report": Task(
+        "report", "gazebench.tasks.report", "tables and figures from finished runs", "dir"
+    ),
     "bench": Task("bench", "gazebench.tasks.bench", "side-by-side throughput figures", "suite"),
 }
 ALIASES = {

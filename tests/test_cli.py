@@ -42,10 +42,30 @@ def test_unknown_command_exits_2_and_lists_valid_ones(capsys):
     assert "trian-ppo" in err and "train-ppo" in err and "bench" in err
 
 
-def test_unlanded_command_says_not_available(capsys):
-    assert cli.main(["report", "runs/"]) == 2
+def test_unlanded_command_says_not_available(capsys, monkeypatch):
+    planned = cli.Task("report", None, "a planned command", None, "a later issue")
+    monkeypatch.setitem(cli.TASKS, "planned", planned)
+    assert cli.main(["planned", "x=1"]) == 2
     err = capsys.readouterr().err
-    assert "not available yet" in err and len(err.strip().splitlines()) == 1
+    assert (
+        "not available yet" in err and "a later issue" in err and len(err.strip().splitlines()) == 1
+    )
+
+
+def test_report_tables_finished_runs(tiny_cfg, capsys):
+    from gazebench.tasks import report, train_ppo
+
+    for seed in (0, 1):
+        train_ppo.run(
+            tiny_cfg(["train.total_frames=128", f"seed={seed}"], sub=f"runs/train-ppo/r{seed}")
+        )
+    root = tiny_cfg(sub="x").paths.output_dir.rsplit("/", 1)[0] + "/runs"
+    cfg = tiny_cfg([f"dir={root}"], sub="report", config_name="report")
+    report.validate(cfg)
+    out = report.run(cfg)
+    assert out["runs"] == 2
+    md = (Path(cfg.paths.output_dir) / "report.md").read_text()
+    assert "train-ppo/r0" in md and "train-ppo/r1" in md and "train/episode_reward" in md
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,15 @@
+# gazebench report DIR: one table (and learning curves) of every finished run under DIR.
+defaults:
+  - _self_
+  - hydra: default
+  - paths: default
+  - debug: null
+  - optional local: default
+
+task_name: report
+name: report
+seed: 0
+dir: ???                  # a runs dir, a command's dir, or a sweep/ablation dir
+# Final metrics shown as columns (when a run has them); the curves plot `curve` over steps.
+columns: [train/success_rate, train/spl, train/episode_reward, eval/success_rate, eval/spl, eval/accuracy, eval/iou@0.3]
+curve: train/episode_reward
