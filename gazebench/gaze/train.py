@@ -95,6 +95,16 @@ class _Mean:
         return {k: self.sums[k] / self.counts[k] if self.counts[k] else math.nan for k in self.sums}
 
 
+def _log_picture(
+    logger: MetricLogger, result: tuple[dict[str, float], Any], epoch: int
+) -> dict[str, float]:
+    """Log a validation pass's frame | prediction | target picture; return its metrics."""
+    metrics, picture = result
+    if picture is not None:
+        logger.image("gaze/val_frame_prediction_target", picture, epoch)
+    return metrics
+
+
 def side_by_side(frames: torch.Tensor, preds: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
     """(N, 3|1, H, W) frames and (N, 1, H, W) maps -> one (3, N*H, 3*W) image in [0, 1]: a row
     per example, frame | prediction | target. Maps are max-normalised for display."""
@@ -174,10 +184,8 @@ def train_image_model(
     optimizer = _optimizer(model, settings, None)
 
     def validate(epoch: int) -> dict[str, float]:
-        metrics, picture = evaluate_image_model(model, val_loader, loss_name, settings.images)
-        if picture is not None:
-            logger.image("gaze/val_frame_prediction_target", picture, epoch)
-        return metrics
+        result = evaluate_image_model(model, val_loader, loss_name, settings.images)
+        return _log_picture(logger, result, epoch)
 
     metrics = validate(0)
     logger.log(0, metrics)
@@ -431,12 +439,8 @@ def train_atari_model(
     neighbours = temporal_neighbours(data.arrays) if smote == "temporal" else None
 
     def validate(epoch: int) -> dict[str, float]:
-        metrics, picture = evaluate_atari_model(
-            model, data, settings.batch_size, diff, settings.images
-        )
-        if picture is not None:
-            logger.image("gaze/val_frame_prediction_target", picture, epoch)
-        return metrics
+        result = evaluate_atari_model(model, data, settings.batch_size, diff, settings.images)
+        return _log_picture(logger, result, epoch)
 
     metrics = validate(0)
     logger.log(0, metrics)

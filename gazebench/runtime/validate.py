@@ -63,3 +63,8 @@ def require_bool(cfg: DictConfig, key: str) -> bool:
     if not isinstance(value, bool):
         raise ConfigError(f"{key}={value!r}: must be true or false")
     return value
+
+
+def value_or_none(cfg: DictConfig, key: str) -> Any:
+    """`cfg.<key>`, or None where it is absent or still the mandatory `???`."""
+    return OmegaConf.select(cfg, key, default=None, throw_on_missing=False)

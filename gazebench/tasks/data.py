@@ -14,22 +14,18 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import MissingMandatoryValue
+from omegaconf import DictConfig
 
 from gazebench.envs.factory import env_kwargs, validate_env_config
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_summary
-from gazebench.runtime.validate import require_bool, require_int, require_number
+from gazebench.runtime.validate import require_bool, require_int, require_number, value_or_none
 
 ACTIONS = ("preview-env", "kitchen-gaze", "atari-head-synth")
 
 
 def _action(cfg: DictConfig) -> str:
-    try:
-        action = OmegaConf.select(cfg, "action", throw_on_missing=True)
-    except MissingMandatoryValue:
-        action = None
+    action = value_or_none(cfg, "action")
     if action not in ACTIONS:
         raise ConfigError(
             f"data action {action!r}: must be one of {', '.join(ACTIONS)} (gazebench data <action>)"

@@ -10,7 +10,6 @@ from typing import Any
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import MissingMandatoryValue
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -20,7 +19,7 @@ from gazebench.models.factory import make_actor_critic
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
 from gazebench.runtime.seeding import seed_everything
-from gazebench.runtime.validate import require_choice, require_int
+from gazebench.runtime.validate import require_choice, require_int, value_or_none
 from gazebench.tasks.train_ppo import load_policy_checkpoint
 
 log = logging.getLogger(__name__)
@@ -40,10 +39,7 @@ _TABLE = [
 
 
 def _checkpoint_arg(cfg: DictConfig) -> str:
-    try:
-        value = cfg.checkpoint
-    except MissingMandatoryValue:
-        value = None
+    value = value_or_none(cfg, "checkpoint")
     if not value:
         raise ConfigError("checkpoint is required: checkpoint=<run dir or checkpoint file>")
     return str(value)

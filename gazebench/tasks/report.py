@@ -9,18 +9,15 @@ from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import MissingMandatoryValue
 
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.metrics_log import read_metrics
+from gazebench.runtime.validate import value_or_none
 
 
 def _dir(cfg: DictConfig) -> Path:
-    try:
-        value = cfg.dir
-    except MissingMandatoryValue:
-        value = None
+    value = value_or_none(cfg, "dir")
     if not value:
         raise ConfigError("dir is required: gazebench report <runs dir | sweep dir>")
     path = Path(str(value)).expanduser()
