@@ -141,3 +141,66 @@ def test_gaze_fusions_refuse_missing_gaze(fusion_cls):
     fusion = fusion_cls(backbone=nature_cnn, resolution=32)
     with pytest.raises(ValueError, match="needs a gaze heatmap"):
         fusion(torch.rand(1, 3, 32, 32), None)
+
+
+@pytest.mark.parametrize("resolution", [32, 84])
+@pytest.mark.parametrize("channels_last", [False, True])
+def test_weighted_fusion_fused_conv1_matches_the_direct_form(resolution, channels_last):
+    """The block-weighted conv1 gives the direct form's output and every gradient."""
+    torch.manual_seed(0)
+    fused = WeightedFusion(nature_cnn, resolution, processor_stride=4, upsample="nearest")
+    assert fused.fused_first_conv
+    direct = WeightedFusion(nature_cnn, resolution, processor_stride=4, upsample="nearest")
+    direct.load_state_dict(fused.state_dict())
+    direct.fused_first_conv = False
+    rgb, gaze = _batch(resolution, n=3)
+    if channels_last:
+        fused, direct = (m.to(memory_format=torch.channels_last) for m in (fused, direct))
+        rgb = rgb.contiguous(memory_format=torch.channels_last)
+    out_fused, out_direct = fused(rgb, gaze), direct(rgb, gaze)
+    # the direct form really is weights * rgb through the whole backbone
+    torch.testing.assert_close(
+        out_direct, direct.backbone(direct.weights(gaze, (resolution, resolution)) * rgb)
+    )
+    torch.testing.assert_close(out_fused, out_direct, rtol=1e-4, atol=1e-5)
+    target = torch.randn_like(out_direct)
+    grads_fused = torch.autograd.grad((out_fused * target).sum(), list(fused.parameters()))
+    grads_direct = torch.autograd.grad((out_direct * target).sum(), list(direct.parameters()))
+    names = [n for n, _ in fused.named_parameters()]
+    for name, a, b in zip(names, grads_fused, grads_direct, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5, msg=name)
+    assert any(
+        n.startswith("gaze_processor") and g.abs().sum() > 0
+        for n, g in zip(names, grads_fused, strict=True)
+    )
+
+
+def test_weighted_fusion_takes_the_fused_path_only_where_it_is_exact():
+    assert WeightedFusion(nature_cnn, 84, processor_stride=4, upsample="nearest").fused_first_conv
+    assert not WeightedFusion(nature_cnn, 84, processor_stride=1).fused_first_conv  # seed's form
+    assert not WeightedFusion(nature_cnn, 84, processor_stride=2).fused_first_conv  # conv1 is /4
+    assert not WeightedFusion(
+        nature_cnn, 84, processor_stride=4, upsample="bilinear"
+    ).fused_first_conv
+    assert not WeightedFusion(
+        nature_cnn, 90, processor_stride=4, upsample="nearest"
+    ).fused_first_conv  # 90 % 4
+    assert not WeightedFusion(
+        resnet18, 64, processor_stride=4, upsample="nearest"
+    ).fused_first_conv  # normalises first
+    # the direct forms still run
+    for fusion, res in (
+        (WeightedFusion(nature_cnn, 90, processor_stride=4, upsample="nearest"), 90),
+        (WeightedFusion(resnet18, 64, processor_stride=2), 64),
+        (WeightedFusion(nature_cnn, 84, processor_stride=4, upsample="bilinear"), 84),
+    ):
+        rgb, gaze = _batch(res)
+        assert fusion(rgb, gaze).shape[0] == 2
+
+
+def test_nearest_weights_are_constant_on_conv1_blocks():
+    fusion = WeightedFusion(nature_cnn, 32, processor_stride=4, upsample="nearest")
+    _, gaze = _batch(32)
+    w = fusion.weights(gaze, (32, 32))
+    blocks = w.reshape(2, 3, 8, 4, 8, 4)
+    assert torch.equal(blocks, blocks[:, :, :, :1, :, :1].expand_as(blocks))

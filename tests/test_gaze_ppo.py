@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -155,3 +156,23 @@ def test_weighted_fusion_processor_stride_upsamples_smooth_weights():
     assert w_pooled.shape == w_full.shape == (2, 3, 32, 32)
     assert (w_full - w_pooled).abs().max() < 0.05  # a blurred heatmap loses little at stride 4
     assert pooled(torch.rand(2, 3, 32, 32), gaze).shape == (2, 512)
+
+
+@pytest.mark.parametrize(
+    "override,message",
+    [
+        ("fusion.processor_stride=0", "fusion.processor_stride=0: must be an integer >= 1"),
+        ("fusion.upsample=cubic", "fusion.upsample='cubic': must be one of nearest, bilinear"),
+        ("fusion.processor_channels=[16]", "fusion.processor_channels=[16]: must be two integers"),
+    ],
+)
+def test_bad_weighted_fusion_values_are_refused(tiny_cfg, override, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        train_ppo.validate(tiny_cfg(["fusion=weighted", "gaze=observer", override]))
+
+
+def test_bottleneck_heads_must_divide_attn_dim(tiny_cfg):
+    with pytest.raises(
+        ConfigError, match="fusion.attn_dim=64: must be divisible by fusion.num_heads=3"
+    ):
+        train_ppo.validate(tiny_cfg(["fusion=bottleneck", "gaze=observer", "fusion.num_heads=3"]))

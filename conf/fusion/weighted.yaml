@@ -5,3 +5,4 @@ _target_: gazebench.models.fusion.WeightedFusion
 _partial_: true
 processor_channels: [16, 32]
 processor_stride: 4
+upsample: nearest         # nearest (block-constant; exact fast path with nature_cnn) | bilinear

@@ -5,6 +5,9 @@ Every backbone exposes the same three things, so any fusion module works with an
 - `pool(fmap)`: the feature map to a (B, out_dim) vector;
 - `first_conv`: the input convolution, which channel fusion widens to 4 channels.
 
+A backbone whose `first_conv` sees its input exactly as given (`raw_first_conv`) also offers
+`features_after_first_conv(h)`, which weighted fusion uses to run conv1 in its own fused form.
+
 Weights: random init by default (offline machines have no hub). A torchvision weight name
 (e.g. `IMAGENET1K_V1`) is used when torchvision's cache or the network has it; a local file
 (`.pt`/`.pth` state dict) is loaded directly.
@@ -32,6 +35,12 @@ _IMAGENET_STD = (0.229, 0.224, 0.225)
 class Backbone(nn.Module, abc.ABC):
     in_channels: int
     out_dim: int
+    #: True when `first_conv` is applied to the input as given (no normalisation before it).
+    raw_first_conv: bool = False
+
+    def features_after_first_conv(self, h: torch.Tensor) -> torch.Tensor:
+        """`features(x)` given `h = first_conv(x)`; only where `raw_first_conv`."""
+        raise NotImplementedError(f"{type(self).__name__} normalises before its first conv")
 
     @abc.abstractmethod
     def features(self, x: torch.Tensor) -> torch.Tensor: ...
@@ -56,6 +65,8 @@ class NatureCNN(Backbone):
     Below 36 px the last conv is padded so tiny test frames (32x32) still give a feature map.
     """
 
+    raw_first_conv = True
+
     def __init__(self, in_channels: int = 3, resolution: int = 84, out_dim: int = 512):
         super().__init__()
         self.in_channels, self.out_dim = in_channels, out_dim
@@ -74,6 +85,9 @@ class NatureCNN(Backbone):
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         return self.conv(x)
+
+    def features_after_first_conv(self, h: torch.Tensor) -> torch.Tensor:
+        return self.conv[1:](h)
 
     def pool(self, fmap: torch.Tensor) -> torch.Tensor:
         return self.fc(fmap)

@@ -13,6 +13,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from gazebench.models.backbones import Backbone
+from gazebench.models.blockconv import block_weighted_conv, block_weighting_fits
 
 BackboneFactory = Callable[..., Backbone]
 
@@ -160,6 +161,9 @@ class BottleneckFusion(Fusion):
         return self.proj(attended.mean(dim=1))
 
 
+UPSAMPLE_MODES = ("nearest", "bilinear")
+
+
 class WeightedFusion(Fusion):
     """Gaze as per-pixel weights on the RGB input.
 
@@ -167,10 +171,17 @@ class WeightedFusion(Fusion):
     weights in (0, 1) per pixel and colour channel; the backbone sees weights * rgb.
 
     `processor_stride` runs the processor on the heatmap average-pooled by that factor and
-    upsamples its weights bilinearly. At stride 1 (the seed's form) the two 3x3 convs at full
-    resolution cost several times NatureCNN itself; a gaze heatmap is a Gaussian-blurred map
-    with no detail at the 4-pixel scale, so stride 4 keeps the weights (almost) unchanged at
-    1/16 of the cost. `processor_channels` sets the widths of the two 3x3 convs.
+    upsamples its weights (`upsample`: nearest or bilinear). At stride 1 (the seed's form) the
+    two 3x3 convs at full resolution cost several times NatureCNN itself; a gaze heatmap is a
+    Gaussian-blurred map with no detail at the 4-pixel scale, so stride 4 keeps the weights
+    (almost) unchanged at 1/16 of the cost. `processor_channels` sets the widths of the two
+    3x3 convs.
+
+    Fast path: with nearest upsampling and a stride equal to that of a backbone's conv1 that
+    sees raw input (NatureCNN: 8x8, stride 4), the weights are constant on exactly the blocks
+    conv1 strides over, and conv1(weights * rgb) is computed by `blockconv.block_weighted_conv`:
+    the same numbers (to float rounding) and gradients, without the full-resolution input
+    gradient of conv1 that otherwise dominates a PPO update (see `models/blockconv.py`).
     """
 
     uses_gaze = True
@@ -181,12 +192,16 @@ class WeightedFusion(Fusion):
         resolution: int,
         processor_channels: Sequence[int] = (16, 32),
         processor_stride: int = 1,
+        upsample: str = "bilinear",  # what runs recorded before `upsample` existed used
     ):
         super().__init__()
         c1, c2 = (int(c) for c in processor_channels)
         if int(processor_stride) < 1:
             raise ValueError(f"fusion.processor_stride={processor_stride}: must be an integer >= 1")
+        if upsample not in UPSAMPLE_MODES:
+            raise ValueError(f"fusion.upsample={upsample!r}: must be one of {UPSAMPLE_MODES}")
         self.stride = int(processor_stride)
+        self.upsample = upsample
         self.backbone = backbone(in_channels=3, resolution=resolution)
         self.gaze_processor = nn.Sequential(
             nn.Conv2d(1, c1, 3, padding=1),
@@ -197,13 +212,34 @@ class WeightedFusion(Fusion):
             nn.Sigmoid(),
         )
         self.out_dim = self.backbone.out_dim
+        self.fused_first_conv = (
+            upsample == "nearest"
+            and self.backbone.raw_first_conv
+            and block_weighting_fits(self.backbone.first_conv, self.stride, resolution)
+        )
 
-    def weights(self, gaze: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    def pooled_weights(self, gaze: torch.Tensor) -> torch.Tensor:
+        """The processor's weights at 1/stride resolution, (B, 3, H/stride, W/stride)."""
         if self.stride == 1:
             return self.gaze_processor(gaze)
-        w = self.gaze_processor(F.avg_pool2d(gaze, self.stride, ceil_mode=True))
+        return self.gaze_processor(F.avg_pool2d(gaze, self.stride, ceil_mode=True))
+
+    def weights(self, gaze: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        """Per-pixel weights (B, 3, *size): what multiplies the RGB input."""
+        w = self.pooled_weights(gaze)
+        if self.stride == 1:
+            return w
+        if self.upsample == "nearest":
+            # Block-constant weights (repeat, then crop any ceil-mode overhang).
+            w = w.repeat_interleave(self.stride, dim=2).repeat_interleave(self.stride, dim=3)
+            return w[..., : size[0], : size[1]]
         return F.interpolate(w, size=size, mode="bilinear", align_corners=False)
 
     def forward(self, rgb: torch.Tensor, gaze: torch.Tensor | None = None) -> torch.Tensor:
-        weights = self.weights(_require_gaze(self, gaze).to(rgb.dtype), tuple(rgb.shape[-2:]))
-        return self.backbone(weights * rgb)
+        gaze = _require_gaze(self, gaze).to(rgb.dtype)
+        if self.fused_first_conv and rgb.shape[-1] % self.stride == 0:
+            w = self.pooled_weights(gaze)
+            if w.shape[-2:] == (rgb.shape[-2] // self.stride, rgb.shape[-1] // self.stride):
+                h = block_weighted_conv(rgb, w, self.backbone.first_conv)
+                return self.backbone.pool(self.backbone.features_after_first_conv(h))
+        return self.backbone(self.weights(gaze, tuple(rgb.shape[-2:])) * rgb)

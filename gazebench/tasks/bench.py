@@ -173,7 +173,7 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         gaze_pt = str(run_dir / "fast_heatmap_random_init.pt")
         torch.save(to_checkpoint(FastHeatmap(resolution=res)), gaze_pt)
         note = f"FastHeatmap, random init (no {res}x{res} train-gaze run found; timing only)"
-    variants = {}
+    configs = {}
     for name, fusion, gaze in (
         ("none", "none", {"source": "none"}),
         ("weighted", "weighted", {"source": "learned", "checkpoint": gaze_pt}),
@@ -182,10 +182,24 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
             v = cfg.copy()
             v.fusion = OmegaConf.load(CONF_DIR / "fusion" / f"{fusion}.yaml")
             v.gaze = OmegaConf.create(gaze)
-        variants[name] = _ppo_fps(v, frames, run_dir / f"gaze_{name}")
+        configs[name] = v
+    # Interleaved repeats, median of each: the VM's speed drifts by up to 2x over minutes, and
+    # timing one contender after the other would put that drift into the ratio.
+    runs: dict[str, list[float]] = {name: [] for name in configs}
+    for _ in range(max(1, int(cfg.bench.repeats))):
+        for name, v in configs.items():
+            runs[name].append(_ppo_fps(v, frames, run_dir / f"gaze_{name}"))
+    variants = {name: statistics.median(rates) for name, rates in runs.items()}
     _say(f"gaze: learned gaze model: {note}")
-    _say(f"gaze: PPO fusion=none                     {variants['none']:8.1f} frames/s")
-    _say(f"gaze: PPO fusion=weighted gaze=learned    {variants['weighted']:8.1f} frames/s")
+    spread = {name: f"{min(r):.1f}-{max(r):.1f}" for name, r in runs.items()}
+    _say(
+        f"gaze: PPO fusion=none                     {variants['none']:8.1f} frames/s "
+        f"(median of {len(runs['none'])}: {spread['none']})"
+    )
+    _say(
+        f"gaze: PPO fusion=weighted gaze=learned    {variants['weighted']:8.1f} frames/s "
+        f"(median of {len(runs['weighted'])}: {spread['weighted']})"
+    )
     ratio = variants["weighted"] / variants["none"]
     _say(f"gaze_fps_vs_none={ratio:.3f}")
     return {
