@@ -8,7 +8,7 @@ TORCH_SPEC ?= torch==2.14.1 torchvision==0.29.1
 export MUJOCO_GL ?= egl
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-all demo bench lint format clean-runs
+.PHONY: help setup test test-all demo bench device-check lint format clean-runs
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-11s %s\n", $$1, $$2}'
@@ -36,6 +36,9 @@ demo: setup ## the main job: train a gaze model, then PPO with weighted gaze fus
 
 bench: setup ## throughput figures: env vs raw render, PPO vs Stable-Baselines3
 	$(BIN)/gazebench bench all
+
+device-check: setup ## on a CUDA machine: train experiment=seed000_full (224 px, ResNet18) briefly, print frames/s
+	GAZEBENCH=$(BIN)/gazebench scripts/device_check.sh
 
 lint: setup ## ruff check and format check
 	$(BIN)/ruff check gazebench tests

@@ -25,6 +25,7 @@ gaze_train:
   lr: 1.0e-3
   weight_decay: 0.0       # L2 on all weights (the difficulty head has its own below)
   threads: null           # torch threads; null = all cores
+  device: cpu             # cpu | cuda | cuda:<index> | auto (CUDA if there is one)
   tensorboard: true
   images: 4               # validation examples shown as frame | prediction | target
   keep_checkpoints: 3     # per-epoch checkpoints kept under checkpoints/

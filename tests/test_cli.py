@@ -115,6 +115,12 @@ def _write_corrupt(path: Path) -> Path:
         (["eval", "checkpoint=/no/such/run"], "no such file"),
         (["eval"], "checkpoint is required"),
         (["train-ppo", "no_such_key=1"], "no_such_key"),
+        (["train-ppo", "train.device=tpu"], "train.device='tpu': must be one of cpu, cuda"),
+        (["train-gaze", "gaze_train.device=gpu0"], "gaze_train.device='gpu0': must be one of"),
+        (
+            ["train-ppo", "fusion=weighted", "gaze=observer", "fusion.upsample=cubic"],
+            "fusion.upsample",
+        ),
     ],
 )
 def test_bad_input_exits_2_with_one_line_and_no_run_dir(argv, needle, capsys, runs_dir):

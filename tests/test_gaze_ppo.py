@@ -176,3 +176,16 @@ def test_bottleneck_heads_must_divide_attn_dim(tiny_cfg):
         ConfigError, match="fusion.attn_dim=64: must be divisible by fusion.num_heads=3"
     ):
         train_ppo.validate(tiny_cfg(["fusion=bottleneck", "gaze=observer", "fusion.num_heads=3"]))
+
+
+def test_complexity_preset_crosses_complexity_with_fusion(tiny_cfg):
+    from gazebench.tasks import ablate
+
+    cfg = tiny_cfg(["ablation=complexity"], sub="ablate", config_name="ablate")
+    got = ablate.cells(cfg.ablation)
+    assert got == [
+        {"env.complexity": c, "fusion": f}
+        for c in ("simple", "complex")
+        for f in ("none", "weighted")
+    ]
+    assert cfg.ablation.seeds == 3 and "gaze=learned" in cfg.ablation.base

@@ -149,11 +149,14 @@ def train(
     checkpoint_every: int,
     on_update: Callable[[PPOState, dict], None] | None = None,
     rng: dict | None = None,
+    device: torch.device | None = None,
 ) -> dict[str, float]:
     """Run PPO from `state` until `total_frames`; returns the final train metrics.
 
     `rng` (from a checkpoint) is restored once the collector exists, so a resumed run draws
-    the same actions and minibatches as the uninterrupted one.
+    the same actions and minibatches as the uninterrupted one. With a non-CPU `device` (where
+    `ac` already is), the collector moves each step's observations there for the policy and
+    keeps the rollout there for the update; the envs stay on the CPU.
     """
     frames_per_batch = env.batch_size.numel() * algo.rollout_steps
     if algo.minibatch_size > frames_per_batch:
@@ -179,6 +182,11 @@ def train(
         trust_policy=True,
         track_traj_ids=False,
         use_buffers=False,
+        **(
+            {"env_device": env.device, "policy_device": device, "storing_device": device}
+            if device is not None and device.type != "cpu"
+            else {}
+        ),
     )
     if rng is not None:
         set_rng_state(rng)

@@ -106,15 +106,17 @@ def make_vector_env(
     return env
 
 
-def make_ppo_env(cfg: DictConfig, seed: int, **overrides: Any) -> EnvBase:
-    """The batched env plus, when `gaze` is set, the gaze transform in this (the main) process."""
+def make_ppo_env(cfg: DictConfig, seed: int, device: Any = "cpu", **overrides: Any) -> EnvBase:
+    """The batched env plus, when `gaze` is set, the gaze transform in this (the main) process.
+
+    The envs render on the CPU; a learned gaze model runs on `device` (the policy's)."""
     from torchrl.envs import TransformedEnv
 
     from gazebench.gaze.provider import GazeTransform, make_gaze_source, needs
 
     env = make_vector_env(cfg.env, cfg.reward, seed=seed, **needs(cfg), **overrides)
     source = make_gaze_source(
-        cfg.gaze, int(cfg.env.resolution), seed, runs_dir=str(cfg.paths.runs_dir)
+        cfg.gaze, int(cfg.env.resolution), seed, runs_dir=str(cfg.paths.runs_dir), device=device
     )
     if source is None:
         return env

@@ -42,7 +42,13 @@ class GazeSource(abc.ABC):
 class LearnedGaze(GazeSource):
     """A train-gaze image model (e.g. FastHeatmap), frozen, batched over envs."""
 
-    def __init__(self, checkpoint: str | Path, resolution: int, field: str = "gaze.checkpoint"):
+    def __init__(
+        self,
+        checkpoint: str | Path,
+        resolution: int,
+        field: str = "gaze.checkpoint",
+        device: torch.device | str = "cpu",
+    ):
         from gazebench.gaze.models import IMAGE_KIND, from_checkpoint
 
         self.path = resolve_gaze_checkpoint(checkpoint, field)
@@ -50,7 +56,8 @@ class LearnedGaze(GazeSource):
             self.model = from_checkpoint(self.path, kind=IMAGE_KIND)
         except CheckpointError as e:
             raise CheckpointError(f"{field}={self.path}: {_describe(self.path) or e}") from e
-        self.model.eval().requires_grad_(False)
+        self.device = torch.device(device)
+        self.model.eval().requires_grad_(False).to(self.device)
         model_res = int(
             self.model.init_kwargs.get("out_resolution") or self.model.init_kwargs["resolution"]
         )
@@ -62,7 +69,9 @@ class LearnedGaze(GazeSource):
 
     @torch.no_grad()
     def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor:
-        return self.model(pixels.permute(0, 3, 1, 2)).squeeze(1).float()
+        # Frames come from the envs on the CPU; the heatmap goes back there with them.
+        heat = self.model(pixels.to(self.device, non_blocking=True).permute(0, 3, 1, 2))
+        return heat.squeeze(1).float().to(pixels.device)
 
 
 class SaliencyGaze(GazeSource):
@@ -138,8 +147,13 @@ def _describe(path: Path) -> str | None:
 
 
 def make_gaze_source(
-    gaze_cfg: DictConfig, resolution: int, seed: int, runs_dir: str = "runs"
+    gaze_cfg: DictConfig,
+    resolution: int,
+    seed: int,
+    runs_dir: str = "runs",
+    device: torch.device | str = "cpu",
 ) -> GazeSource | None:
+    """The gaze source of `gaze_cfg`; a learned model runs on `device`."""
     source = gaze_cfg.source
     if source not in SOURCES:
         raise ConfigError(f"gaze.source={source!r}: must be one of {', '.join(SOURCES)}")
@@ -147,7 +161,9 @@ def make_gaze_source(
         return None
     if source == "learned":
         return LearnedGaze(
-            resolve_gaze_checkpoint(gaze_cfg.get("checkpoint"), runs_dir=runs_dir), resolution
+            resolve_gaze_checkpoint(gaze_cfg.get("checkpoint"), runs_dir=runs_dir),
+            resolution,
+            device=device,
         )
     if source == "saliency":
         return SaliencyGaze()

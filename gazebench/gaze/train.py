@@ -58,6 +58,7 @@ class GazeTrainSettings:
     weight_decay: float
     images: int  # validation examples shown in TensorBoard per epoch
     seed: int
+    device: torch.device = torch.device("cpu")  # where the model is; batches are moved there
 
 
 @dataclass(frozen=True)
@@ -143,7 +144,11 @@ def image_loss(name: str) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor
 
 @torch.no_grad()
 def evaluate_image_model(
-    model: GazeModel, loader: DataLoader, loss_name: str, n_images: int = 0
+    model: GazeModel,
+    loader: DataLoader,
+    loss_name: str,
+    n_images: int = 0,
+    device: torch.device | str = "cpu",
 ) -> tuple[dict[str, float], torch.Tensor | None]:
     """Validation loss and every saliency metric (`all_metrics`), as `eval/...`; and the
     side-by-side image of the first `n_images` examples."""
@@ -151,7 +156,8 @@ def evaluate_image_model(
     loss_fn = image_loss(loss_name)
     mean = _Mean()
     shown: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
-    for image, heatmap, fixations in loader:
+    for batch in loader:
+        image, heatmap, fixations = (t.to(device, non_blocking=True) for t in batch)
         pred = model(image)
         scores = {"loss": float(loss_fn(pred, heatmap))}
         scores.update(all_metrics(pred, heatmap, fixations))
@@ -160,7 +166,9 @@ def evaluate_image_model(
             shown.append((image, pred, heatmap))
     picture = None
     if shown:
-        frames, preds, targets = (torch.cat(parts)[:n_images] for parts in zip(*shown, strict=True))
+        frames, preds, targets = (
+            torch.cat(parts)[:n_images].cpu() for parts in zip(*shown, strict=True)
+        )
         picture = side_by_side(frames, preds, targets)
     return {f"eval/{k}": v for k, v in mean.means().items()}, picture
 
@@ -184,7 +192,9 @@ def train_image_model(
     optimizer = _optimizer(model, settings, None)
 
     def validate(epoch: int) -> dict[str, float]:
-        result = evaluate_image_model(model, val_loader, loss_name, settings.images)
+        result = evaluate_image_model(
+            model, val_loader, loss_name, settings.images, settings.device
+        )
         return _log_picture(logger, result, epoch)
 
     metrics = validate(0)
@@ -194,6 +204,8 @@ def train_image_model(
         model.train()
         t0, total, seen = time.perf_counter(), 0.0, 0
         for image, heatmap, _ in train_loader:
+            image = image.to(settings.device, non_blocking=True)
+            heatmap = heatmap.to(settings.device, non_blocking=True)
             loss = loss_fn(model(image), heatmap)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -249,6 +261,7 @@ def atari_inputs(
     rows: np.ndarray,
     other: np.ndarray | None = None,
     lam: np.ndarray | None = None,
+    device: torch.device | str = "cpu",
 ) -> dict[str, torch.Tensor]:
     """Float tensors of rows: frames (B, K, R, R) in [0, 1], flow (B, C, R, R), saliency and
     gaze (B, 1, R, R); with `other` and `lam`, each is (1 - lam) x[rows] + lam x[other]."""
@@ -270,7 +283,7 @@ def atari_inputs(
         y = gather(np.asarray(other))
         w = np.asarray(lam, dtype=np.float32).reshape(-1, 1, 1, 1)
         x = {k: (1.0 - w) * x[k] + w * y[k] for k in x}
-    return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in x.items()}
+    return {k: torch.from_numpy(np.ascontiguousarray(v)).to(device) for k, v in x.items()}
 
 
 def _forward(model: GazeModel, x: dict[str, torch.Tensor]):
@@ -348,11 +361,14 @@ def temporal_smote(
 
 
 @torch.no_grad()
-def _features_of(model: TGaze, arrays: AtariHeadArrays, rows: np.ndarray, batch: int) -> np.ndarray:
+def _features_of(
+    model: TGaze, arrays: AtariHeadArrays, rows: np.ndarray, batch: int, device: torch.device
+) -> np.ndarray:
     model.eval()
     out = []
     for s in range(0, len(rows), batch):
-        out.append(_forward(model, atari_inputs(arrays, rows[s : s + batch]))[2].numpy())
+        x = atari_inputs(arrays, rows[s : s + batch], device=device)
+        out.append(_forward(model, x)[2].cpu().numpy())
     return np.concatenate(out) if out else np.zeros((0, model.feature_dim), np.float32)
 
 
@@ -378,6 +394,7 @@ def evaluate_atari_model(
     batch_size: int,
     diff: DifficultySettings | None,
     n_images: int = 0,
+    device: torch.device | str = "cpu",
 ) -> tuple[dict[str, float], torch.Tensor | None]:
     """Validation: loss, gaze metrics (IoU@0.3, KL, CC, NSS, AUC-Judd, SIM) of the predicted
     distribution, and for T-Gaze difficulty accuracy, recall on hard states and the fraction
@@ -389,12 +406,13 @@ def evaluate_atari_model(
     rows = data.val_rows
     for s in range(0, len(rows), batch_size):
         r = rows[s : s + batch_size]
-        x = atari_inputs(data.arrays, r)
+        x = atari_inputs(data.arrays, r, device=device)
         log_probs, logits, _ = _forward(model, x)
-        hard = torch.from_numpy(data.hard[r])
+        hard = torch.from_numpy(data.hard[r]).to(device)
         loss, parts = _atari_loss(log_probs, x["gaze"], logits, hard, diff)
         probs = log_probs.exp()
-        fixations = torch.from_numpy(data.val_fixations[s : s + batch_size]).float()[:, None]
+        fixations = torch.from_numpy(data.val_fixations[s : s + batch_size]).to(device)
+        fixations = fixations.float()[:, None]
         scores = all_metrics(probs, x["gaze"], fixations)
         mean.add(
             {"loss": float(loss), **parts, **{k: scores[k] for k in ATARI_GAZE_METRICS}}, len(r)
@@ -407,7 +425,7 @@ def evaluate_atari_model(
             predicted_hard += int(pred_hard.sum())
         if picture is None and n_images > 0:
             k = min(n_images, len(r))
-            picture = side_by_side(x["frames"][:k, -1:], probs[:k], x["gaze"][:k])
+            picture = side_by_side(x["frames"][:k, -1:].cpu(), probs[:k].cpu(), x["gaze"][:k].cpu())
     metrics = {f"eval/{k}": v for k, v in mean.means().items()}
     if diff is not None and len(rows):
         metrics["eval/difficulty_accuracy"] = correct / len(rows)
@@ -439,7 +457,9 @@ def train_atari_model(
     neighbours = temporal_neighbours(data.arrays) if smote == "temporal" else None
 
     def validate(epoch: int) -> dict[str, float]:
-        result = evaluate_atari_model(model, data, settings.batch_size, diff, settings.images)
+        result = evaluate_atari_model(
+            model, data, settings.batch_size, diff, settings.images, settings.device
+        )
         return _log_picture(logger, result, epoch)
 
     metrics = validate(0)
@@ -459,7 +479,9 @@ def train_atari_model(
                 np.concatenate([real.hard, np.ones(len(i), dtype=bool)]),
             )
         elif smote == "feature":
-            features = _features_of(model, data.arrays, data.train_rows, settings.batch_size)
+            features = _features_of(
+                model, data.arrays, data.train_rows, settings.batch_size, settings.device
+            )
             synthetic = smote_features(
                 features,
                 real.hard,
@@ -479,13 +501,16 @@ def train_atari_model(
             batch = samples.take(
                 np.arange(b * settings.batch_size, min((b + 1) * settings.batch_size, len(samples)))
             )
-            x = atari_inputs(data.arrays, batch.i, batch.j, batch.lam)
+            x = atari_inputs(data.arrays, batch.i, batch.j, batch.lam, device=settings.device)
             log_probs, logits, _ = _forward(model, x)
-            hard = torch.from_numpy(batch.hard)
+            hard = torch.from_numpy(batch.hard).to(settings.device)
             if logits is not None and len(synthetic_parts[b]):
-                extra = model.difficulty_from_features(torch.from_numpy(synthetic_parts[b]))
+                features = torch.from_numpy(synthetic_parts[b]).to(settings.device)
+                extra = model.difficulty_from_features(features)
                 logits = torch.cat([logits, extra])
-                hard = torch.cat([hard, torch.ones(len(extra), dtype=torch.bool)])
+                hard = torch.cat(
+                    [hard, torch.ones(len(extra), dtype=torch.bool, device=hard.device)]
+                )
             loss, parts = _atari_loss(log_probs, x["gaze"], logits, hard, diff)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
@@ -39,11 +41,12 @@ def validate_fusion(cfg: DictConfig) -> None:
             )
 
 
-def make_actor_critic(cfg: DictConfig, n_actions: int) -> ActorCritic:
-    """`cfg` needs `backbone`, `fusion`, `policy`, `train` and `env.resolution`."""
+def make_actor_critic(cfg: DictConfig, n_actions: int, device: Any = None) -> ActorCritic:
+    """`cfg` needs `backbone`, `fusion`, `policy`, `train` and `env.resolution`; the modules
+    are moved to `device` when one is given."""
     backbone = instantiate(cfg.backbone)
     fusion = instantiate(cfg.fusion)(backbone=backbone, resolution=int(cfg.env.resolution))
-    return build_actor_critic(
+    ac = build_actor_critic(
         fusion,
         n_actions=n_actions,
         hidden_sizes=list(cfg.policy.hidden_sizes),
@@ -51,3 +54,6 @@ def make_actor_critic(cfg: DictConfig, n_actions: int) -> ActorCritic:
         precision=cfg.train.precision,
         channels_last=bool(cfg.train.channels_last),
     )
+    if device is not None:
+        ac.modules().to(device)  # in place: the rollout module shares these parameters
+    return ac

@@ -41,9 +41,9 @@ class PixelEncoder(nn.Module):
         if channels_last:
             self.fusion.to(memory_format=torch.channels_last)
 
-    def _autocast(self) -> contextlib.AbstractContextManager:
+    def _autocast(self, device: torch.device) -> contextlib.AbstractContextManager:
         if self.precision == "bf16":
-            return torch.autocast("cpu", dtype=torch.bfloat16)
+            return torch.autocast(device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
     def forward(self, pixels: torch.Tensor, gaze: torch.Tensor | None = None) -> torch.Tensor:
@@ -58,7 +58,7 @@ class PixelEncoder(nn.Module):
             g = gaze.reshape(-1, *gaze.shape[-3:]).to(dtype)
             if gaze.dtype == torch.uint8:
                 g = g.div_(255.0)
-        with self._autocast():
+        with self._autocast(x.device):
             h = self.fusion(x, g)
         return h.float().reshape(*lead, -1)
 

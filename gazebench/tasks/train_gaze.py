@@ -41,6 +41,7 @@ from gazebench.gaze.train import (
     train_image_model,
 )
 from gazebench.runtime.checkpoint import CHECKPOINT_DIR, prune_checkpoints, save_checkpoint
+from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import ConfigError, GazebenchError
 from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.metrics_log import MetricLogger
@@ -135,6 +136,7 @@ def _validate_atari_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
 
 
 def validate(cfg: DictConfig) -> None:
+    resolve_device(cfg.gaze_train.get("device"), "gaze_train.device")
     name = require_choice(cfg, "model.name", GAZE_MODELS)
     cls = _model_class(cfg)
     if cls.model_name != name:
@@ -317,7 +319,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     seed_everything(int(cfg.seed))
     cls = _model_class(cfg)
     started = time.perf_counter()
+    device = resolve_device(cfg.gaze_train.get("device"), "gaze_train.device")
     model = _build_model(cfg)  # first: a bad model.weights fails before any data is written
+    model.to(device)
     with _dataset_errors():
         if cls.kind == IMAGE_KIND:
             train_set, val_set, data_info = _image_data(cfg, run_dir)
@@ -330,6 +334,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         weight_decay=float(cfg.gaze_train.weight_decay),
         images=int(cfg.gaze_train.images),
         seed=int(cfg.seed),
+        device=device,
     )
     config = OmegaConf.to_container(cfg, resolve=True)
     config.pop("paths", None)

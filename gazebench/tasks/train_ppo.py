@@ -25,6 +25,7 @@ from gazebench.runtime.checkpoint import (
     prune_checkpoints,
     save_checkpoint,
 )
+from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import CheckpointError, ConfigError
 from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
@@ -40,6 +41,7 @@ _RESUME_FREE_KEYS = (
     "paths",
     "name",
     "train.total_frames",
+    "train.device",
     "train.progress",
     "train.tensorboard",
     "train.checkpoint_every_updates",
@@ -53,6 +55,7 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "train.checkpoint_every_updates", minimum=1)
     require_int(cfg, "train.keep_checkpoints", minimum=1)
     require_choice(cfg, "train.precision", PRECISIONS)
+    resolve_device(cfg.train.get("device"), "train.device")
     require_int(cfg, "algo.rollout_steps", minimum=1)
     require_int(cfg, "algo.minibatch_size", minimum=1)
     require_int(cfg, "algo.epochs", minimum=1)
@@ -110,14 +113,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if resume is not None:
         check_resume_config(cfg.resume, resume["config"], cfg, _RESUME_FREE_KEYS)
 
-    env = make_ppo_env(cfg, seed=int(cfg.seed))
+    device = resolve_device(cfg.train.get("device"), "train.device")
+    env = make_ppo_env(cfg, seed=int(cfg.seed), device=device)
     gaze_checkpoint = _gaze_checkpoint_of(env)
     n_actions = int(env.action_spec.space.n)
-    ac = make_actor_critic(cfg, n_actions)
+    ac = make_actor_critic(cfg, n_actions, device=device)
     log.info(
-        "policy: %s, precision %s",
+        "policy: %s, precision %s, on %s",
         cfg.backbone._target_.rsplit(".", 1)[-1],
         cfg.train.precision,
+        device,
     )
     optimizer = ppo.make_optimizer(ac.parameters(), cfg.algo)
     state = ppo.PPOState()
@@ -176,6 +181,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 checkpoint_every=int(cfg.train.checkpoint_every_updates),
                 on_update=progress.update,
                 rng=rng,
+                device=device,
             )
     finally:
         logger.close()
