@@ -8,7 +8,7 @@ defaults:
   - reward: seed000
   - backbone: nature_cnn
   - fusion: none
-  - gaze: none
+  - gaze: auto
   - policy: actor_critic
   - algo: ppo
   - train: default

@@ -81,7 +81,35 @@ def test_train_and_eval_with_weighted_fusion_and_learned_gaze(tiny_cfg, tmp_path
 @pytest.mark.parametrize("fusion", ["channel", "bottleneck", "weighted"])
 def test_fusion_without_gaze_is_refused(tiny_cfg, fusion):
     with pytest.raises(ConfigError, match="needs a gaze source"):
-        train_ppo.validate(tiny_cfg([f"fusion={fusion}"]))
+        train_ppo.validate(tiny_cfg([f"fusion={fusion}", "gaze=none"]))
+
+
+@pytest.mark.parametrize(
+    "overrides,expected",
+    [
+        ([], "none"),
+        (["fusion=weighted"], "learned"),
+        (["fusion=bottleneck"], "learned"),
+        (["reward.gaze_scale=0.5"], "learned"),
+        (["fusion=channel", "gaze=observer"], "observer"),
+    ],
+)
+def test_default_gaze_source_follows_the_fusion(tiny_cfg, tmp_path, overrides, expected):
+    from gazebench.gaze.provider import resolve_auto_source
+
+    cfg = tiny_cfg(overrides)
+    assert resolve_auto_source(cfg) == expected == cfg.gaze.source
+
+
+def test_train_ppo_fusion_weighted_alone_uses_the_newest_gaze_run(tiny_cfg, tmp_path):
+    cfg = tiny_cfg(["fusion=weighted"])
+    with pytest.raises(ConfigError, match="gazebench train-gaze"):  # none yet: says what to run
+        train_ppo.validate(cfg.copy())
+    gaze_run = Path(cfg.paths.runs_dir) / "train-gaze" / "2026-01-01_00-00-00_fast_heatmap"
+    gaze_run.mkdir(parents=True)
+    torch.save(to_checkpoint(FastHeatmap(resolution=32)), gaze_run / "gaze.pt")
+    train_ppo.validate(cfg)
+    assert cfg.gaze.source == "learned"
 
 
 def test_learned_gaze_of_the_wrong_kind_is_refused(tiny_cfg, tmp_path):

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, open_dict
 from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite
 from torchrl.envs import Transform
@@ -25,6 +25,7 @@ from gazebench.runtime.errors import CheckpointError, ConfigError
 
 log = logging.getLogger(__name__)
 SOURCES = ("none", "learned", "observer", "saliency")
+AUTO = "auto"  # train-ppo's default gaze.source, see resolve_auto_source
 
 
 class GazeSource(abc.ABC):
@@ -144,6 +145,23 @@ def _describe(path: Path) -> str | None:
     except CheckpointError:
         return None
     return f"is a {state['kind']!r} checkpoint, not an image gaze model (make one with `gazebench train-gaze`)"
+
+
+def resolve_auto_source(cfg: DictConfig) -> str:
+    """`gaze.source=auto` (train-ppo's default) becomes `learned` when the fusion uses gaze or
+    the gaze reward is on, and `none` otherwise; an explicit source is left as it is. So
+    `gazebench train ppo fusion=weighted` fuses the newest train-gaze model, while
+    `fusion=channel gaze=none` is still refused."""
+    from hydra.utils import get_class
+
+    if cfg.gaze.get("source") != AUTO:
+        return cfg.gaze.get("source")
+    scale = cfg.reward.get("gaze_scale", 0.0)
+    rewarded = isinstance(scale, int | float) and not isinstance(scale, bool) and scale > 0
+    uses_gaze = bool(getattr(get_class(cfg.fusion._target_), "uses_gaze", False))
+    with open_dict(cfg):
+        cfg.gaze.source = "learned" if uses_gaze or rewarded else "none"
+    return cfg.gaze.source
 
 
 def make_gaze_source(

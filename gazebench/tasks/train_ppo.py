@@ -13,6 +13,7 @@ from omegaconf import DictConfig
 
 from gazebench.algos import ppo
 from gazebench.envs.factory import make_ppo_env, validate_env_config
+from gazebench.gaze.provider import resolve_auto_source
 from gazebench.models.factory import make_actor_critic
 from gazebench.models.policy import PRECISIONS
 from gazebench.runtime.checkpoint import (
@@ -83,6 +84,7 @@ def validate_gaze(cfg: DictConfig) -> None:
     from gazebench.gaze.provider import SOURCES, make_gaze_source
     from gazebench.models.factory import validate_fusion
 
+    resolve_auto_source(cfg)
     source = require_choice(cfg, "gaze.source", SOURCES)
     scale = require_number(cfg, "reward.gaze_scale", low=0.0)
     require_number(cfg, "reward.gaze_threshold", 0.0, 1.0)
@@ -107,6 +109,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     seed_everything(int(cfg.seed))
+    resolve_auto_source(cfg)
     resume = (
         load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND) if cfg.resume else None
     )
