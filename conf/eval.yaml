@@ -18,6 +18,7 @@ policy_mode: sample       # sample | greedy
 video: false              # write eval.mp4: egocentric view beside the top-down trajectory
 video_episodes: 2
 threads: null
+device: cpu               # the policy and a learned gaze model: cpu | cuda | cuda:<index> | auto
 # Overrides of the trained run's env (e.g. env.complexity=complex, env.fov_deg=60).
 # Keys the network depends on (resolution, actions, stop_action) must match the checkpoint.
 env: {}

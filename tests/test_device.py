@@ -85,3 +85,12 @@ def test_device_check_script_refuses_without_cuda():
     assert proc.stderr.strip() == (
         "device-check: this machine has no CUDA device (torch.cuda.is_available() is False)"
     )
+
+
+@no_cuda
+def test_eval_on_cuda_here_exits_2(capsys, runs_dir, tmp_path):
+    bad = tmp_path / "some.pt"
+    bad.write_bytes(b"x")
+    assert cli.main(["eval", f"checkpoint={bad}", "device=cuda"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "device=cuda: this machine has no CUDA device" in err

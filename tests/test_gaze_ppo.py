@@ -67,7 +67,7 @@ def test_train_and_eval_with_weighted_fusion_and_learned_gaze(tiny_cfg, tmp_path
     train_ppo.run(cfg)
     run_dir = Path(cfg.paths.output_dir)
     ev = tiny_cfg(
-        [f"checkpoint={run_dir}", "episodes=2", "video=true", "video_episodes=1"],
+        [f"checkpoint={run_dir}", "episodes=2", "video=true", "video_episodes=1", "device=auto"],
         sub="eval",
         config_name="eval",
     )

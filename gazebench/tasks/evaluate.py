@@ -16,6 +16,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from gazebench.algos.evaluation import evaluate
 from gazebench.envs.factory import env_kwargs, make_single_env, reward_config, validate_env_config
 from gazebench.models.factory import make_actor_critic
+from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
 from gazebench.runtime.seeding import seed_everything
@@ -61,6 +62,7 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "episodes", minimum=1)
     require_choice(cfg, "split", ("train", "test"))
     require_choice(cfg, "policy_mode", POLICY_MODES)
+    resolve_device(cfg.get("device"), "device")
     state = load_policy_checkpoint(_checkpoint_arg(cfg))
     validate_env_config(eval_env_config(cfg, OmegaConf.create(state["config"])))
 
@@ -74,7 +76,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     trained = OmegaConf.create(state["config"])
     env_cfg = eval_env_config(cfg, trained)
     validate_env_config(env_cfg)
-    ac = make_actor_critic(trained, int(state["n_actions"]))
+    device = resolve_device(cfg.get("device"), "device")
+    ac = make_actor_critic(trained, int(state["n_actions"]), device=device)
     ac.modules().load_state_dict(state["model"])
     ac.modules().eval()
 
@@ -82,7 +85,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     kwargs = env_kwargs(env_cfg)
     envs = [make_single_env(kwargs, reward_config(trained.reward)) for _ in range(n_envs)]
     mode = ExplorationType.DETERMINISTIC if cfg.policy_mode == "greedy" else ExplorationType.RANDOM
-    source = eval_gaze_source(trained, state, int(cfg.seed))
+    source = eval_gaze_source(trained, state, int(cfg.seed), device)
 
     @torch.no_grad()
     def policy(obs: torch.Tensor, heat: torch.Tensor | None) -> torch.Tensor:
@@ -90,7 +93,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         if heat is not None:
             td["gaze"] = (heat.clamp(0, 1) * 255).round().to(torch.uint8).unsqueeze(1)
         with set_exploration_type(mode):
-            return ac.actor(ac.encoder(td))["action"]
+            if device.type != "cpu":
+                td = td.to(device)
+            return ac.actor(ac.encoder(td))["action"].cpu()
 
     from gazebench.gaze.data.observer import part_kind_map
 
@@ -136,7 +141,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     return metrics
 
 
-def eval_gaze_source(trained: DictConfig, state: dict, seed: int):
+def eval_gaze_source(trained: DictConfig, state: dict, seed: int, device: Any = "cpu"):
     """The gaze source the policy was trained with (a learned one from the same gaze.pt)."""
     from gazebench.gaze.provider import make_gaze_source
 
@@ -145,7 +150,7 @@ def eval_gaze_source(trained: DictConfig, state: dict, seed: int):
         gaze_cfg = OmegaConf.merge(
             gaze_cfg, {"checkpoint": state.get("gaze_checkpoint") or gaze_cfg.checkpoint}
         )
-    return make_gaze_source(gaze_cfg, int(trained.env.resolution), seed)
+    return make_gaze_source(gaze_cfg, int(trained.env.resolution), seed, device=device)
 
 
 def print_table(metrics: dict[str, float], title: str) -> None:
