@@ -204,3 +204,12 @@ def test_nearest_weights_are_constant_on_conv1_blocks():
     w = fusion.weights(gaze, (32, 32))
     blocks = w.reshape(2, 3, 8, 4, 8, 4)
     assert torch.equal(blocks, blocks[:, :, :, :1, :, :1].expand_as(blocks))
+
+
+@pytest.mark.parametrize("backbone,resolution", [(nature_cnn, 32), (resnet18, 64)])
+def test_features_after_first_conv_continue_features(backbone, resolution):
+    torch.manual_seed(0)
+    net = backbone(in_channels=3, resolution=resolution).eval()
+    rgb, _ = _batch(resolution)
+    x = rgb if net.raw_first_conv else net._normalise(rgb)
+    torch.testing.assert_close(net.features_after_first_conv(net.first_conv(x)), net.features(rgb))

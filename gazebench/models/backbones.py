@@ -38,9 +38,10 @@ class Backbone(nn.Module, abc.ABC):
     #: True when `first_conv` is applied to the input as given (no normalisation before it).
     raw_first_conv: bool = False
 
+    @abc.abstractmethod
     def features_after_first_conv(self, h: torch.Tensor) -> torch.Tensor:
-        """`features(x)` given `h = first_conv(x)`; only where `raw_first_conv`."""
-        raise NotImplementedError(f"{type(self).__name__} normalises before its first conv")
+        """The rest of `features`, from the output `h` of `first_conv` (of the input as given
+        where `raw_first_conv`, of the normalised input otherwise)."""
 
     @abc.abstractmethod
     def features(self, x: torch.Tensor) -> torch.Tensor: ...
@@ -141,6 +142,9 @@ class ResNetBackbone(Backbone):
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         return self.layers(self.stem(self._normalise(x)))
+
+    def features_after_first_conv(self, h: torch.Tensor) -> torch.Tensor:
+        return self.layers(self.stem[1:](h))
 
     def pool(self, fmap: torch.Tensor) -> torch.Tensor:
         return fmap.mean(dim=(2, 3))

@@ -202,6 +202,7 @@ class WeightedFusion(Fusion):
             raise ValueError(f"fusion.upsample={upsample!r}: must be one of {UPSAMPLE_MODES}")
         self.stride = int(processor_stride)
         self.upsample = upsample
+        self.resolution = int(resolution)
         self.backbone = backbone(in_channels=3, resolution=resolution)
         self.gaze_processor = nn.Sequential(
             nn.Conv2d(1, c1, 3, padding=1),
@@ -237,9 +238,7 @@ class WeightedFusion(Fusion):
 
     def forward(self, rgb: torch.Tensor, gaze: torch.Tensor | None = None) -> torch.Tensor:
         gaze = _require_gaze(self, gaze).to(rgb.dtype)
-        if self.fused_first_conv and rgb.shape[-1] % self.stride == 0:
-            w = self.pooled_weights(gaze)
-            if w.shape[-2:] == (rgb.shape[-2] // self.stride, rgb.shape[-1] // self.stride):
-                h = block_weighted_conv(rgb, w, self.backbone.first_conv)
-                return self.backbone.pool(self.backbone.features_after_first_conv(h))
+        if self.fused_first_conv and rgb.shape[-2:] == (self.resolution, self.resolution):
+            h = block_weighted_conv(rgb, self.pooled_weights(gaze), self.backbone.first_conv)
+            return self.backbone.pool(self.backbone.features_after_first_conv(h))
         return self.backbone(self.weights(gaze, tuple(rgb.shape[-2:])) * rgb)

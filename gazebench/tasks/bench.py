@@ -191,15 +191,12 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
             runs[name].append(_ppo_fps(v, frames, run_dir / f"gaze_{name}"))
     variants = {name: statistics.median(rates) for name, rates in runs.items()}
     _say(f"gaze: learned gaze model: {note}")
-    spread = {name: f"{min(r):.1f}-{max(r):.1f}" for name, r in runs.items()}
-    _say(
-        f"gaze: PPO fusion=none                     {variants['none']:8.1f} frames/s "
-        f"(median of {len(runs['none'])}: {spread['none']})"
-    )
-    _say(
-        f"gaze: PPO fusion=weighted gaze=learned    {variants['weighted']:8.1f} frames/s "
-        f"(median of {len(runs['weighted'])}: {spread['weighted']})"
-    )
+    for name, label in (("none", "fusion=none"), ("weighted", "fusion=weighted gaze=learned")):
+        r = runs[name]
+        _say(
+            f"gaze: PPO {label:31s}{variants[name]:8.1f} frames/s "
+            f"(median of {len(r)}: {min(r):.1f}-{max(r):.1f})"
+        )
     ratio = variants["weighted"] / variants["none"]
     _say(f"gaze_fps_vs_none={ratio:.3f}")
     return {
