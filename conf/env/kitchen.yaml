@@ -19,3 +19,8 @@ layout_seed: null         # null = a new layout every episode
 success_distance_m: 1.5
 success_visible_fraction: 0.05
 start_max_geodesic_m: null  # start within this geodesic distance of a success cell (easy tasks)
+# Start-distance curriculum (training only; eval always turns it off): starts lie within a
+# geodesic radius of the goal that grows linearly from curriculum_start_m to the whole layout
+# over the first curriculum_frames frames of the run. null = off.
+curriculum_start_m: null
+curriculum_frames: 0

@@ -5,6 +5,8 @@ collision_penalty: -0.05
 repeat_collision_penalty: -0.1
 visibility_scale: 1.0
 success_bonus: 10.0
+# Multiplies the terms above (not the gaze reward). 1.0 = the seed's magnitudes.
+scale: 1.0
 # Gaze reward, applied in the main process: + gaze_scale * IoU(gaze >= gaze_threshold, target
 # mask) on every non-success step. 0 turns it off.
 gaze_scale: 0.0

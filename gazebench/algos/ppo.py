@@ -51,6 +51,8 @@ class PPOState:
     update: int = 0
     frames: int = 0
     wall_s: float = 0.0
+    collect_s: float = 0.0  # rollout: env steps, policy forward, the gaze transform
+    update_s: float = 0.0  # advantages and the PPO epochs
     episodes: deque = field(default_factory=lambda: deque(maxlen=100))
 
 
@@ -241,6 +243,8 @@ def train(
             state.update += 1
             state.frames += batch.numel()
             state.wall_s += now - t_collect
+            state.collect_s += collect_s
+            state.update_s += now - t_update
             last = summarise(state, stats)
             last.update(
                 {
@@ -262,9 +266,10 @@ def train(
             if interrupt.requested:
                 collector.shutdown()
                 raise KeyboardInterrupt
+            t_collect = time.perf_counter()
+            state.wall_s += t_collect - now  # logging and checkpoints: the time split's "other"
             if state.frames >= total_frames:
                 break
-            t_collect = time.perf_counter()
     collector.shutdown()
     return last
 

@@ -19,11 +19,17 @@ _MAIN_PROCESS_REWARD_KEYS = ("gaze_scale", "gaze_threshold")
 
 
 def env_kwargs(env_cfg: DictConfig, **overrides: Any) -> dict[str, Any]:
+    """One env's constructor arguments. The curriculum's length is given in frames of the
+    whole batch (`env.curriculum_frames`); each env counts its own steps, so it gets
+    frames / num_envs."""
     kw = {
         k: v
         for k, v in OmegaConf.to_container(env_cfg, resolve=True).items()
         if k not in _BATCH_KEYS
     }
+    frames = kw.pop("curriculum_frames", 0)
+    if kw.get("curriculum_start_m") is not None:
+        kw["curriculum_steps"] = -(-int(frames) // int(env_cfg.num_envs))
     kw.update(overrides)
     return kw
 
@@ -72,6 +78,9 @@ def validate_env_config(env_cfg: DictConfig) -> None:
         raise ConfigError(
             f"env.workers={workers!r}: must be a positive divisor of env.num_envs={num_envs}"
         )
+    frames = env_cfg.get("curriculum_frames", 0)
+    if not isinstance(frames, int) or isinstance(frames, bool) or frames < 0:
+        raise ConfigError(f"env.curriculum_frames={frames!r}: must be a non-negative integer")
     try:
         validate_kitchen_args(**env_kwargs(env_cfg))
     except ValueError as e:

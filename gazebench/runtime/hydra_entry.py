@@ -18,6 +18,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from gazebench.runtime.errors import ConfigError, GazebenchError, one_line
+from gazebench.runtime.machine import machine_info
 from gazebench.runtime.rundir import forget_reservations, register_resolvers, remove_failed_run_dir
 
 RunFn = Callable[[DictConfig], dict]
@@ -147,6 +148,7 @@ def write_summary(cfg: DictConfig, metrics: dict, **extra: Any) -> Path:
         "argv": sys.argv,
         "seed": OmegaConf.select(cfg, "seed"),
         "metrics": metrics,
+        "machine": machine_info(),
         **extra,
     }
     return write_json_atomic(Path(cfg.paths.output_dir) / "summary.json", payload)

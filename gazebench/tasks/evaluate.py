@@ -55,6 +55,7 @@ def eval_env_config(cfg: DictConfig, trained: DictConfig) -> DictConfig:
                 f"env.{key}={env[key]!r}: the checkpoint's policy was trained with {trained.env[key]!r}"
             )
     env.split = cfg.split
+    env.curriculum_start_m = None  # the curriculum is a training aid: eval uses every start
     return env
 
 

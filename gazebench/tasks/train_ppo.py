@@ -195,11 +195,23 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         frames=state.frames,
         updates=state.update,
         wall_s=state.wall_s,
+        fps=state.frames / state.wall_s if state.wall_s > 0 else None,
+        time_split=time_split(state),
         session_wall_s=time.perf_counter() - started,
         resumed_from=str(cfg.resume) if cfg.resume else None,
         checkpoint=str(ckpt_dir / LATEST),
     )
     return metrics
+
+
+def time_split(state: ppo.PPOState) -> dict[str, float]:
+    """Seconds of the run's wall time spent collecting, updating and elsewhere (logging,
+    checkpoints), each also as a fraction."""
+    other = max(0.0, state.wall_s - state.collect_s - state.update_s)
+    out = {"collect_s": state.collect_s, "update_s": state.update_s, "other_s": other}
+    total = state.wall_s or 1.0
+    out.update({f"{k[:-2]}_fraction": v / total for k, v in list(out.items())})
+    return out
 
 
 def _gaze_checkpoint_of(env: Any) -> str | None:

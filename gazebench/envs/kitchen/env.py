@@ -88,6 +88,8 @@ _DEFAULTS: dict[str, Any] = {
     "success_distance_m": 1.5,
     "success_visible_fraction": 0.05,
     "start_max_geodesic_m": None,
+    "curriculum_start_m": None,
+    "curriculum_steps": 0,
     "reward": None,
     "render_mode": None,
 }
@@ -157,6 +159,14 @@ def validate_kitchen_args(**kwargs: Any) -> dict[str, Any]:
         raise ValueError(
             f"env.start_max_geodesic_m={sg!r}: must be null or a positive number of metres"
         )
+    cs = a["curriculum_start_m"]
+    if cs is not None and (not _is_real(cs) or float(cs) <= 0.0):
+        raise ValueError(
+            f"env.curriculum_start_m={cs!r}: must be null or a positive number of metres"
+        )
+    cn = a["curriculum_steps"]
+    if not _is_int(cn) or cn < 0:
+        raise ValueError(f"env.curriculum_steps={cn!r}: must be a non-negative integer")
     rw = a["reward"]
     if rw is not None and not callable(rw):
         raise ValueError(
@@ -201,6 +211,8 @@ class KitchenSearchEnv(gym.Env):
         success_distance_m: float = 1.5,
         success_visible_fraction: float = 0.05,
         start_max_geodesic_m: float | None = None,
+        curriculum_start_m: float | None = None,
+        curriculum_steps: int = 0,
         reward: Callable[[StepState, StepState], float] | None = None,
         render_mode: str | None = None,
     ) -> None:
@@ -221,6 +233,8 @@ class KitchenSearchEnv(gym.Env):
             success_distance_m=success_distance_m,
             success_visible_fraction=success_visible_fraction,
             start_max_geodesic_m=start_max_geodesic_m,
+            curriculum_start_m=curriculum_start_m,
+            curriculum_steps=curriculum_steps,
             reward=reward,
             render_mode=render_mode,
         )
@@ -236,6 +250,10 @@ class KitchenSearchEnv(gym.Env):
         self.render_mode = a["render_mode"]
         sg = a["start_max_geodesic_m"]
         self.start_max_geodesic_m = None if sg is None else float(sg)
+        cs = a["curriculum_start_m"]
+        self.curriculum_start_m = None if cs is None else float(cs)
+        self.curriculum_steps = int(a["curriculum_steps"])
+        self._total_steps = 0  # steps over this env's life: the curriculum's clock
         self.reward_fn = a["reward"] if a["reward"] is not None else Seed000Reward()
         self.layout_config = LayoutConfig(
             complexity=a["complexity"],
@@ -329,9 +347,10 @@ class KitchenSearchEnv(gym.Env):
         self._load(self.layout_for(int(layout_seed)))
         nav_grid = self.layout.nav
         admissible = nav_grid.start
-        if self.start_max_geodesic_m is not None:
-            # Curriculum / easy-task starts: within this geodesic distance of a success cell.
-            near = admissible & (nav_grid.to_goal_m <= self.start_max_geodesic_m)
+        limit = self.start_limit_m(nav_grid.to_goal_m[admissible])
+        if limit is not None:
+            # Easy-task or curriculum starts: within this geodesic distance of a success cell.
+            near = admissible & (nav_grid.to_goal_m <= limit)
             admissible = near if near.any() else admissible
         starts = np.argwhere(admissible)
         start = starts[int(self.np_random.integers(len(starts)))]
@@ -377,6 +396,7 @@ class KitchenSearchEnv(gym.Env):
         repeated = collided and self._last_blocked == a
         self._last_blocked = a if collided else None
         self._steps += 1
+        self._total_steps += 1
         obs, info, state = self._observe(collided=collided, repeated=repeated, stopped=stopped)
         if self.stop_action:
             terminated = stopped
@@ -397,6 +417,22 @@ class KitchenSearchEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
         self.layout = None
+
+    def start_limit_m(self, start_geodesic_m: np.ndarray) -> float | None:
+        """The largest start-to-goal geodesic distance allowed at this reset (None: any).
+
+        The curriculum grows it linearly with this env's step count, from curriculum_start_m
+        to the farthest admissible start of the layout (``start_geodesic_m``), over
+        curriculum_steps; after that, and whenever it is off, only start_max_geodesic_m limits.
+        """
+        limit = self.start_max_geodesic_m
+        if self.curriculum_start_m is not None and self._total_steps < self.curriculum_steps:
+            finite = start_geodesic_m[np.isfinite(start_geodesic_m)]
+            far = float(finite.max()) if finite.size else self.curriculum_start_m
+            t = self._total_steps / self.curriculum_steps
+            grown = self.curriculum_start_m + t * max(0.0, far - self.curriculum_start_m)
+            limit = grown if limit is None else min(limit, grown)
+        return limit
 
     # ---- poses, state
     def set_pose(
@@ -426,6 +462,7 @@ class KitchenSearchEnv(gym.Env):
             "heading": self._heading,
             "pitch": self._pitch,
             "steps": self._steps,
+            "total_steps": self._total_steps,
             "last_blocked": self._last_blocked,
             "prev": self._prev,
             "np_random": copy.deepcopy(self.np_random.bit_generator.state),
@@ -440,6 +477,7 @@ class KitchenSearchEnv(gym.Env):
         self._cell = tuple(state["cell"])
         self._heading, self._pitch = int(state["heading"]), float(state["pitch"])
         self._steps, self._last_blocked = int(state["steps"]), state["last_blocked"]
+        self._total_steps = int(state.get("total_steps", 0))
         self._prev = state["prev"]
         self.np_random.bit_generator.state = copy.deepcopy(state["np_random"])
         if state["reward"] is not None:

@@ -51,6 +51,10 @@ class Seed000Reward:
     The visibility term pays ``visibility_scale * (score - best score so far)`` only when the
     score beats the episode's best, so looking away and back earns nothing: the total
     visibility reward of an episode is at most ``visibility_scale``.
+
+    ``scale`` multiplies the whole reward. It leaves the optimal policy unchanged but sets
+    the size of the value targets, which share the encoder's gradient (clipped to
+    max_grad_norm) with the policy loss.
     """
 
     def __init__(
@@ -60,7 +64,9 @@ class Seed000Reward:
         repeat_collision_penalty: float = -0.1,
         visibility_scale: float = 1.0,
         success_bonus: float = 10.0,
+        scale: float = 1.0,
     ) -> None:
+        self.scale = float(scale)
         self.step_penalty = float(step_penalty)
         self.collision_penalty = float(collision_penalty)
         self.repeat_collision_penalty = float(repeat_collision_penalty)
@@ -84,7 +90,7 @@ class Seed000Reward:
         self.best_score = max(best, score)
         if cur.success:
             r += self.success_bonus
-        return float(r)
+        return float(self.scale * r)
 
 
 class PeekabotReward:
