@@ -22,6 +22,7 @@ bench:
   seconds: 3.0            # per timed block
   repeats: 3              # env: interleaved raw/env blocks, median taken
   frames: 2048            # ppo: frames per contender, after one warm-up update each
+  train_frames: 4096      # ppo: a real train-ppo run of the same config, for train_vs_bench
   workers: 2              # env: the "all workers" figure
   sb3_vec_env: dummy      # dummy (SB3's default) | subproc
   gaze_checkpoint: auto   # gaze: the learned model to time (auto = newest train-gaze run)

@@ -29,6 +29,7 @@ def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
         "env_step_vs_raw_render",
         "ppo_fps_vs_sb3",
         "ppo_fraction_of_compute_limit",
+        "train_vs_bench",
         "gaze_fps_vs_none",
         "preprocess_cold_fps",
         "cache_speedup",
@@ -36,6 +37,11 @@ def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
         m = re.search(rf"^{line}=([0-9.]+)$", out, re.MULTILINE)
         assert m and float(m.group(1)) > 0, line
     saved = json.loads((Path(cfg.paths.output_dir) / "bench.json").read_text())
+    # train_vs_bench is the real train-ppo run's recorded fps over the bench's own figure.
+    train_summary = json.loads(
+        (Path(cfg.paths.output_dir) / "train_ppo_run" / "summary.json").read_text()
+    )
+    assert saved["bench/train_vs_bench"] == train_summary["fps"] / saved["bench/gazebench_ppo_fps"]
     assert saved["bench/ppo_fps_vs_sb3"] == results["bench/ppo_fps_vs_sb3"]
     assert (
         saved["bench/gaze_fps_vs_none"]

@@ -20,6 +20,7 @@ episodes: 3
 bench:
   seconds: 0.5
   frames: 256
+  train_frames: 256
 # train-tagil: 3 synthetic trials of 40 decisions at 48 px, 2 epochs of batch 16.
 demos:
   resolution: 48

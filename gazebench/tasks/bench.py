@@ -42,6 +42,7 @@ def validate(cfg: DictConfig) -> None:
     require_number(cfg, "bench.seconds", low=0.0, low_inclusive=False)
     require_int(cfg, "bench.repeats", minimum=1)
     require_int(cfg, "bench.frames", minimum=1)
+    require_int(cfg, "bench.train_frames", minimum=1)
     require_int(cfg, "bench.workers", minimum=1)
     if cfg.suite in ("ppo", "all") and int(cfg.env.resolution) < 36:
         raise ConfigError(
@@ -267,9 +268,14 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         f"{limit:8.1f} frames/s = 1 / (env {parts['env_ms']:.3f} + forward {parts['forward_ms']:.3f} "
         f"+ {algo.epochs} x train {parts['train_ms']:.3f}) ms per frame"
     )
+    train_fps = _train_run_fps(cfg, run_dir / "train_ppo_run")
+    _say(f"ppo: gazebench train-ppo, same config   {train_fps:8.1f} frames/s (its summary.json)")
     _say(f"ppo_fps_vs_sb3={ours / sb3:.3f}")
     _say(f"ppo_fraction_of_compute_limit={ours / limit:.3f}")
+    _say(f"train_vs_bench={train_fps / ours:.3f}")
     return {
+        "bench/train_ppo_fps": train_fps,
+        "bench/train_vs_bench": train_fps / ours,
         "bench/gazebench_ppo_fps": ours,
         "bench/sb3_ppo_fps": sb3,
         "bench/ppo_fps_vs_sb3": ours / sb3,
@@ -277,6 +283,24 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         "bench/ppo_fraction_of_compute_limit": ours / limit,
         **{f"bench/limit_{k}": v for k, v in parts.items()},
     }
+
+
+def _train_run_fps(cfg: DictConfig, out_dir: Path) -> float:
+    """frames/s that a real `gazebench train-ppo` run of this config records in summary.json
+    (checkpoints, metrics.jsonl and TensorBoard included), so the bench predicts a run's cost."""
+    import json
+
+    from gazebench.tasks import train_ppo
+
+    with open_dict(cfg):
+        v = cfg.copy()
+        v.task_name = "train-ppo"
+        v.resume = None
+        v.paths.output_dir = str(out_dir)
+        v.train.total_frames = max(int(cfg.bench.train_frames), int(cfg.bench.frames))
+        v.train.progress = False
+    train_ppo.run(v)
+    return float(json.loads((out_dir / "summary.json").read_text())["fps"])
 
 
 def _sb3_fps(cfg: DictConfig, frames: int, warmup: int) -> float:
