@@ -505,6 +505,35 @@ def test_preview_and_top_down_map(tmp_path, env):
     assert drawn.shape == top.shape and (drawn != top).any()
 
 
+def test_curriculum_starts_near_the_goal_then_anywhere():
+    """Start distances grow with the env's own step count; the clock survives get/set_state."""
+    env = make_kitchen_env(resolution=RES, curriculum_start_m=0.5, curriculum_steps=400)
+    early, late = [], []
+    env.reset(seed=3)
+    for episode in range(30):
+        info = env.reset()[1] if episode else env.reset(seed=3)[1]
+        (early if episode < 8 else late).append(info["geodesic_m"])
+        if episode == 8:
+            snapshot = env.get_state()
+        for _ in range(50):  # 8 episodes of 50 steps reach the end of the 400-step ramp
+            env.step(0)
+    assert early[0] <= 0.5 + 1e-6  # at the start: within the starting radius
+    assert np.mean(early) < np.mean(late)
+    assert max(late) > 2.0  # after the ramp: the layout's far starts come back
+    twin = make_kitchen_env(resolution=RES, curriculum_start_m=0.5, curriculum_steps=400)
+    twin.reset(seed=0)
+    twin.set_state(snapshot)
+    assert twin.start_limit_m(np.array([9.0])) == env_limit_at(snapshot, 9.0)
+    env.close()
+    twin.close()
+
+
+def env_limit_at(snapshot: dict, far: float) -> float:
+    """The curriculum radius a 0.5 m -> far ramp over 400 steps gives at the snapshot's clock."""
+    t = min(1.0, snapshot["total_steps"] / 400)
+    return 0.5 + t * (far - 0.5) if t < 1.0 else None
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
@@ -531,6 +560,8 @@ def test_preview_and_top_down_map(tmp_path, env):
         ({"success_visible_fraction": 1.5}, "env.success_visible_fraction=1.5: must be in (0, 1]"),
         ({"reward": 3}, "env.reward=3"),
         ({"render_mode": "human"}, "env.render_mode='human'"),
+        ({"curriculum_start_m": 0}, "env.curriculum_start_m=0: must be null or a positive"),
+        ({"curriculum_steps": -1}, "env.curriculum_steps=-1: must be a non-negative integer"),
     ],
 )
 def test_bad_arguments_name_the_field(kwargs, message):
