@@ -12,6 +12,6 @@ clip_epsilon: 0.2
 entropy_coef: 0.01
 value_coef: 0.5
 max_grad_norm: 0.5
-normalize_advantage: true
-value_loss: l2            # l2 | l1 | smooth_l1
+advantage_norm: minibatch # minibatch: (A-mean)/(std+1e-8) per minibatch, as SB3 | batch: once per rollout | none
+value_loss: l2            # l2: value_coef * MSE, as SB3 (no 0.5) | l1 | smooth_l1
 adam_eps: 1.0e-5

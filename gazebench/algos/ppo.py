@@ -31,6 +31,7 @@ from gazebench.runtime.seeding import set_rng_state
 log = logging.getLogger(__name__)
 
 VALUE_LOSSES = ("l2", "l1", "smooth_l1")
+ADVANTAGE_NORMS = ("minibatch", "batch", "none")
 LR_SCHEDULES = ("constant", "linear")
 # Keys a minibatch needs; dropping the rest (e.g. next/pixels) halves what each index copies.
 _MINIBATCH_KEYS = (
@@ -55,9 +56,17 @@ class PPOState:
 
 
 def make_loss(ac: ActorCritic, algo: DictConfig) -> ClipPPOLoss:
+    """ClipPPOLoss with SB3's terms: l2 is value_coef * MSE, entropy is -entropy_coef * H.
+
+    It leaves the advantage as given: `minibatch_loss` normalises it as SB3 does.
+    """
     if algo.value_loss not in VALUE_LOSSES:
         raise ConfigError(
             f"algo.value_loss={algo.value_loss!r}: must be one of {', '.join(VALUE_LOSSES)}"
+        )
+    if algo.advantage_norm not in ADVANTAGE_NORMS:
+        raise ConfigError(
+            f"algo.advantage_norm={algo.advantage_norm!r}: must be one of {', '.join(ADVANTAGE_NORMS)}"
         )
     return ClipPPOLoss(
         ac.actor,
@@ -66,8 +75,43 @@ def make_loss(ac: ActorCritic, algo: DictConfig) -> ClipPPOLoss:
         entropy_coeff=algo.entropy_coef,
         critic_coeff=algo.value_coef,
         loss_critic_type=algo.value_loss,
-        normalize_advantage=algo.normalize_advantage,
+        normalize_advantage=False,
     )
+
+
+def normalize_advantage(advantage: torch.Tensor) -> torch.Tensor:
+    """(A - mean) / (std + 1e-8), std with Bessel's correction, as SB3's PPO.train.
+
+    TorchRL's own normalize_advantage divides by std.clamp_min(1e-6) instead, which differs
+    wherever a minibatch's advantages are (nearly) all equal.
+    """
+    if advantage.numel() <= 1:  # SB3 GH #325: no normalising a minibatch of one
+        return advantage
+    return (advantage - advantage.mean()) / (advantage.std() + 1e-8)
+
+
+def minibatch_loss(
+    loss_module: ClipPPOLoss, ac: ActorCritic, mb: TensorDictBase, normalize: bool
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """One minibatch's total loss, policy + value + entropy as in SB3, and what is logged.
+
+    The encoder runs once and both heads read its `hidden`, like SB3's shared features extractor.
+    """
+    mb = ac.encoder(mb)
+    if normalize:
+        mb["advantage"] = normalize_advantage(mb["advantage"])
+    out = loss_module(mb)
+    loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+    # SB3's approx_kl, mean((r - 1) - log r) (Schulman's k3), from TorchRL's mean(-log r), mean(r).
+    kl = out["mean_ratio"] - 1.0 + out["kl_approx"]
+    terms = {
+        "policy": out["loss_objective"].detach(),
+        "value": out["loss_critic"].detach(),
+        "entropy": out["entropy"],
+        "kl": kl,
+        "clip": out["clip_fraction"],
+    }
+    return loss, terms
 
 
 def make_optimizer(params, algo: DictConfig) -> torch.optim.Optimizer:
@@ -214,6 +258,8 @@ def train(
             for group in optimizer.param_groups:
                 group["lr"] = lr
             flat = batch.select(*[k for k in _MINIBATCH_KEYS if k in batch.keys()]).reshape(-1)
+            if algo.advantage_norm == "batch":
+                flat["advantage"] = normalize_advantage(flat["advantage"])
             stats: dict[str, list[float]] = {
                 "policy": [],
                 "value": [],
@@ -223,18 +269,15 @@ def train(
             }
             for _ in range(algo.epochs):
                 for idx in torch.randperm(flat.shape[0]).split(algo.minibatch_size):
-                    mb = ac.encoder(flat[idx])
-                    losses = loss_module(mb)
-                    loss = losses["loss_objective"] + losses["loss_critic"] + losses["loss_entropy"]
+                    loss, terms = minibatch_loss(
+                        loss_module, ac, flat[idx], algo.advantage_norm == "minibatch"
+                    )
                     optimizer.zero_grad(set_to_none=True)
                     loss.backward()
                     torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
                     optimizer.step()
-                    stats["policy"].append(losses["loss_objective"].item())
-                    stats["value"].append(losses["loss_critic"].item())
-                    stats["entropy"].append(losses["entropy"].item())
-                    stats["kl"].append(losses["kl_approx"].item())
-                    stats["clip"].append(losses["clip_fraction"].item())
+                    for key, value in terms.items():
+                        stats[key].append(value.item())
 
             # bookkeeping
             now = time.perf_counter()
