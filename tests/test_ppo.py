@@ -43,6 +43,17 @@ def test_tiny_run_writes_summary_metrics_and_two_checkpoints(tiny_cfg):
     for key in ("train/loss_policy", "train/loss_value", "train/entropy", "time/fps"):
         assert key in rows[-1]
     assert any("train/success_rate" in r for r in rows)  # 40-step episodes end inside 64 frames/env
+    # The cost of the run and where it went, with the machine it ran on.
+    split = summary["time_split"]
+    assert summary["fps"] == pytest.approx(256 / summary["wall_s"])
+    assert split["collect_s"] > 0 and split["update_s"] > 0
+    assert split["collect_s"] + split["update_s"] + split["other_s"] == pytest.approx(
+        summary["wall_s"]
+    )
+    assert summary["machine"]["cpu_model"] and summary["machine"]["cores"] >= 1
+    assert summary["machine"]["torch_threads"] == 1  # debug=tiny sets train.threads=1
+    png = run_dir / "learning_curve.png"
+    assert summary["learning_curve"] == str(png) and png.stat().st_size > 1000
     ckpts = sorted(p.name for p in (run_dir / "checkpoints").glob("update_*.pt"))
     assert ckpts == ["update_000002.pt", "update_000004.pt"]
     assert (run_dir / "tb").is_dir() and any((run_dir / "tb").iterdir())

@@ -30,6 +30,7 @@ from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import CheckpointError, ConfigError
 from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
+from gazebench.runtime.plots import plot_learning_curve
 from gazebench.runtime.progress import TrainProgress
 from gazebench.runtime.seeding import rng_state, seed_everything
 from gazebench.runtime.validate import require_choice, require_int, require_number
@@ -189,9 +190,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     finally:
         logger.close()
         env.close()
+    curve = plot_learning_curve(
+        run_dir / "metrics.jsonl", run_dir / "learning_curve.png", title=str(cfg.name)
+    )
     write_summary(
         cfg,
         metrics,
+        learning_curve=str(curve) if curve else None,
         frames=state.frames,
         updates=state.update,
         wall_s=state.wall_s,
