@@ -1,0 +1,231 @@
+#!/usr/bin/env python3
+"""docs/results/learning: held-out success of the default `gazebench train ppo` against frames.
+
+Trains `--seeds` runs of the default config (plus any overrides), keeps a checkpoint every
+`--eval-every` frames, evaluates each on the same `--episodes` held-out test episodes, and
+scores uniform random and the greedy oracle on those same episodes. Then it writes a PNG
+(mean over seeds with a 95% t-interval band, each seed thin, random and oracle lines), a JSON
+of every number, and README.md beside them.
+
+Resumable: a seed whose newest run stopped early is resumed from its latest checkpoint
+(`resume=`, a new run dir, as every resume), and evals already written are not redone.
+
+    scripts/learning_results.py --seeds 0 1 2 --frames 100000 --jobs 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+GAZEBENCH = [sys.executable, "-m", "gazebench.cli"]
+
+
+def sh(args: list[str], log: Path) -> str:
+    """Run a gazebench command; return its last stdout line (run_dir=...)."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("a") as f:
+        p = subprocess.run(args, stdout=subprocess.PIPE, stderr=f, text=True, cwd=ROOT)
+    if p.returncode:
+        raise SystemExit(f"failed ({p.returncode}): {' '.join(args)}; see {log}")
+    return p.stdout.strip().splitlines()[-1]
+
+
+def runs_of(runs_dir: Path, name: str) -> list[Path]:
+    """Run dirs of train-ppo named `name`, oldest first (names end in _<name>)."""
+    base = runs_dir / "train-ppo"
+    return sorted(p for p in base.glob(f"*_{name}") if p.is_dir()) if base.exists() else []
+
+
+def checkpoints(run_dirs: list[Path], frames_per_update: int) -> dict[int, Path]:
+    """frames -> checkpoint file (update_<n>.pt holds n updates), over a resume chain."""
+    out: dict[int, Path] = {}
+    for d in run_dirs:
+        for f in sorted((d / "checkpoints").glob("update_*.pt")):
+            out[int(re.fullmatch(r"update_(\d+)\.pt", f.name).group(1)) * frames_per_update] = f
+    return out
+
+
+def train_seed(args, seed: int, threads: int) -> list[Path]:
+    name = f"learning-s{seed}"
+    fpu = args.num_envs * args.rollout_steps
+    every = max(1, args.eval_every // fpu)
+    common = [
+        f"name={name}",
+        f"seed={seed}",
+        f"paths.runs_dir={args.work / 'runs'}",
+        f"train.total_frames={args.frames}",
+        f"train.checkpoint_every_updates={every}",
+        "train.keep_checkpoints=100000",
+        f"train.threads={threads}",
+        "train.progress=false",
+        *args.overrides,
+    ]
+    log = args.work / "logs" / f"{name}.log"
+    while True:
+        chain = runs_of(args.work / "runs", name)
+        done = [d for d in chain if (d / "summary.json").exists()]
+        if done and json.loads((done[-1] / "summary.json").read_text())["frames"] >= args.frames:
+            return chain
+        resumable = [d for d in chain if (d / "checkpoints" / "latest.pt").exists()]
+        extra = [f"resume={resumable[-1]}"] if resumable else []
+        print(f"train seed {seed}: {'resume ' + str(resumable[-1]) if resumable else 'start'}")
+        sh([*GAZEBENCH, "train-ppo", *common, *extra], log)
+
+
+def eval_checkpoint(args, seed: int, frames: int, ckpt: Path, baselines: bool) -> dict:
+    out = args.work / "evals" / f"s{seed}_{frames:08d}{'_baselines' if baselines else ''}.json"
+    if out.exists():
+        return json.loads(out.read_text())
+    line = sh(
+        [
+            *GAZEBENCH,
+            "eval",
+            f"checkpoint={ckpt}",
+            f"episodes={args.episodes}",
+            "split=test",
+            f"seed={args.eval_seed}",
+            f"baselines={'true' if baselines else 'false'}",
+            f"paths.runs_dir={args.work / 'runs'}",
+            "threads=1",
+        ],
+        args.work / "logs" / "eval.log",
+    )
+    run_dir = Path(line.removeprefix("run_dir="))
+    metrics = json.loads((run_dir / "summary.json").read_text())["metrics"]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"checkpoint": str(ckpt), "frames": frames, "metrics": metrics}))
+    return json.loads(out.read_text())
+
+
+def t_interval(values: list[float]) -> tuple[float, float, float]:
+    """Mean and 95% Student-t interval over seeds (NaN half-width for one seed)."""
+    import numpy as np
+    from scipy import stats
+
+    v = np.asarray(values, dtype=float)
+    m = float(v.mean())
+    if len(v) < 2:
+        return m, math.nan, math.nan
+    h = float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
+    return m, m - h, m + h
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--frames", type=int, default=100_000)
+    ap.add_argument("--eval-every", type=int, default=20_000)
+    ap.add_argument("--episodes", type=int, default=50)
+    ap.add_argument("--eval-seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=2, help="seeds trained at a time")
+    ap.add_argument("--work", type=Path, default=ROOT / "runs" / "results" / "learning")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "results" / "learning")
+    ap.add_argument("--num-envs", type=int, default=None, help="read from the config if unset")
+    ap.add_argument("--rollout-steps", type=int, default=None)
+    ap.add_argument("overrides", nargs="*", help="train-ppo overrides (default: none)")
+    args = ap.parse_args()
+    args.work = args.work.resolve()
+    if args.num_envs is None or args.rollout_steps is None:
+        from hydra import compose, initialize_config_dir
+
+        with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+            cfg = compose("train_ppo", overrides=list(args.overrides))
+        args.num_envs = args.num_envs or int(cfg.env.num_envs)
+        args.rollout_steps = args.rollout_steps or int(cfg.algo.rollout_steps)
+
+    threads = max(1, (os.cpu_count() or 1) // args.jobs)
+    with ThreadPoolExecutor(args.jobs) as pool:
+        chains = dict(
+            zip(
+                args.seeds,
+                pool.map(lambda s: train_seed(args, s, threads), args.seeds),
+                strict=True,
+            )
+        )
+
+    curve: dict[int, dict[int, float]] = {}  # frames -> seed -> success
+    final: dict[int, dict] = {}
+    for seed, chain in chains.items():
+        ckpts = checkpoints(chain, args.num_envs * args.rollout_steps)
+        last = max(ckpts)
+        for frames, ckpt in sorted(ckpts.items()):
+            if frames % args.eval_every and frames != last:
+                continue
+            ev = eval_checkpoint(args, seed, frames, ckpt, baselines=frames == last)
+            curve.setdefault(frames, {})[seed] = ev["metrics"]["eval/success_rate"]
+            if frames == last:
+                final[seed] = ev["metrics"]
+    write_outputs(args, curve, final)
+
+
+def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT))
+    from gazebench.runtime.machine import machine_line
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    xs = sorted(f for f in curve if len(curve[f]) == len(args.seeds))
+    stats_ = [t_interval(list(curve[f].values())) for f in xs]
+    rand = [final[s]["eval_random/success_rate"] for s in args.seeds]
+    oracle = [final[s]["eval_oracle/success_rate"] for s in args.seeds]
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for s in args.seeds:
+        ax.plot(xs, [curve[f][s] for f in xs], color="tab:blue", alpha=0.3, lw=1)
+    means = [m for m, _, _ in stats_]
+    ax.plot(xs, means, color="tab:blue", lw=2, label=f"PPO, mean of {len(args.seeds)} seeds")
+    if len(args.seeds) > 1:
+        ax.fill_between(
+            xs,
+            [lo for _, lo, _ in stats_],
+            [hi for _, _, hi in stats_],
+            color="tab:blue",
+            alpha=0.15,
+            label="95% t-interval",
+        )
+    ax.axhline(float(np.mean(rand)), color="tab:red", ls="--", label="uniform random")
+    ax.axhline(float(np.mean(oracle)), color="tab:green", ls="--", label="greedy oracle")
+    ax.axhline(0.5, color="grey", ls=":", lw=1)
+    ax.set_xlabel("training frames")
+    ax.set_ylabel(f"success rate, {args.episodes} held-out test episodes")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(args.out / "success_vs_frames.png", dpi=110)
+    plt.close(fig)
+
+    reach = next((f for f, m in zip(xs, means, strict=True) if m >= 0.5), None)
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
+    ).stdout.strip()
+    data = {
+        "seeds": args.seeds,
+        "frames": args.frames,
+        "episodes": args.episodes,
+        "overrides": args.overrides,
+        "curve": {str(f): {str(s): v for s, v in curve[f].items()} for f in xs},
+        "final": {str(s): m for s, m in final.items()},
+        "frames_to_0.5": reach,
+        "commit": commit,
+        "machine": machine_line(),
+    }
+    (args.out / "results.json").write_text(json.dumps(data, indent=2, sort_keys=True))
+    print(json.dumps({k: data[k] for k in ("frames_to_0.5", "commit", "machine")}))
+
+
+if __name__ == "__main__":
+    main()
