@@ -353,6 +353,28 @@ def test_seed000_reward_terms_and_no_farming():
     assert custom(S(), seen) == pytest.approx(0.8)
 
 
+def test_seed000_reward_scale_and_geodesic_shaping():
+    plain, scaled = Seed000Reward(), Seed000Reward(scale=0.1)
+    assert scaled(S(), S(collided=True)) == pytest.approx(0.1 * plain(S(), S(collided=True)))
+    shaped = Seed000Reward(step_penalty=0.0, geodesic_shaping=1.0, shaping_gamma=0.9)
+    # gamma * Phi(s') - Phi(s), Phi = -geodesic: a step from 2.0 m to 1.75 m gains 2 - 0.9*1.75.
+    assert shaped(S(geodesic_m=2.0), S(geodesic_m=1.75)) == pytest.approx(2.0 - 0.9 * 1.75)
+    assert shaped(S(geodesic_m=1.75), S(geodesic_m=2.0)) == pytest.approx(1.75 - 0.9 * 2.0)
+    # At the terminal success step the potential is 0; an unreachable cell shapes nothing.
+    win = S(geodesic_m=0.0, success=True, visible_fraction=0.05, distance_m=1.0)
+    assert shaped(S(geodesic_m=0.25), win) == pytest.approx(0.25 + 10.0 + 0.6)  # + visibility 0.6
+    assert shaped(S(geodesic_m=math.inf), S(geodesic_m=1.0)) == pytest.approx(0.0)
+    # Around a loop back to the start, shaping sums to (gamma - 1) * ... <= 0: no farming.
+    loop = [2.0, 1.75, 2.0]
+    total = sum(
+        Seed000Reward(step_penalty=0.0, visibility_scale=0.0, geodesic_shaping=1.0)(
+            S(geodesic_m=a), S(geodesic_m=b)
+        )
+        for a, b in zip(loop, loop[1:], strict=False)
+    )
+    assert total <= 0.0
+
+
 def test_peekabot_reward_signs():
     r = PeekabotReward()
     nearer = r(S(distance_m=3.0), S(distance_m=2.75))

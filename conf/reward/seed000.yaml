@@ -4,9 +4,17 @@ step_penalty: -0.01
 collision_penalty: -0.05
 repeat_collision_penalty: -0.1
 visibility_scale: 1.0
+# Potential-based shaping on the geodesic distance to the goal (Ng et al. 1999): privileged
+# (reads the map), so 0 here; shaping_gamma should equal algo.gamma.
+geodesic_shaping: 0.0
+shaping_gamma: 0.99
 success_bonus: 10.0
 # Multiplies the terms above (not the gaze reward). 1.0 = the seed's magnitudes.
 scale: 1.0
+# Potential-based shaping on the geodesic distance to the goal (Ng et al. 1999): privileged
+# (reads the map), so 0 here; shaping_gamma should equal algo.gamma.
+geodesic_shaping: 0.0
+shaping_gamma: 0.99
 # Gaze reward, applied in the main process: + gaze_scale * IoU(gaze >= gaze_threshold, target
 # mask) on every non-success step. 0 turns it off.
 gaze_scale: 0.0

@@ -517,6 +517,7 @@ class KitchenSearchEnv(gym.Env):
             success_distance_m=self.success_distance_m,
             success_visible_fraction=self.success_visible_fraction,
             stopped=stopped,
+            geodesic_m=float(lay.nav.to_goal_m[self._cell]),
         )
         info = {
             "success": success,
@@ -530,7 +531,7 @@ class KitchenSearchEnv(gym.Env):
             "steps": self._steps,
             "target_mask": mask,
             "layout_seed": lay.seed,
-            "geodesic_m": float(lay.nav.to_goal_m[self._cell]),
+            "geodesic_m": state.geodesic_m,
         }
         self._last_obs = rgb
         return rgb, info, state

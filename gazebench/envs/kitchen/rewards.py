@@ -8,6 +8,7 @@ Every weight is a constructor argument so Hydra can instantiate a preset from co
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -26,6 +27,7 @@ class StepState:
     success_distance_m: float = 1.5
     success_visible_fraction: float = 0.05
     stopped: bool = False  # the agent chose STOP
+    geodesic_m: float = 0.0  # privileged: grid distance to the nearest success cell
 
 
 class KitchenReward(Protocol):
@@ -45,12 +47,27 @@ def visibility_score(state: StepState) -> float:
     return coverage * closeness
 
 
+def geodesic_potential_gain(prev: StepState, cur: StepState, gamma: float) -> float:
+    """γ·Φ(cur) − Φ(prev) for Φ = −geodesic distance (metres); 0 where either is unreachable.
+    At a terminal step Φ(cur) counts as 0, as the shaping theorem needs for episodic tasks."""
+    if not (math.isfinite(prev.geodesic_m) and math.isfinite(cur.geodesic_m)):
+        return 0.0
+    phi_cur = 0.0 if cur.success else -cur.geodesic_m
+    return gamma * phi_cur + prev.geodesic_m
+
+
 class Seed000Reward:
     """The seed's shaping: step penalty, collision penalties, visibility progress, success bonus.
 
     The visibility term pays ``visibility_scale * (score - best score so far)`` only when the
     score beats the episode's best, so looking away and back earns nothing: the total
     visibility reward of an episode is at most ``visibility_scale``.
+
+    ``geodesic_shaping`` > 0 adds potential-based shaping F = γ·Φ(s') − Φ(s) with
+    Φ = −(geodesic distance to the nearest success cell), which leaves the optimal policy
+    unchanged (Ng, Harada & Russell 1999) and is of the kind of Habitat's PointNav reward. It
+    reads privileged state (the map), so it is off in the seed's preset; set shaping_gamma to
+    the PPO discount.
 
     ``scale`` multiplies the whole reward. It leaves the optimal policy unchanged but sets
     the size of the value targets, which share the encoder's gradient (clipped to
@@ -65,8 +82,12 @@ class Seed000Reward:
         visibility_scale: float = 1.0,
         success_bonus: float = 10.0,
         scale: float = 1.0,
+        geodesic_shaping: float = 0.0,
+        shaping_gamma: float = 0.99,
     ) -> None:
         self.scale = float(scale)
+        self.geodesic_shaping = float(geodesic_shaping)
+        self.shaping_gamma = float(shaping_gamma)
         self.step_penalty = float(step_penalty)
         self.collision_penalty = float(collision_penalty)
         self.repeat_collision_penalty = float(repeat_collision_penalty)
@@ -90,6 +111,8 @@ class Seed000Reward:
         self.best_score = max(best, score)
         if cur.success:
             r += self.success_bonus
+        if self.geodesic_shaping:
+            r += self.geodesic_shaping * geodesic_potential_gain(prev, cur, self.shaping_gamma)
         return float(self.scale * r)
 
 
