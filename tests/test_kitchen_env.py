@@ -364,15 +364,16 @@ def test_seed000_reward_scale_and_geodesic_shaping():
     win = S(geodesic_m=0.0, success=True, visible_fraction=0.05, distance_m=1.0)
     assert shaped(S(geodesic_m=0.25), win) == pytest.approx(0.25 + 10.0 + 0.6)  # + visibility 0.6
     assert shaped(S(geodesic_m=math.inf), S(geodesic_m=1.0)) == pytest.approx(0.0)
-    # Around a loop back to the start, shaping sums to (gamma - 1) * ... <= 0: no farming.
-    loop = [2.0, 1.75, 2.0]
+    # With shaping_gamma=1 (the default, Habitat's form) a loop back to the start earns
+    # exactly nothing, and standing still earns nothing: no farming.
+    loop = [2.0, 1.75, 2.0, 2.0]
     total = sum(
         Seed000Reward(step_penalty=0.0, visibility_scale=0.0, geodesic_shaping=1.0)(
             S(geodesic_m=a), S(geodesic_m=b)
         )
         for a, b in zip(loop, loop[1:], strict=False)
     )
-    assert total <= 0.0
+    assert total == pytest.approx(0.0)
 
 
 def test_peekabot_reward_signs():

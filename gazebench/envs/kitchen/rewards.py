@@ -66,8 +66,9 @@ class Seed000Reward:
     ``geodesic_shaping`` > 0 adds potential-based shaping F = γ·Φ(s') − Φ(s) with
     Φ = −(geodesic distance to the nearest success cell), which leaves the optimal policy
     unchanged (Ng, Harada & Russell 1999) and is of the kind of Habitat's PointNav reward. It
-    reads privileged state (the map), so it is off in the seed's preset; set shaping_gamma to
-    the PPO discount.
+    reads privileged state (the map), so it is off in the seed's preset. shaping_gamma defaults
+    to 1 (Habitat's plain difference): with γ < 1 and Φ ≤ 0, standing still far from the
+    goal would earn (1 − γ)·distance every step.
 
     ``scale`` multiplies the whole reward. It leaves the optimal policy unchanged but sets
     the size of the value targets, which share the encoder's gradient (clipped to
@@ -83,7 +84,7 @@ class Seed000Reward:
         success_bonus: float = 10.0,
         scale: float = 1.0,
         geodesic_shaping: float = 0.0,
-        shaping_gamma: float = 0.99,
+        shaping_gamma: float = 1.0,
     ) -> None:
         self.scale = float(scale)
         self.geodesic_shaping = float(geodesic_shaping)
