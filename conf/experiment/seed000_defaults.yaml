@@ -1,0 +1,12 @@
+# @package _global_
+# The seed's own training defaults, which gazebench's defaults changed (docs/results/learning):
+# 4 envs x 128 steps, the reward at its original magnitudes, no start-distance curriculum.
+#   gazebench train ppo experiment=seed000_defaults
+name: seed000_defaults
+env:
+  num_envs: 4
+  curriculum_start_m: null
+algo:
+  rollout_steps: 128
+reward:
+  scale: 1.0
