@@ -11,3 +11,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("LP_NUM_THREADS", "0")
 
 __version__ = "0.1.0"
+
+# `import gazebench` is enough for gymnasium.make("gazebench/KitchenSearch-v0"): the entry
+# point is a string, so nothing heavy (MuJoCo, the renderer) loads until an env is made.
+import gymnasium as _gym  # noqa: E402
+
+KITCHEN_ENV_ID = "gazebench/KitchenSearch-v0"
+if KITCHEN_ENV_ID not in _gym.registry:
+    _gym.register(id=KITCHEN_ENV_ID, entry_point="gazebench.envs.kitchen.env:KitchenSearchEnv")

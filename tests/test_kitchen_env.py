@@ -62,6 +62,21 @@ def test_passes_gymnasium_env_checker():
     e.close()
 
 
+def test_import_gazebench_alone_registers_the_env():
+    """A Gymnasium user needs only `import gazebench`; the env passes the env checker."""
+    import subprocess
+    import sys
+
+    code = (
+        "import gazebench, gymnasium as gym\n"
+        "from gymnasium.utils.env_checker import check_env\n"
+        "e = gym.make('gazebench/KitchenSearch-v0', resolution=32)\n"
+        "check_env(e.unwrapped); e.close(); print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
+
+
 def test_registered_id_factory_and_reimport():
     importlib.reload(kitchen)  # registering twice must not raise
     e = gym.make(ENV_ID, resolution=RES, complexity="cluttered")
