@@ -37,13 +37,13 @@ def test_ppo_beats_random_on_an_easy_layout(tiny_cfg):
     envs = [make_single_env(env_kwargs(cfg.env), reward_config(cfg.reward)) for _ in range(4)]
 
     @torch.no_grad()
-    def greedy(obs, heat):
+    def greedy(obs, heat, *_):
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             return ac.actor(ac.encoder(TensorDict({"pixels": obs}, [obs.shape[0]])))["action"]
 
     rng = np.random.default_rng(0)
 
-    def random_policy(obs, heat):
+    def random_policy(obs, heat, *_):
         return torch.from_numpy(rng.integers(0, state["n_actions"], obs.shape[0]))
 
     trained = evaluate(envs, greedy, 60, seed=123).summary()["eval/success_rate"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -11,8 +12,9 @@ import torch
 
 from gazebench.envs.measures import EPISODE_KEYS, EpisodeTracker
 
-# obs batch (B, H, W, 3) uint8, gaze (B, H, W) in [0, 1] or None -> actions (B,)
-PolicyFn = Callable[[torch.Tensor, torch.Tensor | None], torch.Tensor]
+# obs batch (B, H, W, 3) uint8, gaze (B, H, W) in [0, 1] or None, the batch's infos and
+# env indices -> actions (B,). Learned policies read only the first two.
+PolicyFn = Callable[[torch.Tensor, torch.Tensor | None, list[dict], list[int]], torch.Tensor]
 # obs batch, their infos, their env indices -> gaze heatmaps (B, H, W) in [0, 1]
 GazeFn = Callable[[torch.Tensor, list[dict], list[int]], torch.Tensor]
 # (env index, episode id, obs, info, gaze heatmap or None)
@@ -62,9 +64,11 @@ def evaluate(
     """Run `episodes` episodes split over `envs`; episode k always gets the same layout draw.
 
     Env i is reset with seed `seed + i` once and then continues its own RNG stream, so the set
-    of episodes depends only on (seed, number of envs, episodes). With a gaze source, each
-    episode also reports `gaze_iou`: the mean IoU of the heatmap with the target mask over the
-    steps where the target is visible (the gaze-object alignment).
+    of episodes depends only on (seed, number of envs, episodes), never on the policy. Each
+    episode records its layout_seed and shortest_path_m, so the runs of two policies can be
+    matched episode by episode. With a gaze source, each episode also reports `gaze_iou`: the
+    mean IoU of the heatmap with the target mask over the steps where the target is visible
+    (the gaze-object alignment).
     """
     from gazebench.gaze.provider import gaze_iou
 
@@ -76,11 +80,13 @@ def evaluate(
     obs: list = [None] * n
     infos: list = [None] * n
     ious: list[list[float]] = [[] for _ in range(n)]
+    starts: list[dict[str, float]] = [{} for _ in range(n)]
     result = EvalResult()
     for i, env in enumerate(envs):
         if per_env[i] > 0:
             obs[i], infos[i] = env.reset(seed=seed + i)
             trackers[i].start(infos[i])
+            starts[i] = _episode_start(infos[i])
     active = [i for i in range(n) if per_env[i] > 0]
     while active:
         batch = torch.from_numpy(np.stack([obs[i] for i in active]))
@@ -96,13 +102,17 @@ def evaluate(
                 on_frame(
                     i, episode_id[i], obs[i], infos[i], None if heat is None else heat[k].numpy()
                 )
-        actions = policy(batch, heat).cpu().numpy()
+        actions = policy(batch, heat, [infos[i] for i in active], active).cpu().numpy()
         still = []
         for a, i in zip(actions, active, strict=True):
             obs[i], r, term, trunc, infos[i] = envs[i].step(int(a))
             trackers[i].step(r, infos[i])
             if term or trunc:
-                episode = {"episode": float(episode_id[i]), **trackers[i].finish(infos[i])}
+                episode = {
+                    "episode": float(episode_id[i]),
+                    **starts[i],
+                    **trackers[i].finish(infos[i]),
+                }
                 if gaze is not None:
                     episode["gaze_iou"] = float(np.mean(ious[i])) if ious[i] else 0.0
                     ious[i] = []
@@ -113,7 +123,35 @@ def evaluate(
                     continue
                 obs[i], infos[i] = envs[i].reset()
                 trackers[i].start(infos[i])
+                starts[i] = _episode_start(infos[i])
             still.append(i)
         active = still
     result.episodes.sort(key=lambda e: e["episode"])
     return result
+
+
+def _episode_start(info: dict) -> dict[str, float]:
+    """What identifies an episode's draw: its layout and how far its start is from success."""
+    return {k: float(info[k]) for k in ("layout_seed", "shortest_path_m") if k in info}
+
+
+def random_policy(n_actions: int, seed: int) -> PolicyFn:
+    """Uniform random actions from a generator of its own (the envs' RNG stays untouched)."""
+    rng = np.random.default_rng(seed)
+
+    def act(obs: torch.Tensor, heat: Any, infos: list[dict], idx: list[int]) -> torch.Tensor:
+        return torch.from_numpy(rng.integers(0, n_actions, len(idx)))
+
+    return act
+
+
+def oracle_policy(envs: Sequence[gym.Env]) -> PolicyFn:
+    """KitchenSearch's GreedyOracle, one per env: the shortest path, then face the target."""
+    from gazebench.envs.kitchen.oracle import GreedyOracle
+
+    oracles = [GreedyOracle(env) for env in envs]
+
+    def act(obs: torch.Tensor, heat: Any, infos: list[dict], idx: list[int]) -> torch.Tensor:
+        return torch.tensor([oracles[i].act(info) for info, i in zip(infos, idx, strict=True)])
+
+    return act

@@ -88,7 +88,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     source = eval_gaze_source(trained, state, int(cfg.seed), device)
 
     @torch.no_grad()
-    def policy(obs: torch.Tensor, heat: torch.Tensor | None) -> torch.Tensor:
+    def policy(obs: torch.Tensor, heat: torch.Tensor | None, *_: Any) -> torch.Tensor:
         td = TensorDict({"pixels": obs}, batch_size=[obs.shape[0]])
         if heat is not None:
             td["gaze"] = (heat.clamp(0, 1) * 255).round().to(torch.uint8).unsqueeze(1)
