@@ -23,7 +23,8 @@ CONF_DIR = Path(
 @dataclass(frozen=True)
 class Task:
     config_name: str
-    module: str | None  # defines run(cfg) -> dict and validate(cfg); None until its issue lands
+    # defines run(cfg) -> dict, validate(cfg) and optionally GROUP_CHOICES; None until it lands
+    module: str | None
     description: str
     positional: str | None = (
         None  # `gazebench data preview-env` == `gazebench data action=preview-env`
@@ -234,7 +235,12 @@ def _run_hydra(command: str, args: list[str]) -> int:
         try:
             multirun = "-m" in flags or "--multirun" in flags
             precheck(
-                CONF_DIR, task.config_name, overrides, multirun, getattr(module, "validate", None)
+                CONF_DIR,
+                task.config_name,
+                overrides,
+                multirun,
+                getattr(module, "validate", None),
+                getattr(module, "GROUP_CHOICES", None),
             )
         except GazebenchError as e:
             return _fail(str(e))

@@ -30,7 +30,11 @@ def group_options(conf_dir: Path, group: str) -> list[str]:
     return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
 
 
-def _check_group_values(conf_dir: Path, overrides: list[str]) -> None:
+def _check_group_values(
+    conf_dir: Path, overrides: list[str], choices: dict[str, tuple[str, ...]] | None = None
+) -> None:
+    """Every `group=value` names an option; `choices` narrows a group shared between commands
+    to the options this command takes."""
     for ov in overrides:
         if "=" not in ov:
             continue
@@ -39,7 +43,7 @@ def _check_group_values(conf_dir: Path, overrides: list[str]) -> None:
         group = key.split("@")[0]
         if group in _NOT_GROUPS or not (Path(conf_dir) / group).is_dir():
             continue
-        options = group_options(conf_dir, group)
+        options = list((choices or {}).get(group) or group_options(conf_dir, group))
         for v in value.split(","):
             v = v.strip()
             if v and v != "null" and v not in options:
@@ -64,15 +68,23 @@ def compose_error(e: Exception) -> ConfigError:
 
 
 def precheck(
-    conf_dir: Path, config_name: str, overrides: list[str], multirun: bool, validate: ValidateFn
+    conf_dir: Path,
+    config_name: str,
+    overrides: list[str],
+    multirun: bool,
+    validate: ValidateFn,
+    group_choices: dict[str, tuple[str, ...]] | None = None,
 ) -> None:
-    """Compose and validate every job; raise ConfigError with one line on the first bad one."""
+    """Compose and validate every job; raise ConfigError with one line on the first bad one.
+
+    `group_choices` (a task module's GROUP_CHOICES) lists the options of a shared group that
+    this command takes, e.g. eval's `policy`."""
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     register_resolvers()
-    _check_group_values(conf_dir, overrides)
+    _check_group_values(conf_dir, overrides, group_choices)
     overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra")]
     try:
         jobs = _jobs(overrides, multirun)

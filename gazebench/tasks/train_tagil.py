@@ -46,6 +46,8 @@ from gazebench.runtime.validate import require_choice, require_int, require_numb
 
 log = logging.getLogger(__name__)
 CHECKPOINT_KIND = "bc_policy"
+# conf/policy is shared with train-ppo and eval; behavioural cloning takes these.
+GROUP_CHOICES = {"policy": ("bc", "agil", "tagil")}
 # Keys a resumption may change: the run's length, checkpointing, logging, speed, evaluation.
 _RESUME_FREE_KEYS = (
     "resume",
