@@ -1,4 +1,7 @@
-"""`gazebench eval checkpoint=<run dir|file> episodes=50 split=test`: held-out evaluation."""
+"""`gazebench eval checkpoint=<run dir|file> episodes=50 split=test`: held-out evaluation.
+
+`policy=random` and `policy=greedy_oracle` (no checkpoint) give the floor and the ceiling;
+`baselines=true` runs both beside the checkpoint's policy on the same episodes."""
 
 from __future__ import annotations
 
@@ -13,47 +16,75 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from gazebench.algos.evaluation import evaluate
+from gazebench.algos.evaluation import GazeFn, PolicyFn, evaluate, oracle_policy, random_policy
 from gazebench.envs.factory import env_kwargs, make_single_env, reward_config, validate_env_config
 from gazebench.models.factory import make_actor_critic
 from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
 from gazebench.runtime.seeding import seed_everything
-from gazebench.runtime.validate import require_choice, require_int, value_or_none
+from gazebench.runtime.validate import require_bool, require_choice, require_int, value_or_none
 from gazebench.tasks.train_ppo import load_policy_checkpoint
 
 log = logging.getLogger(__name__)
 POLICY_MODES = ("sample", "greedy")
+# policy=...: the checkpoint's policy, or a baseline that needs no checkpoint.
+POLICIES = ("trained", "random", "greedy_oracle")
+# baselines=true runs these beside the trained policy; their metrics are `<prefix>/...`.
+BASELINES = {"random": "eval_random", "greedy_oracle": "eval_oracle"}
+_COLUMNS = {"trained": "trained", "random": "random", "greedy_oracle": "oracle"}
+# The config groups eval offers (`policy` is shared with the train commands).
+GROUP_CHOICES = {"policy": POLICIES}
 # env keys the trained network depends on: eval cannot change them.
 _MODEL_BOUND_ENV_KEYS = ("resolution", "actions", "stop_action")
 
 _TABLE = [
-    ("success_rate", "eval/success_rate", "{:.3f}"),
-    ("spl", "eval/spl", "{:.3f}"),
-    ("soft_spl", "eval/soft_spl", "{:.3f}"),
-    ("mean_steps (successes)", "eval/mean_steps_success", "{:.1f}"),
-    ("mean episode length", "eval/episode_length", "{:.1f}"),
-    ("coverage", "eval/coverage", "{:.3f}"),
-    ("collisions / episode", "eval/collisions_per_episode", "{:.2f}"),
+    ("success_rate", "success_rate", "{:.3f}"),
+    ("spl", "spl", "{:.3f}"),
+    ("soft_spl", "soft_spl", "{:.3f}"),
+    ("mean_steps (successes)", "mean_steps_success", "{:.1f}"),
+    ("mean episode length", "episode_length", "{:.1f}"),
+    ("coverage", "coverage", "{:.3f}"),
+    ("collisions / episode", "collisions_per_episode", "{:.2f}"),
 ]
 
 
-def _checkpoint_arg(cfg: DictConfig) -> str:
-    value = value_or_none(cfg, "checkpoint")
-    if not value:
-        raise ConfigError("checkpoint is required: checkpoint=<run dir or checkpoint file>")
-    return str(value)
+def eval_policy(cfg: DictConfig) -> str:
+    """`policy.name`, checked together with `checkpoint` and `baselines`."""
+    name = OmegaConf.select(cfg, "policy.name", default=None)
+    if name not in POLICIES:
+        raise ConfigError(f"policy.name={name!r}: eval's policy is one of {', '.join(POLICIES)}")
+    checkpoint = value_or_none(cfg, "checkpoint")
+    baselines = require_bool(cfg, "baselines")
+    if name == "trained" and not checkpoint:
+        raise ConfigError(
+            "checkpoint is required: checkpoint=<run dir or checkpoint file> "
+            "(policy=random and policy=greedy_oracle need none)"
+        )
+    if name != "trained" and checkpoint:
+        raise ConfigError(
+            f"checkpoint={checkpoint}: policy={name} takes no checkpoint; checkpoint=<run> goes "
+            "with policy=trained (the default), and baselines=true adds random and greedy_oracle"
+        )
+    if name != "trained" and baselines:
+        raise ConfigError(
+            f"baselines=true compares a checkpoint's policy with random and greedy_oracle: "
+            f"use it with policy=trained checkpoint=<run>, not policy={name}"
+        )
+    return name
 
 
-def eval_env_config(cfg: DictConfig, trained: DictConfig) -> DictConfig:
-    """The trained run's env, with this command's `env.*` overrides and `split` on top."""
-    env = OmegaConf.merge(trained.env, cfg.get("env") or {})
-    for key in _MODEL_BOUND_ENV_KEYS:
-        if env[key] != trained.env[key]:
-            raise ConfigError(
-                f"env.{key}={env[key]!r}: the checkpoint's policy was trained with {trained.env[key]!r}"
-            )
+def eval_env_config(cfg: DictConfig, trained: DictConfig | None) -> DictConfig:
+    """The trained run's env (or, without one, `env_defaults`), with this command's `env.*`
+    overrides and `split` on top."""
+    base = trained.env if trained is not None else cfg.env_defaults
+    env = OmegaConf.merge(base, cfg.get("env") or {})
+    if trained is not None:
+        for key in _MODEL_BOUND_ENV_KEYS:
+            if env[key] != trained.env[key]:
+                raise ConfigError(
+                    f"env.{key}={env[key]!r}: the checkpoint's policy was trained with {trained.env[key]!r}"
+                )
     env.split = cfg.split
     return env
 
@@ -62,9 +93,12 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "episodes", minimum=1)
     require_choice(cfg, "split", ("train", "test"))
     require_choice(cfg, "policy_mode", POLICY_MODES)
+    require_bool(cfg, "video")
     resolve_device(cfg.get("device"), "device")
-    state = load_policy_checkpoint(_checkpoint_arg(cfg))
-    validate_env_config(eval_env_config(cfg, OmegaConf.create(state["config"])))
+    trained = None
+    if eval_policy(cfg) == "trained":
+        trained = OmegaConf.create(load_policy_checkpoint(str(cfg.checkpoint))["config"])
+    validate_env_config(eval_env_config(cfg, trained))
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -72,18 +106,82 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg.get("threads") or os.cpu_count() or 1))
     seed_everything(int(cfg.seed))
-    state = load_policy_checkpoint(_checkpoint_arg(cfg))
-    trained = OmegaConf.create(state["config"])
+    name = eval_policy(cfg)
+    state = load_policy_checkpoint(str(cfg.checkpoint)) if name == "trained" else None
+    trained = OmegaConf.create(state["config"]) if state is not None else None
     env_cfg = eval_env_config(cfg, trained)
     validate_env_config(env_cfg)
+    n_envs = min(int(env_cfg.num_envs), int(cfg.episodes))
+    kwargs = env_kwargs(env_cfg)
+    reward = reward_config(trained.reward) if trained is not None else None
+    envs = [make_single_env(kwargs, reward) for _ in range(n_envs)]
+
+    # (policy, metrics prefix): the one asked for, then the baselines on the same episodes.
+    runs = [(name, "eval")]
+    if cfg.baselines:
+        runs += list(BASELINES.items())
+    video = (
+        VideoRecorder(run_dir / "eval.mp4", envs, int(cfg.video_episodes)) if cfg.video else None
+    )
+    metrics: dict[str, float] = {}
+    episodes: dict[str, list[dict]] = {}
+    builders = {
+        "trained": lambda: _trained_policy(cfg, state, envs),
+        "random": lambda: (random_policy(envs[0].action_space.n, int(cfg.seed)), None, 0.0),
+        "greedy_oracle": lambda: (oracle_policy(envs), None, 0.0),
+    }
+    for k, (policy_name, prefix) in enumerate(runs):
+        policy, gaze, threshold = builders[policy_name]()
+        result = evaluate(
+            envs,
+            policy,
+            int(cfg.episodes),
+            seed=int(cfg.seed),
+            on_frame=video.frame if video is not None and k == 0 else None,
+            gaze=gaze,
+            gaze_threshold=threshold,
+        )
+        summary = result.summary()  # eval/<measure>
+        metrics.update({f"{prefix}/{key.split('/', 1)[1]}": v for key, v in summary.items()})
+        episodes[policy_name] = result.episodes
+    for env in envs:
+        env.close()
+    if video is not None:
+        video.close()
+    if cfg.baselines:
+        floor = metrics["eval_random/success_rate"]
+        metrics["eval/success_vs_random"] = (
+            metrics["eval/success_rate"] / floor if floor > 0 else float("nan")
+        )
+    checkpoint = str(cfg.checkpoint) if cfg.checkpoint else None
+    payload = {
+        "checkpoint": checkpoint,
+        "policy": name,
+        "split": cfg.split,
+        "metrics": metrics,
+        "episodes": episodes[name],
+    }
+    if cfg.baselines:
+        payload["baselines"] = {b: {"episodes": episodes[b]} for b in BASELINES}
+    write_json_atomic(run_dir / "eval.json", payload)
+    print_table(
+        metrics,
+        [(_COLUMNS[p], prefix) for p, prefix in runs],
+        title=f"eval on {cfg.episodes} {cfg.split} episodes",
+    )
+    write_summary(cfg, metrics, checkpoint=checkpoint, policy=name)
+    return metrics
+
+
+def _trained_policy(
+    cfg: DictConfig, state: dict, envs: list
+) -> tuple[PolicyFn, GazeFn | None, float]:
+    """The checkpoint's actor (and its gaze source) as the eval loop's policy."""
+    trained = OmegaConf.create(state["config"])
     device = resolve_device(cfg.get("device"), "device")
     ac = make_actor_critic(trained, int(state["n_actions"]), device=device)
     ac.modules().load_state_dict(state["model"])
     ac.modules().eval()
-
-    n_envs = min(int(env_cfg.num_envs), int(cfg.episodes))
-    kwargs = env_kwargs(env_cfg)
-    envs = [make_single_env(kwargs, reward_config(trained.reward)) for _ in range(n_envs)]
     mode = ExplorationType.DETERMINISTIC if cfg.policy_mode == "greedy" else ExplorationType.RANDOM
     source = eval_gaze_source(trained, state, int(cfg.seed), device)
 
@@ -110,35 +208,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             )
         return source(obs, extras)
 
-    video = (
-        VideoRecorder(run_dir / "eval.mp4", envs, int(cfg.video_episodes)) if cfg.video else None
-    )
-    result = evaluate(
-        envs,
-        policy,
-        int(cfg.episodes),
-        seed=int(cfg.seed),
-        on_frame=video.frame if video else None,
-        gaze=gaze_fn if source is not None else None,
-        gaze_threshold=float(trained.reward.get("gaze_threshold", 0.3)),
-    )
-    for env in envs:
-        env.close()
-    if video is not None:
-        video.close()
-    metrics = result.summary()
-    write_json_atomic(
-        run_dir / "eval.json",
-        {
-            "checkpoint": str(cfg.checkpoint),
-            "split": cfg.split,
-            "metrics": metrics,
-            "episodes": result.episodes,
-        },
-    )
-    print_table(metrics, title=f"eval on {cfg.episodes} {cfg.split} episodes")
-    write_summary(cfg, metrics, checkpoint=str(cfg.checkpoint))
-    return metrics
+    threshold = float(trained.reward.get("gaze_threshold", 0.3))
+    return policy, gaze_fn if source is not None else None, threshold
 
 
 def eval_gaze_source(trained: DictConfig, state: dict, seed: int, device: Any = "cpu"):
@@ -153,19 +224,27 @@ def eval_gaze_source(trained: DictConfig, state: dict, seed: int, device: Any = 
     return make_gaze_source(gaze_cfg, int(trained.env.resolution), seed, device=device)
 
 
-def print_table(metrics: dict[str, float], title: str) -> None:
+def print_table(metrics: dict[str, float], columns: list[tuple[str, str]], title: str) -> None:
+    """One rich table: a row per measure, a column per (label, metrics prefix)."""
     from rich.console import Console
     from rich.table import Table
 
     table = Table(title=title)
     table.add_column("measure")
-    table.add_column("value", justify="right")
-    for label, key, fmt in _TABLE:
+    for label, _ in columns:
+        table.add_column(label, justify="right")
+
+    def cell(key: str, fmt: str) -> str:
         value = metrics.get(key, float("nan"))
-        table.add_row(label, "n/a" if value != value else fmt.format(value))
+        return "n/a" if value != value else fmt.format(value)
+
+    for label, key, fmt in _TABLE:
+        table.add_row(label, *(cell(f"{prefix}/{key}", fmt) for _, prefix in columns))
     if "eval/gaze_iou" in metrics:
-        table.add_row("gaze-object IoU", f"{metrics['eval/gaze_iou']:.3f}")
+        table.add_row("gaze-object IoU", *(cell(f"{p}/gaze_iou", "{:.3f}") for _, p in columns))
     Console().print(table)
+    if "eval/success_vs_random" in metrics:
+        Console().print(f"success vs random: {cell('eval/success_vs_random', '{:.2f}x')}")
 
 
 class VideoRecorder:

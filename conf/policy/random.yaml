@@ -1,0 +1,2 @@
+# gazebench eval: uniform random actions, seeded by `seed` (the floor). Needs no checkpoint.
+name: random

@@ -1,0 +1,2 @@
+# gazebench eval: the policy in checkpoint=<run> (its network, gaze source and env).
+name: trained
