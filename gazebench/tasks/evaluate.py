@@ -247,8 +247,23 @@ def print_table(metrics: dict[str, float], columns: list[tuple[str, str]], title
         Console().print(f"success vs random: {cell('eval/success_vs_random', '{:.2f}x')}")
 
 
+def letterbox(img: np.ndarray, height: int, width: int, fill: int = 0) -> np.ndarray:
+    """``img`` scaled to fit ``height`` x ``width`` (aspect ratio kept), centred on a
+    ``fill`` background."""
+    import cv2
+
+    scale = min(height / img.shape[0], width / img.shape[1])
+    h = max(1, min(height, int(round(img.shape[0] * scale))))
+    w = max(1, min(width, int(round(img.shape[1] * scale))))
+    out = np.full((height, width, img.shape[2]), fill, dtype=img.dtype)
+    y, x = (height - h) // 2, (width - w) // 2
+    out[y : y + h, x : x + w] = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+    return out
+
+
 class VideoRecorder:
-    """mp4 of the first few episodes: the egocentric view beside the top-down trajectory."""
+    """mp4 of the first few episodes: the egocentric view beside the top-down trajectory,
+    letterboxed to one size for every layout."""
 
     def __init__(self, path: Path, envs: list, episodes: int, size: int = 256):
         import imageio.v2 as imageio
@@ -277,9 +292,8 @@ class VideoRecorder:
             ego = cv2.addWeighted(ego, 0.6, colour, 0.4, 0.0)
         env = self.envs[env_index].unwrapped
         top = draw_trajectory(top_down_map(env), env, traj)
-        top = cv2.resize(
-            top, (int(top.shape[1] * self.size / top.shape[0]) // 2 * 2, self.size)
-        )  # x264: even sizes
+        # Layouts differ in size; a movie's frames may not (x264 also wants even sizes).
+        top = letterbox(top, self.size, self.size)
         self._writer.append_data(np.concatenate([ego, top], axis=1))
 
     def close(self) -> None:
