@@ -28,11 +28,13 @@ test: setup ## run the fast test suite (tiny configs, in-process)
 test-all: setup ## run every test, the slow end-to-end ones too
 	$(BIN)/pytest -q -m ""
 
-demo: setup ## the main job: train a gaze model, then PPO with weighted gaze fusion, then eval on unseen kitchens
+demo: setup ## the main job: a gaze model, then PPO with weighted gaze fusion, then eval beside random and the oracle
 	@set -e; \
 	gaze=$$($(BIN)/gazebench train-gaze experiment=demo | tee /dev/stderr | tail -n 1); \
 	ppo=$$($(BIN)/gazebench train-ppo experiment=demo fusion=weighted gaze=learned gaze.checkpoint=$${gaze#run_dir=} | tee /dev/stderr | tail -n 1); \
-	$(BIN)/gazebench eval checkpoint=$${ppo#run_dir=} episodes=20 split=test
+	ev=$$($(BIN)/gazebench eval checkpoint=$${ppo#run_dir=} episodes=50 split=test baselines=true video=true | tee /dev/stderr | tail -n 1); \
+	echo "learning curve: $${ppo#run_dir=}/learning_curve.png"; \
+	echo "eval video:     $${ev#run_dir=}/eval.mp4"
 
 bench: setup ## throughput figures: env vs raw render, PPO vs Stable-Baselines3
 	$(BIN)/gazebench bench all

@@ -170,7 +170,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         [(_COLUMNS[p], prefix) for p, prefix in runs],
         title=f"eval on {cfg.episodes} {cfg.split} episodes",
     )
-    write_summary(cfg, metrics, checkpoint=checkpoint, policy=name)
+    task = task_note(env_cfg)
+    if task:
+        print(task)
+    write_summary(cfg, metrics, checkpoint=checkpoint, policy=name, task_note=task)
     return metrics
 
 
@@ -223,6 +226,17 @@ def eval_gaze_source(trained: DictConfig, state: dict, seed: int, device: Any = 
             gaze_cfg, {"checkpoint": state.get("gaze_checkpoint") or gaze_cfg.checkpoint}
         )
     return make_gaze_source(gaze_cfg, int(trained.env.resolution), seed, device=device)
+
+
+def task_note(env_cfg: DictConfig) -> str | None:
+    """A line saying the evaluated task is easier than the default one, or None."""
+    limit = env_cfg.get("start_max_geodesic_m")
+    if limit is None:
+        return None
+    return (
+        f"note: an easier task than the default: every start lies within {limit:g} m "
+        f"(geodesic) of a success cell, episodes of at most {env_cfg.max_steps} steps"
+    )
 
 
 def print_table(metrics: dict[str, float], columns: list[tuple[str, str]], title: str) -> None:
