@@ -10,7 +10,8 @@ of shape (H, W), (B, H, W) or (B, 1, H, W). It returns a 0-d tensor for one map 
 tensor of per-map scores for a batch, computed in float64. `all_metrics` averages a batch.
 
 - `target`: a continuous fixation heatmap (blurred fixations), for KL, CC, SIM, IoU, SSIM, MSE;
-- `fixation_map`: a binary map of fixated pixels (any value > 0 is a fixation), for NSS, AUC.
+- `fixation_map`: a binary map of fixated pixels (any value > 0 is a fixation), for NSS, AUC;
+- `other_map`: a binary map of the fixations of *other* images, for shuffled AUC.
 """
 
 from __future__ import annotations
@@ -31,11 +32,22 @@ IOU_THRESHOLD = 0.3
 # SSIM's Gaussian window (Wang et al. 2004): 11 px, sigma 1.5, shrunk for maps smaller than that.
 SSIM_WINDOW = 11
 SSIM_SIGMA = 1.5
+# AUC-Borji and sAUC: 100 random splits of negatives, thresholds every 0.1 of the min-max scaled
+# map (MIT `AUC_Borji.m`, `AUC_shuffled.m` defaults).
+AUC_SPLITS = 100
+AUC_STEP = 0.1
+AUC_SEED = 0
+# sAUC's negatives come from the fixations of this many other images (Borji et al. 2013 and MIT
+# `AUC_shuffled.m` use 10 random other images).
+SAUC_OTHER_IMAGES = 10
 
 
 def _maps(x: ArrayLike) -> tuple[torch.Tensor, bool]:
     """Any accepted input -> (B, H, W) float64 tensor, and whether it was a single map."""
-    t = torch.as_tensor(x).detach().to(device="cpu", dtype=torch.float64)
+    if isinstance(x, torch.Tensor):
+        t = x.detach().to(device="cpu", dtype=torch.float64)
+    else:  # a copy: numpy views may be flipped (negative strides) or read-only (broadcast)
+        t = torch.from_numpy(np.array(x, dtype=np.float64, order="C"))
     if t.dim() == 2:
         return t.unsqueeze(0), True
     if t.dim() == 3:
@@ -152,6 +164,139 @@ def auc_judd(pred: ArrayLike, fixation_map: ArrayLike) -> torch.Tensor:
     return _out(torch.tensor(scores, dtype=torch.float64), single)
 
 
+def _split_aucs(s_fix: np.ndarray, negatives: np.ndarray, step: float, top: float) -> np.ndarray:
+    """Trapezoid AUC of each split (row of `negatives`) on thresholds 0, step, 2 step, ...
+
+    TPR(t) = |{s_fix >= t}| / N_fix and FPR(t) = |{negatives of the split >= t}| / N_neg, swept
+    from the highest threshold down, between (0, 0) and (1, 1) (MIT `AUC_Borji.m`'s loop; a
+    threshold above every value adds only (0, 0) points, so one grid up to `top` serves all
+    splits).
+    """
+    thresholds = np.arange(int(np.floor(top / step + 1e-9)) + 1) * step  # ascending
+    n_levels = len(thresholds)
+    tp = (s_fix.size - np.searchsorted(np.sort(s_fix), thresholds, side="left")) / s_fix.size
+    n_splits, n_neg = negatives.shape
+    # A value's level: how many thresholds it reaches (>= 1, since every value is >= 0).
+    levels = np.searchsorted(thresholds, negatives, side="right")
+    hist = np.zeros((n_splits, n_levels + 1))
+    np.add.at(hist, (np.repeat(np.arange(n_splits), n_neg), levels.ravel()), 1.0)
+    # fp[:, k] = share of a split's negatives at or above thresholds[k]
+    fp = np.cumsum(hist[:, ::-1], axis=1)[:, ::-1][:, 1:] / n_neg
+    # Descending thresholds, framed by (0, 0) and (1, 1) as in the MIT code.
+    tp = np.concatenate([[0.0], tp[::-1], [1.0]])
+    fp = np.concatenate([np.zeros((n_splits, 1)), fp[:, ::-1], np.ones((n_splits, 1))], axis=1)
+    return np.sum(np.diff(fp, axis=1) * (tp[1:] + tp[:-1]) / 2.0, axis=1)
+
+
+def _auc_sampled_one(
+    s: np.ndarray,
+    fixated: np.ndarray,
+    other: np.ndarray | None,
+    n_splits: int,
+    step: float,
+    seed: int,
+) -> float:
+    if not fixated.any():
+        return math.nan
+    s = _minmax_normalise(torch.from_numpy(s).view(1, 1, -1))[0, 0].numpy()
+    s_fix = s[fixated]
+    # A fresh stream per map: a map's score does not depend on its place in the batch.
+    rng = np.random.default_rng(seed)
+    if other is None:
+        # AUC-Borji: per split, N_fix pixels uniformly at random, with replacement.
+        negatives = s[rng.integers(0, s.size, size=(n_splits, s_fix.size))]
+    else:
+        # sAUC: per split, min(N_fix, N_other) of the other images' fixated pixels, without
+        # replacement.
+        candidates = np.flatnonzero(other)
+        if candidates.size == 0:
+            return math.nan
+        n_neg = min(s_fix.size, candidates.size)
+        picks = np.stack([rng.permutation(candidates.size)[:n_neg] for _ in range(n_splits)])
+        negatives = s[candidates[picks]]
+    top = float(max(s_fix.max(), negatives.max()))
+    return float(_split_aucs(s_fix, negatives, step, top).mean())
+
+
+def _check_auc_args(n_splits: int, step: float) -> None:
+    if int(n_splits) < 1 or not 0.0 < float(step) <= 1.0:
+        raise ValueError(f"n_splits={n_splits}, step={step}: need n_splits >= 1, 0 < step <= 1")
+
+
+def auc_borji(
+    pred: ArrayLike,
+    fixation_map: ArrayLike,
+    n_splits: int = AUC_SPLITS,
+    step: float = AUC_STEP,
+    seed: int = AUC_SEED,
+) -> torch.Tensor:
+    """AUC-Borji: the ROC area of the prediction separating fixated pixels from pixels drawn
+    uniformly at random (Borji et al. 2013; MIT `AUC_Borji.m`).
+
+    P is min-max scaled to [0, 1]. For each of `n_splits` splits, N_fix pixel indices are drawn
+    uniformly, with replacement, over the whole map; at thresholds t = 0, step, 2 step, ...,
+    TPR(t) = |{fixated i : P_i >= t}| / N_fix,  FPR(t) = |{drawn j : P_j >= t}| / N_fix,
+    the split's AUC is the trapezoid area from (0, 0) to (1, 1), and the score their mean.
+    Draws come from `numpy.random.default_rng(seed)`, anew for each map:
+    `rng.integers(0, H * W, size=(n_splits, N_fix))` indexes the row-major flattened map.
+    A constant prediction scores 0.5; a map with no fixations NaN.
+    """
+    _check_auc_args(n_splits, step)
+    p, f, single = _pair(pred, fixation_map)
+    p_np, fixated = p.numpy(), (f > 0).numpy()
+    scores = [
+        _auc_sampled_one(p_np[i].ravel(), fixated[i].ravel(), None, n_splits, step, seed)
+        for i in range(p_np.shape[0])
+    ]
+    return _out(torch.tensor(scores, dtype=torch.float64), single)
+
+
+def sauc(
+    pred: ArrayLike,
+    fixation_map: ArrayLike,
+    other_map: ArrayLike,
+    n_splits: int = AUC_SPLITS,
+    step: float = AUC_STEP,
+    seed: int = AUC_SEED,
+) -> torch.Tensor:
+    """Shuffled AUC: as AUC-Borji, but the negatives are fixated pixels of *other* images
+    (`other_map` > 0), so a centre bias shared by all images earns nothing (Zhang et al. 2008,
+    SUN; Borji et al. 2013; MIT `AUC_shuffled.m`).
+
+    Per split, min(N_fix, N_other) of the N_other pixels fixated in `other_map` are drawn
+    without replacement: `rng.permutation(N_other)[:n]` for each split in turn, with
+    `rng = numpy.random.default_rng(seed)` anew for each map, indexing those pixels in
+    row-major order; FPR(t) is the share of them at or above t. A map with no fixations, or an
+    empty `other_map`, scores NaN.
+    """
+    _check_auc_args(n_splits, step)
+    p, f, single = _pair(pred, fixation_map)
+    _, o, _ = _pair(pred, other_map)
+    p_np, fixated, other = p.numpy(), (f > 0).numpy(), (o > 0).numpy()
+    scores = [
+        _auc_sampled_one(
+            p_np[i].ravel(), fixated[i].ravel(), other[i].ravel(), n_splits, step, seed
+        )
+        for i in range(p_np.shape[0])
+    ]
+    return _out(torch.tensor(scores, dtype=torch.float64), single)
+
+
+def other_fixation_maps(fixation_map: ArrayLike, n_other: int = SAUC_OTHER_IMAGES) -> torch.Tensor:
+    """sAUC's `other_map` for each map of a batch: the union of the fixation maps of the next
+    `n_other` maps of the batch (cyclically, never the map itself), as (B, H, W) 0/1 float64.
+
+    MIT's code takes 10 random other images; the next ones of a batch are a fixed choice, so
+    validation scores repeat. A batch of one map has no other map: all zeros (sAUC NaN).
+    """
+    f, _ = _maps(fixation_map)
+    fixated = f > 0
+    out = torch.zeros_like(fixated)
+    for k in range(1, min(int(n_other), fixated.shape[0] - 1) + 1):
+        out |= torch.roll(fixated, shifts=-k, dims=0)
+    return out.to(torch.float64)
+
+
 def sim(pred: ArrayLike, target: ArrayLike) -> torch.Tensor:
     """Similarity (histogram intersection) of the two maps read as distributions, in [0, 1].
 
@@ -210,10 +355,16 @@ def all_metrics(
     target_heatmap: ArrayLike,
     fixation_map: ArrayLike,
     iou_threshold: float = IOU_THRESHOLD,
+    other_map: ArrayLike | None = None,
 ) -> dict[str, float]:
     """Every metric, each averaged over the batch (NaN scores, i.e. maps without fixations,
-    are left out of NSS's and AUC-Judd's means). Keys: mse, ssim, kl, cc, nss, auc_judd, sim,
-    iou@<threshold>."""
+    are left out of the fixation-based means). Keys: mse, ssim, kl, cc, nss, auc_judd,
+    auc_borji, sauc, sim, iou@<threshold>. sAUC's negatives are `other_map`, by default the
+    other maps of the batch (`other_fixation_maps`)."""
+    if other_map is None:
+        other_map = other_fixation_maps(fixation_map)
+        if _maps(fixation_map)[1]:  # a single map came in: its other map is unbatched too
+            other_map = other_map[0]
     scores = {
         "mse": mse(pred, target_heatmap),
         "ssim": ssim(pred, target_heatmap),
@@ -221,6 +372,8 @@ def all_metrics(
         "cc": cc(pred, target_heatmap),
         "nss": nss(pred, fixation_map),
         "auc_judd": auc_judd(pred, fixation_map),
+        "auc_borji": auc_borji(pred, fixation_map),
+        "sauc": sauc(pred, fixation_map, other_map),
         "sim": sim(pred, target_heatmap),
         f"iou@{iou_threshold:g}": iou_at(pred, target_heatmap, iou_threshold),
     }
@@ -229,12 +382,15 @@ def all_metrics(
 
 __all__ = [
     "all_metrics",
+    "auc_borji",
     "auc_judd",
     "cc",
     "iou_at",
     "kl_divergence",
     "mse",
     "nss",
+    "other_fixation_maps",
+    "sauc",
     "sim",
     "ssim",
 ]
