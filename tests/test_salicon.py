@@ -1,7 +1,9 @@
-"""SALICON-format loader on a fixture written here with scipy.io.savemat, and its writer."""
+"""SALICON-format loader on fixtures written here (2017 .mat files with scipy.io.savemat, a
+2015 COCO-style json with the json module), and its writer."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
@@ -11,7 +13,7 @@ import scipy.io
 import torch
 
 from gazebench.gaze.data import DatasetError
-from gazebench.gaze.data.salicon import SaliconDataset, write_salicon_sample
+from gazebench.gaze.data.salicon import SaliconDataset, read_salicon_json, write_salicon_sample
 
 H, W, R = 40, 60, 20  # original images 60 x 40, model resolution 20 x 20
 FIELDS = [("location", object), ("timestamp", object), ("fixations", object)]
@@ -186,6 +188,125 @@ def test_empty_split(salicon_root):
 def test_unknown_split(salicon_root):
     with pytest.raises(DatasetError, match="dataset.split='test'"):
         SaliconDataset(salicon_root, "test", resolution=R, sigma_px=3.0)
+
+
+# --- the 2015 release's COCO-style json --------------------------------------------------------
+
+
+def _coco_json(observers_by_name: dict[str, list[np.ndarray]], size=(H, W)) -> dict:
+    """A json as SALICON 2015 ships it: fixations as 1-based [row, col] per annotation."""
+    images, annotations = [], []
+    for i, (name, observers) in enumerate(observers_by_name.items()):
+        images.append(
+            {"id": 100 + i, "file_name": f"{name}.jpg", "height": size[0], "width": size[1]}
+        )
+        for worker, xy in enumerate(observers):
+            rows_cols = [[float(y), float(x)] for x, y in np.asarray(xy).reshape(-1, 2)]
+            annotations.append(
+                {
+                    "id": len(annotations),
+                    "image_id": 100 + i,
+                    "worker_id": worker,
+                    "fixations": rows_cols,
+                }
+            )
+    return {"info": {}, "images": images, "annotations": annotations, "type": "fixations"}
+
+
+@pytest.fixture
+def json_root(tmp_path: Path) -> Path:
+    """The train images of `salicon_root`, with their fixations in fixations_train2014.json."""
+    root = tmp_path / "salicon2015"
+    for i, name in enumerate(FIXATIONS):
+        _save_image(root / "images" / "train" / f"{name}.jpg", seed=i)
+    (root / "fixations_train2014.json").write_text(json.dumps(_coco_json(FIXATIONS)))
+    return root
+
+
+def test_json_reads_as_the_mat_files_do(json_root, salicon_root):
+    from_json = SaliconDataset(json_root, "train", resolution=R, sigma_px=3.0)
+    from_mat = SaliconDataset(salicon_root, "train", resolution=R, sigma_px=3.0)
+    assert len(from_json) == len(from_mat) == 3
+    for i in range(3):
+        for a, b in zip(from_json[i], from_mat[i], strict=True):
+            torch.testing.assert_close(a, b)
+    # [row, col] = [10, 15] is (x, y) = (15, 10): the fixation lands where the .mat's does.
+    observers, size = read_salicon_json(json_root / "fixations_train2014.json")["COCO_train_1.jpg"]
+    np.testing.assert_array_equal(observers[0], [[15.0, 10.0], [16.0, 11.0]])
+    assert size == (H, W)
+    _, heatmap, fixation_map = from_json[1]
+    row, col = _peak(heatmap)
+    assert abs(row - 14) <= 1 and abs(col - 16) <= 1 and fixation_map[0, 14, 16] == 1.0
+
+
+def test_json_size_rescales_and_plain_name_is_found(tmp_path):
+    root = tmp_path / "plain"
+    _save_image(root / "images" / "val" / "a.png", seed=0)
+    (root / "fixations").mkdir()
+    doc = _coco_json({"a": [np.array([[5.0, 5.0]])]}, size=(20, 30))
+    doc["images"][0]["file_name"] = "a.png"
+    (root / "fixations" / "val.json").write_text(json.dumps(doc))
+    _, _, fixation_map = SaliconDataset(root, "val", resolution=R, sigma_px=2.0)[0]
+    assert fixation_map[0, 4, 3] == 1.0  # as for a .mat recorded at 30 x 20
+
+
+@pytest.mark.parametrize(
+    ("corrupt", "needle"),
+    [
+        (
+            lambda d: d["annotations"][2]["fixations"].__setitem__(0, [3.0]),
+            r"annotations\[2\]\.fixations\[0\]=\[3\.0\]",
+        ),
+        (
+            lambda d: d["annotations"][1]["fixations"].__setitem__(0, ["a", 2]),
+            r"annotations\[1\]\.fixations\[0\]",
+        ),
+        (
+            lambda d: d["annotations"][0].__setitem__("fixations", 7),
+            r"annotations\[0\]\.fixations is int",
+        ),
+        (
+            lambda d: d["annotations"][3].__setitem__("image_id", 999),
+            r"annotations\[3\]: image_id 999 is not in 'images'",
+        ),
+        (lambda d: d["annotations"][0].pop("image_id"), r"annotations\[0\] needs 'image_id'"),
+        (lambda d: d["images"][1].__setitem__("width", -4), r"images\[1\]\.width=-4"),
+        (lambda d: d["images"][2].__setitem__("id", 100), r"images\[2\]: id 100 is listed twice"),
+        (lambda d: d.pop("annotations"), "no 'annotations' list"),
+    ],
+)
+def test_corrupt_json_entries_name_the_file_and_entry(json_root, corrupt, needle):
+    path = json_root / "fixations_train2014.json"
+    doc = json.loads(path.read_text())
+    corrupt(doc)
+    path.write_text(json.dumps(doc))
+    with pytest.raises(DatasetError, match=needle) as err:
+        SaliconDataset(json_root, "train", resolution=R, sigma_px=3.0)
+    assert str(path) in _one_line(err)
+
+
+def test_unreadable_json_and_an_image_it_does_not_list(json_root):
+    path = json_root / "fixations_train2014.json"
+    text = path.read_text()
+    path.write_text(text[: len(text) // 2])  # cut off mid-file
+    with pytest.raises(DatasetError, match=r"not a readable json file \(line 1") as err:
+        SaliconDataset(json_root, "train", resolution=R, sigma_px=3.0)
+    assert str(path) in _one_line(err)
+    path.write_text(text)
+    _save_image(json_root / "images" / "train" / "COCO_train_9.jpg", seed=9)
+    with pytest.raises(DatasetError) as err:
+        SaliconDataset(json_root, "train", resolution=R, sigma_px=3.0)
+    message = _one_line(err)
+    assert "COCO_train_9.jpg" in message and str(path) in message
+
+
+def test_missing_fixations_names_both_forms(tmp_path):
+    root = tmp_path / "bare"
+    _save_image(root / "images" / "train" / "a.png", seed=0)
+    with pytest.raises(DatasetError) as err:
+        SaliconDataset(root, "train", resolution=R, sigma_px=3.0)
+    message = _one_line(err)
+    assert str(root / "fixations" / "train") in message and "fixations_train2014.json" in message
 
 
 # --- writer ---------------------------------------------------------------------------------

@@ -3,13 +3,20 @@
 Layout of `root` (split is `train` or `val`):
 
     images/<split>/<name>.jpg|.jpeg|.png       the images
-    fixations/<split>/<name>.mat               one per image (MATLAB, read with scipy.io)
+    fixations/<split>/<name>.mat               one per image (MATLAB, read with scipy.io), or
+    fixations_<split>2014.json                 one for the split (the 2015 release's json), or
+    fixations/<split>.json                     the same json under a plain name
     maps/<split>/<name>.png                    optional precomputed fixation maps (grayscale)
 
 Each .mat holds a struct array `gaze`, one entry per observer, with fields `location` (raw
 gaze samples), `timestamp` and `fixations`, points as (x, y) rows in 1-based pixel
 coordinates of the image; the SALICON 2017 release adds top-level `image` (the name) and
 `resolution` ([height, width]). The loader reads `fixations`.
+
+The SALICON 2015 release ships its fixations COCO-style instead: a json with `images`
+(`id`, `file_name`, `width`, `height`) and `annotations`, one per observer and image, with
+`image_id` and `fixations`, a list of 1-based [row, col] points, i.e. (y, x). Where a split
+has a fixations/<split>/ folder it is read; otherwise the first json of the list above.
 
 Target heatmaps are made as the seed describes: a zero map, the fixations marked, a Gaussian
 blur (sigma in pixels of the original image), a normalisation; then resized to the model's
@@ -20,6 +27,8 @@ synthetic data share this one reader.
 
 from __future__ import annotations
 
+import json
+import math
 import os
 from pathlib import Path
 
@@ -35,6 +44,8 @@ from gazebench.gaze.heatmap import fixation_heatmap, rescale_points
 SPLITS = ("train", "val")
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
 FIXATION_FIELD = "fixations"
+# Where a split's 2015-style json may lie, relative to the root, in the order looked for.
+JSON_FILES = ("fixations_{split}2014.json", "fixations/{split}.json")
 
 
 def _check_split(split: str) -> None:
@@ -89,6 +100,87 @@ def read_salicon_fixations(
     return observers, resolution
 
 
+def _json_size(path: Path, where: str, entry: dict) -> tuple[int, int] | None:
+    """(height, width) of a json `images` entry, None where it gives none."""
+    if entry.get("width") is None and entry.get("height") is None:
+        return None
+    size = []
+    for key in ("height", "width"):
+        value = entry.get(key)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+            raise DatasetError(f"{path}: {where}.{key}={value!r}, expected a positive number")
+        size.append(int(value))
+    return size[0], size[1]
+
+
+def _json_points(path: Path, where: str, fixations: object) -> np.ndarray:
+    """A json annotation's [[row, col], ...] (1-based) as (N, 2) float (x, y), 1-based."""
+    if not isinstance(fixations, list):
+        raise DatasetError(
+            f"{path}: {where}.fixations is {type(fixations).__name__}, expected a list of "
+            "[row, col]"
+        )
+    points = np.zeros((len(fixations), 2), dtype=np.float64)
+    for k, point in enumerate(fixations):
+        if (
+            not isinstance(point, list | tuple)
+            or len(point) != 2
+            or any(isinstance(v, bool) or not isinstance(v, int | float) for v in point)
+            or not all(math.isfinite(v) for v in point)
+        ):
+            raise DatasetError(
+                f"{path}: {where}.fixations[{k}]={point!r}, expected [row, col] (two numbers)"
+            )
+        points[k] = (point[1], point[0])  # [row, col] -> (x, y)
+    return points
+
+
+def read_salicon_json(
+    path: str | os.PathLike,
+) -> dict[str, tuple[list[np.ndarray], tuple[int, int] | None]]:
+    """Fixations per image from a SALICON 2015 json: {file_name: (observers, size)}, each
+    observer an (N, 2) float array of 1-based (x, y), as `read_salicon_fixations` gives them,
+    and size the image's (height, width) as the json records it (None where it has none).
+    An image without annotations has no observers."""
+    path = Path(path)
+    try:
+        with path.open(encoding="utf-8") as f:
+            data = json.load(f)
+    except json.JSONDecodeError as e:
+        raise DatasetError(f"{path}: not a readable json file (line {e.lineno}: {e.msg})") from e
+    except (OSError, UnicodeDecodeError) as e:
+        raise DatasetError(f"{path}: not a readable json file ({type(e).__name__})") from e
+    for key in ("images", "annotations"):
+        if not isinstance(data, dict) or not isinstance(data.get(key), list):
+            raise DatasetError(f"{path}: no '{key}' list at the top level (COCO-style json)")
+    by_id: dict[object, str] = {}
+    out: dict[str, tuple[list[np.ndarray], tuple[int, int] | None]] = {}
+    for i, entry in enumerate(data["images"]):
+        where = f"images[{i}]"
+        if not isinstance(entry, dict) or "id" not in entry or "file_name" not in entry:
+            raise DatasetError(f"{path}: {where} needs 'id' and 'file_name'")
+        name, image_id = entry["file_name"], entry["id"]
+        if not isinstance(name, str) or not name or isinstance(image_id, list | dict):
+            raise DatasetError(
+                f"{path}: {where} has file_name={name!r}, id={image_id!r}: need a name and an id"
+            )
+        if image_id in by_id:
+            raise DatasetError(f"{path}: {where}: id {image_id!r} is listed twice")
+        if Path(name).name in out:
+            raise DatasetError(f"{path}: {where}: file_name {name!r} is listed twice")
+        by_id[image_id] = Path(name).name
+        out[Path(name).name] = ([], _json_size(path, where, entry))
+    for j, entry in enumerate(data["annotations"]):
+        where = f"annotations[{j}]"
+        if not isinstance(entry, dict) or FIXATION_FIELD not in entry or "image_id" not in entry:
+            raise DatasetError(f"{path}: {where} needs 'image_id' and '{FIXATION_FIELD}'")
+        image_id = entry["image_id"]
+        if isinstance(image_id, list | dict) or image_id not in by_id:
+            raise DatasetError(f"{path}: {where}: image_id {image_id!r} is not in 'images'")
+        out[by_id[image_id]][0].append(_json_points(path, where, entry[FIXATION_FIELD]))
+    return out
+
+
 def _read_image_rgb(path: Path) -> np.ndarray:
     image = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if image is None:
@@ -116,8 +208,8 @@ class SaliconDataset(Dataset):
     heatmap max-normalised to [0, 1], and a binary map of the pixels holding a fixation of any
     observer (for NSS and AUC-Judd). `sigma_px` is the blur in pixels of the original image.
 
-    Every .mat is read when the dataset is built, so a bad file stops before training starts;
-    images and maps are read per item.
+    Every .mat (or the split's json) is read when the dataset is built, so a bad file stops
+    before training starts; images and maps are read per item.
     """
 
     def __init__(
@@ -140,23 +232,41 @@ class SaliconDataset(Dataset):
             raise DatasetError(f"{self.root}: dataset root is not a folder")
         image_dir = self.root / "images" / split
         fixation_dir = self.root / "fixations" / split
-        for folder in (image_dir, fixation_dir):
-            if not folder.is_dir():
-                raise DatasetError(f"{folder}: missing folder (SALICON layout needs it)")
+        json_path = next(
+            (
+                self.root / name.format(split=split)
+                for name in JSON_FILES
+                if (self.root / name.format(split=split)).is_file()
+            ),
+            None,
+        )
+        if not image_dir.is_dir():
+            raise DatasetError(f"{image_dir}: missing folder (SALICON layout needs it)")
+        if not fixation_dir.is_dir() and json_path is None:
+            jsons = " or ".join(name.format(split=split) for name in JSON_FILES)
+            raise DatasetError(
+                f"{fixation_dir}: missing folder (SALICON layout needs it, or a {jsons} file)"
+            )
         map_dir = self.root / "maps" / split
         self.image_paths = sorted(
             p for p in image_dir.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES
         )
         if not self.image_paths:
             raise DatasetError(f"dataset split '{split}' under {self.root} is empty")
+        annotations = None if fixation_dir.is_dir() else read_salicon_json(json_path)
         self.fixations: list[list[np.ndarray]] = []
-        self.mat_resolutions: list[tuple[int, int] | None] = []
+        self.mat_resolutions: list[tuple[int, int] | None] = []  # as the fixations record it
         self.map_paths: list[Path | None] = []
         for image_path in self.image_paths:
-            mat_path = fixation_dir / f"{image_path.stem}.mat"
-            if not mat_path.is_file():
-                raise DatasetError(f"{image_path}: no fixations file {mat_path}")
-            observers, mat_resolution = read_salicon_fixations(mat_path)
+            if annotations is None:
+                mat_path = fixation_dir / f"{image_path.stem}.mat"
+                if not mat_path.is_file():
+                    raise DatasetError(f"{image_path}: no fixations file {mat_path}")
+                observers, mat_resolution = read_salicon_fixations(mat_path)
+            elif image_path.name in annotations:
+                observers, mat_resolution = annotations[image_path.name]
+            else:
+                raise DatasetError(f"{image_path}: no entry in 'images' of {json_path}")
             self.fixations.append(observers)
             self.mat_resolutions.append(mat_resolution)
             map_path = map_dir / f"{image_path.stem}.png"
@@ -259,4 +369,11 @@ def write_salicon_sample(
     return image_path
 
 
-__all__ = ["SaliconDataset", "read_salicon_fixations", "write_salicon_sample", "SPLITS"]
+__all__ = [
+    "JSON_FILES",
+    "SPLITS",
+    "SaliconDataset",
+    "read_salicon_fixations",
+    "read_salicon_json",
+    "write_salicon_sample",
+]
