@@ -14,6 +14,7 @@ import torch
 from omegaconf import DictConfig
 
 from gazebench.gaze.data.atari_synth import write_atari_head_synth
+from gazebench.gaze.data.kitchen_gaze import observer_ceiling, read_observer_maps
 from gazebench.gaze.data.salicon import SaliconDataset, write_salicon_sample
 from gazebench.gaze.models import FastHeatmap, TGaze, from_checkpoint
 from gazebench.gaze.train import (
@@ -29,7 +30,18 @@ from gazebench.runtime.hydra_entry import execute
 from gazebench.runtime.metrics_log import read_metrics
 from gazebench.tasks import train_gaze
 
-IMAGE_METRICS = ("mse", "ssim", "kl", "cc", "nss", "auc_judd", "sim", "iou@0.3")
+IMAGE_METRICS = (
+    "mse",
+    "ssim",
+    "kl",
+    "cc",
+    "nss",
+    "auc_judd",
+    "auc_borji",
+    "sauc",
+    "sim",
+    "iou@0.3",
+)
 ATARI_METRICS = ("iou@0.3", "kl", "cc", "nss", "auc_judd")
 DIFFICULTY_METRICS = ("difficulty_accuracy", "hard_recall", "predicted_hard_fraction")
 
@@ -133,11 +145,46 @@ def test_gaze_pt_rebuilds_the_trained_model_with_no_config(image_run):
     assert metrics["eval/loss"] == pytest.approx(summary["metrics"]["eval/loss"], rel=1e-5)
 
 
-def test_kl_loss_for_image_models(gaze_cfg):
+def test_observer_ceiling_is_logged_beside_the_model_and_above_an_untrained_one(image_run):
+    run_dir, summary, rows = image_run
+    ceiling = {k: rows[0][f"eval/ceiling_{k}"] for k in ("auc_judd", "cc", "auc_borji", "nss")}
+    for r in rows:  # the same fixed reference beside every validation
+        assert all(r[f"eval/ceiling_{k}"] == v for k, v in ceiling.items())
+    assert summary["metrics"]["eval/ceiling_auc_judd"] == ceiling["auc_judd"]
+    # Epoch 0 is the untrained model: the observer's own density predicts its fixations better.
+    untrained = rows[0]
+    assert ceiling["auc_judd"] > untrained["eval/auc_judd"] + 0.05
+    assert ceiling["auc_borji"] > untrained["eval/auc_borji"] + 0.05
+    assert ceiling["cc"] > untrained["eval/cc"] + 0.1
+    assert 0.7 < ceiling["auc_judd"] < 1.0 and 0.3 < ceiling["cc"] < 1.0 and ceiling["nss"] > 1.0
+    # It is the observer's maps of *these* images that score so: those of the neighbouring
+    # views, shifted by one, score far lower.
+    val = SaliconDataset(summary["dataset"]["root"], "val", resolution=32, sigma_px=19.0)
+    density, expected = read_observer_maps(val)
+    assert float(density.sum(dim=(1, 2, 3)).min()) == pytest.approx(1.0, abs=1e-3)
+    right = observer_ceiling(val)
+    assert right["ceiling_auc_judd"] == pytest.approx(ceiling["auc_judd"])
+    shifted = observer_ceiling(val, (density.roll(1, 0), expected.roll(1, 0)))
+    assert shifted["ceiling_auc_judd"] < right["ceiling_auc_judd"] - 0.05
+    assert shifted["ceiling_cc"] < right["ceiling_cc"] - 0.1
+
+
+def test_data_without_observer_maps_has_no_ceiling(tmp_path):
+    root = tmp_path / "salicon"
+    write_salicon_sample(root, "val", "a", np.zeros((16, 16, 3), np.uint8), [np.eye(2) * 5])
+    assert observer_ceiling(SaliconDataset(root, "val", resolution=16, sigma_px=2.0)) == {}
+
+
+def test_kl_loss_for_image_models(gaze_cfg, capsys):
     cfg = gaze_cfg(["loss=kl", "gaze_train.epochs=1", "dataset.generate.n=6"])
     train_gaze.validate(cfg)
     metrics = train_gaze.run(cfg)
     assert metrics["eval/loss"] == pytest.approx(metrics["eval/kl"], rel=1e-4)
+    # The final output puts the model's validation scores beside the observer's ceiling.
+    (line,) = [x for x in capsys.readouterr().out.splitlines() if x.startswith("validation:")]
+    model_part, ceiling_part = line.split(" | observer ceiling: ")
+    assert f"auc_judd={metrics['eval/auc_judd']:.3f}" in model_part
+    assert f"cc={metrics['eval/ceiling_cc']:.3f}" in ceiling_part
 
 
 # -- Atari models -----------------------------------------------------------------------------

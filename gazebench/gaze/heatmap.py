@@ -121,3 +121,16 @@ def fixation_heatmap(
     """
     pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
     return fixation_heatmaps(pts, np.array([0, len(pts)]), height, width, sigma_px, normalize)[0]
+
+
+def blur_density(
+    density: np.ndarray, sigma_px: float | Sequence[float], normalize: str = "max"
+) -> np.ndarray:
+    """An (H, W) density of fixations -> the (H, W) float32 map its fixations give on average:
+    the density blurred and normalised as `fixation_heatmap` blurs and normalises marked
+    fixations (the expected fixation map, up to its normalisation)."""
+    d = np.asarray(density, dtype=np.float32)
+    if d.ndim != 2:
+        raise ValueError(f"density must be (H, W), got {d.shape}")
+    blurred = _blur(np.ascontiguousarray(d[:, :, None]), _sigma_yx(sigma_px))
+    return _normalise(blurred.reshape(1, *d.shape).copy(), normalize)[0]

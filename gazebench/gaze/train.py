@@ -181,8 +181,10 @@ def train_image_model(
     settings: GazeTrainSettings,
     logger: MetricLogger,
     on_epoch: EpochHook | None = None,
+    reference: dict[str, float] | None = None,
 ) -> dict[str, float]:
-    """Train an image heatmap model; returns the last epoch's train and eval metrics."""
+    """Train an image heatmap model; returns the last epoch's train and eval metrics.
+    `reference`: fixed scores logged beside every validation (the observer's ceiling)."""
     loss_fn = image_loss(loss_name)
     generator = torch.Generator().manual_seed(settings.seed)
     train_loader = DataLoader(
@@ -195,7 +197,7 @@ def train_image_model(
         result = evaluate_image_model(
             model, val_loader, loss_name, settings.images, settings.device
         )
-        return _log_picture(logger, result, epoch)
+        return {**_log_picture(logger, result, epoch), **(reference or {})}
 
     metrics = validate(0)
     logger.log(0, metrics)

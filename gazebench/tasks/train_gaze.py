@@ -220,6 +220,23 @@ def _image_data(cfg: DictConfig, run_dir: Path) -> tuple[Any, Any, dict[str, Any
     return train, val, info
 
 
+def _observer_ceiling(val_set: Any, batch_size: int) -> dict[str, float]:
+    """eval/ceiling_*: a kitchen-gaze set's own observer scored on its val split ({} for data
+    without observer maps, such as the real SALICON)."""
+    from gazebench.gaze.data.kitchen_gaze import observer_ceiling
+
+    return {f"eval/{k}": v for k, v in observer_ceiling(val_set, batch_size=batch_size).items()}
+
+
+def _print_image_result(metrics: dict[str, float]) -> None:
+    shown = ("auc_judd", "cc", "auc_borji", "sauc", "nss", "kl")
+    line = " ".join(f"{k}={metrics[f'eval/{k}']:.3f}" for k in shown if f"eval/{k}" in metrics)
+    ceiling = " ".join(
+        f"{k}={metrics[f'eval/ceiling_{k}']:.3f}" for k in shown if f"eval/ceiling_{k}" in metrics
+    )
+    print(f"validation: {line}" + (f" | observer ceiling: {ceiling}" if ceiling else ""))
+
+
 def _atari_data(cfg: DictConfig, run_dir: Path) -> tuple[AtariGazeData, dict[str, Any]]:
     from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
     from gazebench.gaze.data.atari_head import AtariHeadDataset, split_trials
@@ -325,6 +342,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     with _dataset_errors():
         if cls.kind == IMAGE_KIND:
             train_set, val_set, data_info = _image_data(cfg, run_dir)
+            ceiling = _observer_ceiling(val_set, int(cfg.gaze_train.batch_size))
         else:
             atari, data_info = _atari_data(cfg, run_dir)
     settings = GazeTrainSettings(
@@ -362,7 +380,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         with _dataset_errors():
             if cls.kind == IMAGE_KIND:
                 metrics = train_image_model(
-                    model, train_set, val_set, str(cfg.loss), settings, logger, on_epoch
+                    model, train_set, val_set, str(cfg.loss), settings, logger, on_epoch, ceiling
                 )
             else:
                 diff = None
@@ -393,4 +411,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         dataset=data_info,
         wall_s=time.perf_counter() - started,
     )
+    if cls.kind == IMAGE_KIND:
+        _print_image_result(metrics)
     return metrics

@@ -12,6 +12,12 @@ Every image gets `observers` simulated observers (`KitchenObserver`, each with i
 stream), stored as one `gaze` entry per observer in `fixations/<split>/<name>.mat`, and a
 precomputed map of all observers' fixations in `maps/<split>/<name>.png`. `kitchen_gaze.csv`
 lists each image's layout seed, pose and visible target fraction.
+
+What no real dataset has is kept too: `observer/<split>/<name>.npz` holds the observer's own
+fixation density of the image (`density`, summing to 1) and the map its fixations give on
+average (`expected_map`, the density blurred as the maps are). `observer_ceiling` scores these
+as a model against the sampled fixations: the inter-observer ceiling that a model trained on
+the set can approach but, beyond sampling luck, not beat.
 """
 
 from __future__ import annotations
@@ -23,14 +29,24 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
+import torch
 
+from gazebench.gaze.data import DatasetError
 from gazebench.gaze.data.observer import KitchenObserver, make_observer, part_kind_map
-from gazebench.gaze.data.salicon import write_salicon_sample
-from gazebench.gaze.heatmap import fixation_heatmap
+from gazebench.gaze.data.salicon import SaliconDataset, write_salicon_sample
+from gazebench.gaze.heatmap import blur_density, fixation_heatmap
+from gazebench.gaze.metrics import all_metrics
 from gazebench.gaze.saliency import itti_koch_saliency_batch
 
 INDEX_FILE = "kitchen_gaze.csv"
+OBSERVER_DIR = "observer"
+# The ceiling scores the observer's density in the form each metric rewards most (Kuemmerer et
+# al. 2018, "Saliency benchmarking made easy"): the density itself for the fixation metrics,
+# its blurred form for those comparing maps with the blurred fixation maps.
+CEILING_FROM_DENSITY = ("nss", "auc_judd", "auc_borji")
+CEILING_FROM_EXPECTED_MAP = ("cc", "kl", "sim")
 _INDEX_HEADER = (
     "name",
     "split",
@@ -153,6 +169,8 @@ def write_kitchen_gaze(
                 mask = info["target_mask"]
                 kinds = part_kind_map(env)
                 saliency = itti_koch_saliency_batch(rgb[None])[0]
+                components, weights = observer.densities(saliency, kinds, mask)
+                density = (weights @ components).reshape(saliency.shape)
                 fixations = [
                     observer.fixations(
                         rgb,
@@ -171,6 +189,7 @@ def write_kitchen_gaze(
                 write_salicon_sample(
                     root, split, name, rgb, fixations, np.round(fmap * 255).astype(np.uint8)
                 )
+                _write_observer_maps(root, split, name, density, observer.blur_sigma_px)
                 fraction = float(info["visible_fraction"])
                 visible[split] += fraction > 0
                 cell, heading, pitch = pose
@@ -190,6 +209,92 @@ def write_kitchen_gaze(
         layout_seeds=by_split,
         target_visible={s: visible[s] / counts[s] for s in counts},
     )
+
+
+def _write_observer_maps(
+    root: Path, split: str, name: str, density: np.ndarray, blur_sigma_px: float
+) -> None:
+    folder = root / OBSERVER_DIR / split
+    folder.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(
+        folder / f"{name}.npz",
+        density=density.astype(np.float32),
+        expected_map=blur_density(density, blur_sigma_px, normalize="max"),
+    )
+
+
+def read_observer_maps(dataset: SaliconDataset) -> tuple[torch.Tensor, torch.Tensor] | None:
+    """The observer's (density, expected map) of every image of a SALICON-layout dataset, as
+    two (N, 1, R, R) float64 tensors at its resolution (INTER_AREA keeps a density's mass), or
+    None where the set has no observer/ folder (real data)."""
+    folder = dataset.root / OBSERVER_DIR / dataset.split
+    if not folder.is_dir():
+        return None
+    r = dataset.resolution
+    maps: dict[str, list[np.ndarray]] = {"density": [], "expected_map": []}
+    for image_path in dataset.image_paths:
+        path = folder / f"{image_path.stem}.npz"
+        try:
+            with np.load(path) as f:
+                arrays = {key: np.asarray(f[key], dtype=np.float32) for key in maps}
+        except (OSError, ValueError, KeyError) as e:
+            raise DatasetError(
+                f"{path}: not a readable observer map of {image_path.name} "
+                f"(needs {' and '.join(maps)}; {type(e).__name__})"
+            ) from e
+        for key, m in arrays.items():
+            if m.ndim != 2:
+                raise DatasetError(f"{path}: {key} has shape {m.shape}, expected (H, W)")
+            if m.shape != (r, r):
+                m = cv2.resize(m, (r, r), interpolation=cv2.INTER_AREA)
+            maps[key].append(m)
+    density, expected = (
+        torch.from_numpy(np.stack(maps[k])[:, None]).double() for k in ("density", "expected_map")
+    )
+    return density, expected
+
+
+def observer_ceiling(
+    dataset: SaliconDataset,
+    maps: tuple[torch.Tensor, torch.Tensor] | None = None,
+    batch_size: int = 32,
+) -> dict[str, float]:
+    """The synthetic observer's own maps scored against its sampled fixations, as a model is
+    scored (`all_metrics`, the same batches and so the same sAUC negatives): keys
+    `ceiling_<metric>` for the metrics of CEILING_FROM_DENSITY and CEILING_FROM_EXPECTED_MAP.
+    `maps` defaults to `read_observer_maps(dataset)`; without observer maps, {}."""
+    maps = read_observer_maps(dataset) if maps is None else maps
+    if maps is None:
+        return {}
+    density, expected = maps
+    if len(density) != len(dataset):
+        raise ValueError(f"{len(density)} observer maps for {len(dataset)} images")
+    sums: dict[str, float] = {}
+    counts: dict[str, int] = {}
+    for start in range(0, len(dataset), batch_size):
+        idx = range(start, min(start + batch_size, len(dataset)))
+        _, heatmaps, fixations = (
+            torch.stack(t) for t in zip(*(dataset[i] for i in idx), strict=True)
+        )
+        batch = slice(start, start + len(idx))
+        scores = {
+            **{
+                k: v
+                for k, v in all_metrics(density[batch], heatmaps, fixations).items()
+                if k in CEILING_FROM_DENSITY
+            },
+            **{
+                k: v
+                for k, v in all_metrics(expected[batch], heatmaps, fixations).items()
+                if k in CEILING_FROM_EXPECTED_MAP
+            },
+        }
+        for k, v in scores.items():  # batch means weighted by batch size, as validation does
+            if math.isfinite(v):
+                sums[k] = sums.get(k, 0.0) + v * len(idx)
+                counts[k] = counts.get(k, 0) + len(idx)
+    keys = (*CEILING_FROM_DENSITY, *CEILING_FROM_EXPECTED_MAP)
+    return {f"ceiling_{k}": sums[k] / counts[k] if counts.get(k) else math.nan for k in keys}
 
 
 def validate_kitchen_gaze_config(cfg: Any, prefix: str = "") -> None:
@@ -248,10 +353,15 @@ def kitchen_gaze_from_config(
 
 
 __all__ = [
+    "CEILING_FROM_DENSITY",
+    "CEILING_FROM_EXPECTED_MAP",
     "INDEX_FILE",
+    "OBSERVER_DIR",
     "validate_kitchen_gaze_config",
     "KitchenGazeResult",
     "kitchen_gaze_from_config",
+    "observer_ceiling",
+    "read_observer_maps",
     "split_counts",
     "write_kitchen_gaze",
 ]
