@@ -303,49 +303,54 @@ def _train_run_fps(cfg: DictConfig, out_dir: Path) -> float:
     return float(json.loads((out_dir / "summary.json").read_text())["fps"])
 
 
-def _sb3_fps(cfg: DictConfig, frames: int, warmup: int) -> float:
+def sb3_ppo(cfg: DictConfig, vec_env: str = "dummy"):
+    """Stable-Baselines3 PPO (CnnPolicy) on `cfg.env.num_envs` KitchenSearch envs, at the
+    hyperparameters of `cfg.algo`: the trusted peer of bench ppo and of docs/results."""
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
     except ImportError as e:
         from gazebench.runtime.errors import GazebenchError
 
-        raise GazebenchError("bench ppo needs stable-baselines3: pip install -e '.[bench]'") from e
+        raise GazebenchError(
+            "the SB3 peer needs stable-baselines3: pip install -e '.[bench]'"
+        ) from e
     algo = cfg.algo
     kwargs = env_kwargs(cfg.env)
     reward = reward_config(cfg.reward)
-    vec_cls = SubprocVecEnv if cfg.bench.sb3_vec_env == "subproc" else DummyVecEnv
+    vec_cls = SubprocVecEnv if vec_env == "subproc" else DummyVecEnv
 
-    def make(i: int):
-        def _f():
-            return make_single_env(kwargs, reward)
+    def make():
+        return make_single_env(kwargs, reward)
 
-        return _f
+    venv = vec_cls([make for _ in range(int(cfg.env.num_envs))])
+    venv.seed(int(cfg.seed))
+    return PPO(
+        "CnnPolicy",
+        venv,
+        learning_rate=algo.lr.start,
+        n_steps=algo.rollout_steps,
+        batch_size=algo.minibatch_size,
+        n_epochs=algo.epochs,
+        gamma=algo.gamma,
+        gae_lambda=algo.gae_lambda,
+        clip_range=algo.clip_epsilon,
+        ent_coef=algo.entropy_coef,
+        vf_coef=algo.value_coef,
+        max_grad_norm=algo.max_grad_norm,
+        device="cpu",
+        seed=int(cfg.seed),
+        verbose=0,
+    )
 
+
+def _sb3_fps(cfg: DictConfig, frames: int, warmup: int) -> float:
     def run(total: int) -> float:
-        venv = vec_cls([make(i) for i in range(int(cfg.env.num_envs))])
-        venv.seed(int(cfg.seed))
-        model = PPO(
-            "CnnPolicy",
-            venv,
-            learning_rate=algo.lr.start,
-            n_steps=algo.rollout_steps,
-            batch_size=algo.minibatch_size,
-            n_epochs=algo.epochs,
-            gamma=algo.gamma,
-            gae_lambda=algo.gae_lambda,
-            clip_range=algo.clip_epsilon,
-            ent_coef=algo.entropy_coef,
-            vf_coef=algo.value_coef,
-            max_grad_norm=algo.max_grad_norm,
-            device="cpu",
-            seed=int(cfg.seed),
-            verbose=0,
-        )
+        model = sb3_ppo(cfg, str(cfg.bench.sb3_vec_env))
         start = time.perf_counter()
         model.learn(total_timesteps=total)
         elapsed = time.perf_counter() - start
-        venv.close()
+        model.get_env().close()
         return total / elapsed
 
     run(warmup)
