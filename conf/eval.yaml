@@ -19,6 +19,9 @@ checkpoint: null
 # With policy=trained: also run random and greedy_oracle on the same episodes, side by side.
 baselines: false
 episodes: 50
+# envs stepped side by side. The episodes played depend on (seed, num_envs, episodes) only,
+# never on the checkpoint's training config, so policies are compared on the same episodes.
+num_envs: 4
 split: test               # test layouts are disjoint from training ones
 policy_mode: sample       # sample | greedy (policy=trained)
 video: false              # eval.mp4 of policy (not the baselines): egocentric view beside the top-down map

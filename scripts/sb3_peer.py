@@ -44,6 +44,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
         cfg = compose("train_ppo", overrides=[f"seed={args.seed}", *args.overrides])
+        eval_envs = int(compose("eval").num_envs)
     args.work.mkdir(parents=True, exist_ok=True)
     zip_path = args.work / f"sb3_s{args.seed}.zip"
     wall = None
@@ -57,11 +58,11 @@ def main() -> None:
     model = PPO.load(zip_path, device="cpu")
 
     # The eval task's episodes: its env (the trained one on the test split, no curriculum),
-    # min(num_envs, episodes) envs, the same seed.
+    # min(eval's num_envs, episodes) envs, the same seed.
     with open_dict(cfg):
         cfg.env.split = "test"
         cfg.env.curriculum_start_m = None
-    n = min(int(cfg.env.num_envs), args.episodes)
+    n = min(eval_envs, args.episodes)
     envs = [make_single_env(env_kwargs(cfg.env), reward_config(cfg.reward)) for _ in range(n)]
 
     def policy(obs, heat, infos, idx):

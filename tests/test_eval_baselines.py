@@ -132,7 +132,7 @@ def test_baselines_side_by_side_on_the_episodes_of_the_trained_policy(tiny_cfg, 
 def test_video_of_layouts_of_different_sizes_has_one_frame_size(tiny_cfg):
     cfg = eval_cfg(
         tiny_cfg,
-        ["policy=random", "episodes=2", "env.num_envs=1", "env.max_steps=6", "video=true"],
+        ["policy=random", "episodes=2", "num_envs=1", "env.max_steps=6", "video=true"],
         "video",
     )
     evaluate.run(cfg)

@@ -92,6 +92,7 @@ def eval_env_config(cfg: DictConfig, trained: DictConfig | None) -> DictConfig:
 
 def validate(cfg: DictConfig) -> None:
     require_int(cfg, "episodes", minimum=1)
+    require_int(cfg, "num_envs", minimum=1)
     require_choice(cfg, "split", ("train", "test"))
     require_choice(cfg, "policy_mode", POLICY_MODES)
     require_bool(cfg, "video")
@@ -112,7 +113,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     trained = OmegaConf.create(state["config"]) if state is not None else None
     env_cfg = eval_env_config(cfg, trained)
     validate_env_config(env_cfg)
-    n_envs = min(int(env_cfg.num_envs), int(cfg.episodes))
+    # Eval's own env count, not the trained run's: the episode set is a function of (seed,
+    # envs, episodes), so every policy, whatever it trained with, plays the same episodes.
+    n_envs = min(int(cfg.num_envs), int(cfg.episodes))
     kwargs = env_kwargs(env_cfg)
     reward = reward_config(trained.reward) if trained is not None else None
     envs = [make_single_env(kwargs, reward) for _ in range(n_envs)]
