@@ -157,9 +157,7 @@ def main() -> None:
     for seed, chain in chains.items():
         ckpts = checkpoints(chain, args.num_envs * args.rollout_steps)
         last = max(ckpts)
-        for frames, ckpt in sorted(ckpts.items()):
-            if frames % args.eval_every and frames != last:
-                continue
+        for frames, ckpt in sorted(ckpts.items()):  # written every ~eval_every frames
             ev = eval_checkpoint(args, seed, frames, ckpt, baselines=frames == last)
             curve.setdefault(frames, {})[seed] = ev["metrics"]["eval/success_rate"]
             if frames == last:
