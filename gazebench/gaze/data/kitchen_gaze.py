@@ -150,11 +150,14 @@ def write_kitchen_gaze(
 
     env = KitchenSearchEnv(**{**env_kwargs, "split": "train", "layout_seed": None})
     rows, visible = [], {"train": 0, "val": 0}
-    index = 0
     try:
         for split in ("train", "val"):
             seeds = by_split[split]
-            for k in range(counts[split]):
+            first = 0 if split == "train" else counts["train"]
+            # Image k of a split views layout k mod L; visiting them layout by layout loads
+            # each layout once (set_pose depends on nothing else, so the files are the same).
+            for k in sorted(range(counts[split]), key=lambda k: (k % len(seeds), k)):
+                index = first + k  # the image's rng streams
                 layout_seed = seeds[k % len(seeds)]
                 if env.layout is None or env.layout.seed != layout_seed:
                     env.reset(seed=seed, options={"layout_seed": layout_seed})
@@ -196,13 +199,12 @@ def write_kitchen_gaze(
                 rows.append(
                     [name, split, layout_seed, *cell, heading, pitch, int(near), f"{fraction:.4f}"]
                 )
-                index += 1
     finally:
         env.close()
     with (root / INDEX_FILE).open("w", newline="", encoding="utf-8") as f:
         writer = csv.writer(f)
         writer.writerow(_INDEX_HEADER)
-        writer.writerows(rows)
+        writer.writerows(sorted(rows, key=lambda row: row[0]))  # names sort as split, then k
     return KitchenGazeResult(
         root=root,
         counts=counts,
@@ -216,7 +218,7 @@ def _write_observer_maps(
 ) -> None:
     folder = root / OBSERVER_DIR / split
     folder.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(
+    np.savez(  # uncompressed: zlib on float maps is slow for the space it saves
         folder / f"{name}.npz",
         density=density.astype(np.float32),
         expected_map=blur_density(density, blur_sigma_px, normalize="max"),
