@@ -461,3 +461,63 @@ def test_two_games_share_one_root(tmp_path: Path) -> None:
     for game in ("breakout", "ms_pacman"):
         with AtariHeadDataset(tmp_path, game) as ds:
             assert len(ds.trials) == 1 and ds.trials[0].game == game
+
+
+# -- partial downloads -------------------------------------------------------------------
+
+
+def _list_more_trials(root: Path, rows: list[str]) -> None:
+    meta = root / "meta_data.csv"
+    meta.write_text(meta.read_text() + "\n".join(rows) + "\n")
+
+
+def test_partial_download_loads_the_present_trials_and_warns_once(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    root = write_fixture(tmp_path / "r")
+    # Two more breakout trials listed, neither downloaded (one continues a present trial).
+    _list_more_trials(
+        root,
+        [
+            "breakout,250, KM,0,40,5,200000,3,0.7,0.4,0,False,20",
+            "breakout,251, KM,205,41,5,200000,3,0.7,0.4,0,False,20",
+        ],
+    )
+    with caplog.at_level(logging.WARNING), AtariHeadDataset(root, "breakout") as ds:
+        assert [t.trial_id for t in ds.trials] == [100, 101, 205]
+        assert ds.absent_trials == 2
+        assert len(ds.read_trial(ds.trials[2]).labels) == 4  # present trials read as before
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1, warnings
+    assert "2 trial(s)" in warnings[0] and "partial download" in warnings[0]
+    assert "loading the 3 present" in warnings[0]
+
+
+def test_partial_download_with_no_trial_of_the_game_present_is_an_error(tmp_path: Path) -> None:
+    root = write_fixture(tmp_path / "r")
+    _list_more_trials(root, ["space_invaders,400, KM,0,40,5,200000,3,0.7,0.4,0,False,20"])
+    (root / "space_invaders").mkdir()
+    with pytest.raises(DatasetError, match="no trial of game 'space_invaders' has files.*1 listed"):
+        AtariHeadDataset(root, "space_invaders")
+
+
+def test_a_present_trial_missing_one_file_still_follows_on_error(tmp_path: Path) -> None:
+    root = write_fixture(tmp_path / "r")
+    _list_more_trials(root, ["breakout,250, KM,0,40,5,200000,3,0.7,0.4,0,False,20"])
+    (root / "breakout" / f"{STEM_205}.txt").unlink()  # its archive is still there
+    with pytest.raises(DatasetError, match="trial 205 has no label file"):
+        AtariHeadDataset(root, "breakout")
+    with AtariHeadDataset(root, "breakout", on_error="skip") as ds:
+        assert [t.trial_id for t in ds.trials] == [100, 101] and ds.absent_trials == 1
+        assert ds.skipped == 1
+
+
+def test_game_names_in_any_spelling_map_to_ale_names() -> None:
+    from gazebench.gaze.data.atari_head import ale_game_name
+
+    for spelling in ("breakout", "Breakout", "BREAKOUT"):
+        assert ale_game_name(spelling) == "Breakout"
+    for spelling in ("ms_pacman", "MsPacman", "mspacman"):
+        assert ale_game_name(spelling) == "MsPacman"
+    with pytest.raises(ValueError, match="unknown Atari game 'breakoutt'"):
+        ale_game_name("breakoutt")

@@ -95,6 +95,14 @@ def normalise_game_name(name: str) -> str:
     return re.sub(r"[^a-z0-9]", "", name.lower())
 
 
+def ale_game_name(name: str) -> str:
+    """A game name in any spelling ("breakout", "ms_pacman", "MsPacman") -> ALE's ("Breakout",
+    "MsPacman"), the one spelling configs carry; ValueError naming the known games."""
+    from gazebench.envs.atari import atari_env_id
+
+    return atari_env_id(name).removeprefix("ALE/").rsplit("-v", 1)[0]
+
+
 @dataclass(frozen=True)
 class AtariHeadTrial:
     """One trial (a recording session) as listed in meta_data.csv and found in the game folder."""
@@ -317,8 +325,13 @@ class AtariHeadDataset:
     """The trials of one game under an Atari-HEAD root, and readers for their labels and frames.
 
     `on_error="skip"` turns a malformed label row or a missing/corrupt frame into a logged
-    warning; `skipped` counts the rows and frames left out. Missing files, a wrong header or an
-    unsafe archive always raise `DatasetError`.
+    warning; `skipped` counts the rows and frames left out. A wrong header or an unsafe archive
+    always raises `DatasetError`.
+
+    A partial download loads: trials that meta_data.csv lists but that have neither a label
+    file nor a frames archive are left out with one warning (`absent_trials` counts them). A
+    trial with only one of its two files follows `on_error`; a game with no trial present at
+    all is an error.
     """
 
     def __init__(self, root: str | os.PathLike, game: str, on_error: str = "raise") -> None:
@@ -333,11 +346,13 @@ class AtariHeadDataset:
             )
         self.storage = _open_game_storage(self.root, game)
         self.game_query = game
+        self.absent_trials = 0
         try:
             self.trials = self._read_meta(meta_path)
             if not self.trials:
                 raise DatasetError(
                     f"{META_FILE}: no trial of game {game!r} has files in {self.storage.display}"
+                    f" ({self.absent_trials} listed there)"
                 )
         except BaseException:
             self.storage.close()
@@ -419,10 +434,17 @@ class AtariHeadDataset:
                 raise DatasetError(f"{META_FILE} line {line}: trial_id {trial_id} is listed twice")
 
         found: list[tuple[int, dict[str, str], int, int, str]] = []
+        absent: list[int] = []
         for line, record, trial_id, load_trial in parsed:
             labels = [
                 n for n in names if n.startswith(f"{trial_id}_") and n.endswith(_LABEL_SUFFIX)
             ]
+            archives = [
+                n for n in names if n.startswith(f"{trial_id}_") and n.endswith(_FRAMES_SUFFIX)
+            ]
+            if not labels and not archives:
+                absent.append(trial_id)  # not downloaded: a partial download loads the rest
+                continue
             if len(labels) != 1:
                 what = "no label file" if not labels else f"{len(labels)} label files"
                 self.errors.handle(
@@ -438,6 +460,17 @@ class AtariHeadDataset:
                 )
                 continue
             found.append((line, record, trial_id, load_trial, stem))
+        self.absent_trials = len(absent)
+        if absent and found:
+            logger.warning(
+                "%s lists %d trial(s) of game %r with no files in %s (a partial download?); "
+                "loading the %d present",
+                META_FILE,
+                len(absent),
+                self.game_query,
+                self.storage.display,
+                len(found),
+            )
 
         chain_of = _chain_roots({t[2]: t[3] for t in found}, {t[2]: t[0] for t in found})
         trials = [
