@@ -90,8 +90,9 @@ class BreakoutDemonstrator:
     """Moves the paddle under the ball; FIRE when no ball is in play.
 
     Difficulty: the ball is low (towards the paddle) and far from the paddle,
-    d = sqrt(low * far), low = clip((ball_y - 110) / 80, 0, 1),
-    far = clip((|ball_x - paddle_x| - 6) / 40, 0, 1).
+    d = sqrt(low * far), low = clip((ball_y - 100) / 90, 0, 1),
+    far = clip((|ball_x - paddle_x| - 6) / 16, 0, 1): the paddle must cover 16 px, its own width,
+    or more while the ball drops.
     Gaze: the ball and the paddle, more on the paddle as the ball comes down.
     """
 
@@ -120,8 +121,8 @@ class BreakoutDemonstrator:
         else:
             action = NOOP
         self.prev_action = action
-        low = float(np.clip((by - 110.0) / 80.0, 0.0, 1.0))
-        far = float(np.clip((abs(bx - px) - 6.0) / 40.0, 0.0, 1.0))
+        low = float(np.clip((by - 100.0) / 90.0, 0.0, 1.0))
+        far = float(np.clip((abs(bx - px) - 6.0) / 16.0, 0.0, 1.0))
         w_ball = 0.8 - 0.3 * low
         return Decision(
             action,
@@ -527,3 +528,37 @@ def write_synth_from_config(
     kwargs = {k: node[k] for k in _SYNTH_KEYS if k in node and node[k] is not None}
     kwargs.update(overrides)
     return write_atari_head_synth(out_dir, seed=int(seed), **kwargs)
+
+
+# Keys of a synthetic set that change its bytes (as_zip and overwrite only change the layout).
+_SYNTH_CONTENT_KEYS = ("game", "trials", "frames", "frameskip", "repeat_action_probability")
+
+
+def synthetic_root(node: Any, seed: int, cache_dir: str | os.PathLike) -> Path:
+    """The synthetic Atari-HEAD set of a conf/atari_synth node and seed, written once under
+    `<cache_dir>/atari_head_synth/<key>` and shared by every run with the same settings.
+
+    It is written into a temporary folder and renamed into place, so a concurrent or
+    interrupted run never sees a partial set. The same settings write the same bytes, so
+    the preprocessing cache built from it is shared as well.
+    """
+    import uuid
+
+    values = {k: node[k] for k in _SYNTH_CONTENT_KEYS if k in node and node[k] is not None}
+    values["game"] = normalise_game_name(str(values.get("game", "Breakout")))
+    key = "-".join(f"{k}{v}" for k, v in values.items()) + f"-seed{int(seed)}"
+    root = Path(cache_dir) / "atari_head_synth" / key
+    if (root / META_FILE).is_file():
+        return root
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = root.parent / f".{key}-{uuid.uuid4().hex[:8]}"
+    try:
+        write_synth_from_config(tmp, node, seed, as_zip=False, overwrite=False)
+        try:
+            os.rename(tmp, root)
+        except OSError:
+            if not (root / META_FILE).is_file():  # not a concurrent run that finished first
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return root
