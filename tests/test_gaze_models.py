@@ -66,6 +66,38 @@ def test_agil_log_probs_sum_to_one_over_pixels():
     assert net(_rand(1, 4, 96, 96)).shape == (1, 1, 96, 96)
 
 
+def test_agil_gaze_net_averages_frame_flow_and_saliency_branches():
+    torch.manual_seed(0)
+    net = AGILGazeNet(flow_channels=2, saliency_channels=1).eval()
+    frames, flow, saliency = _tgaze_inputs()
+    log_probs = net(frames, flow, saliency)
+    sums = log_probs.double().exp().sum(dim=(1, 2, 3))
+    torch.testing.assert_close(sums, torch.ones(2, dtype=torch.float64), rtol=0, atol=1e-4)
+    # the three branch maps, averaged, then one spatial softmax (TAGIL's gaze baseline)
+    maps = [net.decoder(net.encoder(frames)), net.flow_branch(flow), net.saliency_branch(saliency)]
+    expected = torch.log_softmax(torch.stack(maps).mean(dim=0).flatten(1), dim=1)
+    torch.testing.assert_close(log_probs.flatten(1), expected)
+    # each branch changes the prediction
+    assert not torch.allclose(net(frames, flow.flip(0), saliency), log_probs)
+    assert not torch.allclose(net(frames, flow, saliency.flip(0)), log_probs)
+    with pytest.raises(ValueError, match="flow branch; pass `flow`"):
+        net(frames)
+    # with no flow or saliency branch it is AGIL's frames-only net (older checkpoints)
+    assert AGILGazeNet().flow_branch is None and AGILGazeNet().saliency_branch is None
+
+
+def test_tgaze_difficulty_head_reads_a_spatial_grid():
+    torch.manual_seed(0)
+    net = TGaze(difficulty_grid=7).eval()
+    assert net.feature_dim == 64 * 7 * 7 and net.difficulty_head[0].in_features == 64 * 49
+    _, _, features = net(*_tgaze_inputs())
+    assert features.shape == (2, 64 * 49)
+    # a 48 px input (a 2 x 2 map) pools to the same grid
+    small = (_rand(1, 4, 48, 48), _rand(1, 2, 48, 48), _rand(1, 1, 48, 48))
+    assert net(*small)[2].shape == (1, 64 * 49)
+    assert TGaze().feature_dim == 64  # difficulty_grid 0: the global mean of older checkpoints
+
+
 def test_tgaze_outputs():
     torch.manual_seed(0)
     net = TGaze().eval()
@@ -103,7 +135,17 @@ MODELS = [
     ),
     pytest.param(lambda: ResNetHeatmap(resolution=32), lambda: (_rand(1, 3, 32, 32),), id="resnet"),
     pytest.param(lambda: AGILGazeNet(dropout=0.2), lambda: (_rand(1, 4, 84, 84),), id="agil"),
+    pytest.param(
+        lambda: AGILGazeNet(flow_channels=2, saliency_channels=1),
+        lambda: _tgaze_inputs(1),
+        id="agil-3-branches",
+    ),
     pytest.param(lambda: TGaze(difficulty_hidden=(16, 8)), lambda: _tgaze_inputs(1), id="tgaze"),
+    pytest.param(
+        lambda: TGaze(difficulty_hidden=(16, 8), difficulty_grid=3),
+        lambda: _tgaze_inputs(1),
+        id="tgaze-grid",
+    ),
 ]
 
 

@@ -3,8 +3,9 @@ temporal gaze nets (AGIL, T-Gaze).
 
 - `ResNetHeatmap`, `FastHeatmap` (kind "image"): rgb (B, 3, H, W), uint8 or float in [0, 1],
   to a heatmap (B, 1, H, W) in [0, 1] (sigmoid), trained with MSE (the seed's) or KL.
-- `AGILGazeNet`, `TGaze` (kind "atari"): stacked frames (B, 4, 84, 84) to log-probabilities
-  over pixels (a spatial log-softmax), trained with KL against the sum-normalised gaze map.
+- `AGILGazeNet`, `TGaze` (kind "atari"): stacked frames (B, 4, 84, 84), with flow and saliency
+  for their other branches, to log-probabilities over pixels (a spatial log-softmax), trained
+  with KL against the sum-normalised gaze map; T-Gaze also predicts easy / hard.
 
 `to_checkpoint` / `from_checkpoint` store and rebuild any of them with no config: the dict
 holds the model's name, its constructor arguments and its state dict (a run's `gaze.pt`).
@@ -197,23 +198,66 @@ def _logits_to_log_probs(logits: torch.Tensor, size: Sequence[int]) -> torch.Ten
 
 
 class AGILGazeNet(GazeModel):
-    """AGIL's gaze network (Zhang et al. 2018): stacked frames -> log-probabilities over pixels.
+    """AGIL's gaze network, built as the TAGIL reference code's gaze baseline builds it.
 
-    Input (B, in_frames, 84, 84), uint8 or float in [0, 1]; output (B, 1, 84, 84) log-probs.
-    Trained with KL against the sum-normalised gaze map (`gaze.losses.kl_loss`).
+    Up to three branches read 4 stacked frames (B, in_frames, H, W), Farnebäck flow
+    (B, flow_channels, H, W) and Itti-Koch saliency (B, saliency_channels, H, W). Each is an AGIL
+    encoder (32@8/4, 64@4/2, 64@3/1) and its mirrored decoder to one logit map; the branches'
+    maps are averaged, then a spatial softmax gives log-probabilities (B, 1, H, W). Trained
+    with KL only against the sum-normalised gaze map (`gaze.losses.kl_loss`).
+
+    flow_channels = saliency_channels = 0 is AGIL's original frames-only net (Zhang et al.
+    2018); conf/model/agil.yaml builds all three branches, as TAGIL's baseline does.
     """
 
     model_name, kind = "agil", ATARI_KIND
+    has_difficulty = False
 
-    def __init__(self, in_frames: int = 4, dropout: float = 0.0):
+    def __init__(
+        self,
+        in_frames: int = 4,
+        dropout: float = 0.0,
+        flow_channels: int = 0,
+        saliency_channels: int = 0,
+    ):
         super().__init__()
-        self.init_kwargs = {"in_frames": in_frames, "dropout": dropout}
+        self.init_kwargs = {
+            "in_frames": in_frames,
+            "dropout": dropout,
+            "flow_channels": flow_channels,
+            "saliency_channels": saliency_channels,
+        }
+        # The frame branch keeps the names of the frames-only net, so its checkpoints load.
         self.encoder = agil_encoder(in_frames, dropout)
         self.decoder = agil_decoder(AGIL_CHANNELS, dropout)
+        self.flow_branch = _encoder_decoder(flow_channels, dropout)
+        self.saliency_branch = _encoder_decoder(saliency_channels, dropout)
 
-    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self,
+        frames: torch.Tensor,
+        flow: torch.Tensor | None = None,
+        saliency: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         x = as_unit_float(frames)
-        return _logits_to_log_probs(self.decoder(self.encoder(x)), x.shape[-2:])
+        maps = [self.decoder(self.encoder(x))]
+        for branch, inp, name in (
+            (self.flow_branch, flow, "flow"),
+            (self.saliency_branch, saliency, "saliency"),
+        ):
+            if branch is not None:
+                if inp is None:
+                    raise ValueError(f"AGILGazeNet was built with a {name} branch; pass `{name}`")
+                maps.append(branch(inp.float()))
+        logits = maps[0] if len(maps) == 1 else torch.stack(maps).mean(dim=0)
+        return _logits_to_log_probs(logits, x.shape[-2:])
+
+
+def _encoder_decoder(channels: int, dropout: float) -> nn.Sequential | None:
+    """An encoder-decoder branch of `channels` inputs, or None for a branch left out."""
+    if not channels:
+        return None
+    return nn.Sequential(agil_encoder(channels, dropout), agil_decoder(AGIL_CHANNELS, dropout))
 
 
 class TGaze(GazeModel):
@@ -222,17 +266,24 @@ class TGaze(GazeModel):
     Three AGIL-style encoder branches read 4 stacked frames, Farnebäck optical flow and an
     Itti-Koch saliency map (a branch with 0 channels is left out, for ablations). Their 7 x 7
     feature maps are concatenated and mixed by a 1x1 conv (+ReLU) into combined features. The
-    gaze head decodes them to a spatial log-softmax; the difficulty head pools them globally
-    and maps them through FC layers `difficulty_hidden` (ReLU + dropout) to 2 logits (easy,
-    hard). L2 regularisation of the difficulty head is the optimiser's weight decay on that
-    head's parameters: see `param_groups`.
+    gaze head decodes them to a spatial log-softmax; the difficulty head average-pools them to
+    a `difficulty_grid` x `difficulty_grid` map, flattens it and maps it through FC layers
+    `difficulty_hidden` (ReLU + dropout) to 2 logits (easy, hard). L2 regularisation of the
+    difficulty head is the optimiser's weight decay on that head's parameters: see
+    `param_groups`.
 
-    forward returns (gaze_log_probs (B, 1, H, W), difficulty_logits (B, 2), features (B, 64)),
-    the pooled combined features being the difficulty head's input, where SMOTE oversamples
-    hard states; `difficulty_from_features` runs the head on (resampled) features.
+    The grid keeps where things are: a state is hard in Atari when objects are in a certain
+    place relative to each other (the ball low and far from the paddle), which a global mean
+    (`difficulty_grid=0`, older checkpoints) averages away and the head then collapses to
+    "easy". The TAGIL reference code flattens its branch maps for the same reason.
+
+    forward returns (gaze_log_probs (B, 1, H, W), difficulty_logits (B, 2), features
+    (B, feature_dim)), the pooled features being the difficulty head's input, where SMOTE
+    oversamples hard states; `difficulty_from_features` runs the head on (resampled) features.
     """
 
     model_name, kind = "tgaze", ATARI_KIND
+    has_difficulty = True
 
     def __init__(
         self,
@@ -242,6 +293,7 @@ class TGaze(GazeModel):
         difficulty_hidden: Sequence[int] = (128, 64),
         dropout: float = 0.3,
         encoder_dropout: float = 0.0,
+        difficulty_grid: int = 0,
     ):
         super().__init__()
         self.init_kwargs = {
@@ -251,6 +303,7 @@ class TGaze(GazeModel):
             "difficulty_hidden": [int(h) for h in difficulty_hidden],
             "dropout": dropout,
             "encoder_dropout": encoder_dropout,
+            "difficulty_grid": int(difficulty_grid),
         }
         self.frames_encoder = agil_encoder(in_frames, encoder_dropout)
         self.flow_encoder = agil_encoder(flow_channels, encoder_dropout) if flow_channels else None
@@ -262,14 +315,16 @@ class TGaze(GazeModel):
             nn.Conv2d(branches * AGIL_CHANNELS, AGIL_CHANNELS, 1), nn.ReLU()
         )
         self.gaze_decoder = agil_decoder(AGIL_CHANNELS, encoder_dropout)
+        grid = int(difficulty_grid)
+        self.difficulty_pool = nn.AdaptiveAvgPool2d(grid) if grid else None
+        self.feature_dim = AGIL_CHANNELS * max(grid, 1) ** 2
         layers: list[nn.Module] = []
-        width = AGIL_CHANNELS
+        width = self.feature_dim
         for hidden in self.init_kwargs["difficulty_hidden"]:
             layers += [nn.Linear(width, hidden), nn.ReLU(), *_maybe_dropout(dropout)]
             width = hidden
         layers.append(nn.Linear(width, 2))
         self.difficulty_head = nn.Sequential(*layers)
-        self.feature_dim = AGIL_CHANNELS
 
     def _branch(
         self, encoder: nn.Module | None, x: torch.Tensor | None, name: str
@@ -297,7 +352,10 @@ class TGaze(GazeModel):
                 maps.append(fmap)
         combined = self.combine(torch.cat(maps, dim=1))
         log_probs = _logits_to_log_probs(self.gaze_decoder(combined), x.shape[-2:])
-        features = combined.mean(dim=(2, 3))
+        if self.difficulty_pool is None:
+            features = combined.mean(dim=(2, 3))
+        else:
+            features = self.difficulty_pool(combined).flatten(1)
         return log_probs, self.difficulty_head(features), features
 
     def difficulty_from_features(self, features: torch.Tensor) -> torch.Tensor:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn as nn
 
-from gazebench.gaze.models import TGaze, agil_encoder, as_unit_float
+from gazebench.gaze.models import agil_encoder, as_unit_float
 
 # Smallest input the conv tower (and the gaze nets' encoder) maps to a non-empty feature map.
 MIN_RESOLUTION = 36
@@ -98,7 +98,7 @@ def gaze_mask(log_probs: torch.Tensor) -> torch.Tensor:
 class GazePredictor:
     """A frozen Atari gaze net (AGIL or T-Gaze) that supplies the policy's gaze inputs.
 
-    `needs_motion`: the net reads flow and saliency besides the frames (T-Gaze branches).
+    `needs_motion`: the net reads flow and saliency besides the frames (its other branches).
     `has_difficulty`: it predicts P(hard) (T-Gaze's difficulty head). `source`: where the
     weights came from (a gaze.pt path), for the record.
     """
@@ -108,13 +108,11 @@ class GazePredictor:
         self.model = model.eval()
         for p in self.model.parameters():
             p.requires_grad_(False)
-        self.has_difficulty = isinstance(model, TGaze)
+        self.has_difficulty = bool(model.has_difficulty)
         self.flow_channels = int(model.init_kwargs.get("flow_channels", 0))
         self.saliency_channels = int(model.init_kwargs.get("saliency_channels", 0))
         self.in_frames = int(model.init_kwargs["in_frames"])
-        self.needs_motion = (
-            self.has_difficulty and (self.flow_channels + self.saliency_channels) > 0
-        )
+        self.needs_motion = (self.flow_channels + self.saliency_channels) > 0
 
     @torch.no_grad()
     def __call__(
@@ -123,13 +121,11 @@ class GazePredictor:
         flow: torch.Tensor | None = None,
         saliency: torch.Tensor | None = None,
     ) -> GazeOutput:
+        flow = flow if self.flow_channels else None
+        saliency = saliency if self.saliency_channels else None
         if not self.has_difficulty:
-            return GazeOutput(gaze_mask(self.model(frames)), None)
-        log_probs, difficulty_logits, _ = self.model(
-            frames,
-            flow if self.flow_channels else None,
-            saliency if self.saliency_channels else None,
-        )
+            return GazeOutput(gaze_mask(self.model(frames, flow, saliency)), None)
+        log_probs, difficulty_logits, _ = self.model(frames, flow, saliency)
         p_hard = difficulty_logits.float().softmax(dim=1)[:, 1:2]
         return GazeOutput(gaze_mask(log_probs), p_hard)
 
