@@ -2,7 +2,7 @@
 # layout data, the Atari nets (AGIL, T-Gaze) on Atari-HEAD:
 #   gazebench train-gaze                                    # fast_heatmap on a generated kitchen-gaze set
 #   gazebench train-gaze model=resnet_heatmap dataset.root=data/salicon loss=kl
-#   gazebench train-gaze model=tgaze dataset=atari_head dataset.root=data/atari_head smote=feature
+#   gazebench train-gaze model=tgaze dataset=atari_head dataset.root=data/atari_head dataset.game=breakout
 defaults:
   - _self_
   - hydra: default
@@ -18,7 +18,8 @@ task_name: train-gaze
 name: ${model.name}
 seed: 0
 loss: ${model.default_loss}  # image models: mse (the seed's) | kl; agil and tgaze: kl
-smote: none               # tgaze: none | feature | temporal (see gazebench/gaze/train.py)
+# tgaze: feature (its default) | temporal | none (see gazebench/gaze/train.py); others: none
+smote: ${oc.select:model.default_smote,none}
 gaze_train:
   epochs: 10
   batch_size: 32
@@ -32,8 +33,12 @@ gaze_train:
 difficulty:               # tgaze's difficulty head (TAGIL)
   kl_weight: 0.3          # loss = 0.3*KL + 0.7*FL, TAGIL §3
   focal_weight: 0.7
-  focal_alpha: 0.25       # focal loss, Lin et al. 2017
+  # Focal loss (Lin et al. 2017), gamma 2. alpha null weights both classes 1, which is what
+  # the TAGIL code's keras_cv FocalLoss(alpha=0.25) does on its 2-way softmax: it sums the
+  # binary loss over both one-hot columns, alpha on one and 1 - alpha on the other, for every
+  # state. A number is Lin et al.'s alpha_t (alpha for hard, 1 - alpha for easy states).
+  focal_alpha: null
   focal_gamma: 2.0
   weight_decay: 1.0e-4    # L2 on the difficulty head
-  smote_ratio: 0.5        # hard:easy ratio after oversampling (smote != none)
+  smote_increase: 10      # new hard samples per real one (smote != none; TAGIL code: 10)
   smote_k_neighbors: 5    # SMOTE's neighbours (smote=feature)

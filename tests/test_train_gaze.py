@@ -19,6 +19,7 @@ from gazebench.gaze.models import FastHeatmap, TGaze, from_checkpoint
 from gazebench.gaze.train import (
     atari_inputs,
     evaluate_image_model,
+    smote_count,
     smote_features,
     temporal_neighbours,
     temporal_smote,
@@ -157,49 +158,65 @@ def test_tiny_tgaze_run_loss_falls(tgaze_run):
         from_checkpoint(run_dir / "gaze.pt", kind="image")  # what PPO's gaze=learned asks for
 
 
-def test_feature_smote_raises_the_hard_fraction_as_configured(tgaze_run):
+def _smoted_fraction(summary: dict, increase: float) -> float:
+    """The hard share the difficulty loss sees with `increase` new hard samples per real one."""
+    n, h = summary["dataset"]["frames"]["train"], summary["dataset"]["hard_states"]["train"]
+    return (1 + increase) * h / (n + increase * h)
+
+
+def test_feature_smote_is_the_tgaze_default_and_raises_the_hard_fraction(tgaze_run):
     _, summary, rows = tgaze_run
+    assert summary["smote"] == "feature"  # not asked for: the default
     natural = summary["dataset"]["hard_fraction"]["train"]
-    assert 0 < natural < 0.2
-    # smote_ratio 0.5 (hard:easy) -> the difficulty loss sees 1/3 hard states.
+    assert 0 < natural < 0.2 and summary["dataset"]["hard_states"]["train"] > 0
+    # smote_increase 10 (the TAGIL code's): 10 new hard samples per real one.
     for r in rows[1:]:
-        assert r["train/hard_fraction"] == pytest.approx(0.5 / 1.5, abs=0.02)
+        assert r["train/hard_fraction"] == pytest.approx(_smoted_fraction(summary, 10), abs=1e-6)
+        assert r["train/hard_fraction"] > 3 * natural
 
 
-def test_temporal_smote_and_agil_runs(tmp_path_factory, atari):
-    _, _, rows = _run(
+def test_temporal_smote_none_and_agil_runs(tmp_path_factory, atari):
+    _, summary, rows = _run(
         _atari_cfg(
             tmp_path_factory,
             atari,
-            ["model=tgaze", "smote=temporal", "difficulty.smote_ratio=0.25"],
+            ["model=tgaze", "smote=temporal", "difficulty.smote_increase=2"],
         )
     )
-    assert rows[-1]["train/hard_fraction"] == pytest.approx(0.25 / 1.25, abs=0.02)
+    assert rows[-1]["train/hard_fraction"] == pytest.approx(_smoted_fraction(summary, 2))
+    _, summary, rows = _run(
+        _atari_cfg(tmp_path_factory, atari, ["model=tgaze", "smote=none", "gaze_train.epochs=1"])
+    )
+    assert rows[-1]["train/hard_fraction"] == pytest.approx(
+        summary["dataset"]["hard_fraction"]["train"]
+    )
     _, summary, rows = _run(
         _atari_cfg(tmp_path_factory, atari, ["model=agil", "gaze_train.epochs=1"])
     )
     assert summary["model"] == "agil" and "eval/difficulty_accuracy" not in rows[-1]
+    assert summary["smote"] == "none"
     assert rows[-1]["eval/kl"] < rows[0]["eval/kl"]
+    # AGIL's own gaze net: frame, flow and saliency branches (the TAGIL code's baseline)
+    model = from_checkpoint(summary["gaze_checkpoint"], kind="atari")
+    assert model.flow_branch is not None and model.saliency_branch is not None
 
 
-def test_smote_features_interpolates_hard_samples_to_the_ratio():
+def test_smote_features_interpolates_between_hard_samples():
     rng = np.random.default_rng(0)
-    features = rng.normal(size=(200, 8)).astype(np.float32)
-    hard = np.zeros(200, dtype=bool)
-    hard[rng.choice(200, 10, replace=False)] = True
-    new = smote_features(features, hard, ratio=0.5, k_neighbors=5, seed=0)
-    assert len(new) == int(0.5 * 190) - 10
-    assert (10 + len(new)) / 190 == pytest.approx(0.5, abs=1 / 190)
+    h = rng.normal(size=(10, 8)).astype(np.float32)
+    assert smote_count(10, 10) == 100 and smote_count(0, 10) == 0
+    new = smote_features(h, 100, k_neighbors=5, seed=0)
+    assert new.shape == (100, 8)
     # Each new point lies on a segment between two hard samples.
-    h = features[hard]
     a, b = h[:, None, None, :], h[None, :, None, :]
     d = b - a
     t = np.clip(((new[None, None] - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0, 1)
     dist = np.linalg.norm(a + t[..., None] * d - new[None, None], axis=-1).min(axis=(0, 1))
     assert dist.max() < 1e-4
-    # Already balanced enough, or no hard sample: nothing to add.
-    assert len(smote_features(features, hard, ratio=0.01, k_neighbors=5, seed=0)) == 0
-    assert len(smote_features(features, np.zeros(200, bool), 0.5, 5, 0)) == 0
+    assert len({tuple(p) for p in new.round(5)}) > 50  # interpolations, not copies
+    # Nothing asked for, or no hard sample: nothing to add.
+    assert len(smote_features(h, 0, k_neighbors=5, seed=0)) == 0
+    assert len(smote_features(h[:0], 10, 5, 0)) == 0
 
 
 def test_temporal_smote_pairs_a_hard_row_with_a_neighbour_of_its_trial():
@@ -208,9 +225,8 @@ def test_temporal_smote_pairs_a_hard_row_with_a_neighbour_of_its_trial():
     hard[[5, 19, 20, 30]] = True
     rows = np.setdiff1d(np.arange(40), [31])  # row 31 is in the other split
     prev_ok, next_ok = temporal_neighbours(arrays)
-    i, j, lam = temporal_smote(rows, hard, prev_ok, next_ok, 0.5, np.random.default_rng(0))
-    n_easy = int((~hard[rows]).sum())
-    assert len(i) == int(0.5 * n_easy) - 4
+    i, j, lam = temporal_smote(rows, hard, prev_ok, next_ok, 2.0, np.random.default_rng(0))
+    assert len(i) == 2 * 4
     assert set(i) == {5, 19, 20, 30} and np.all(np.abs(j - i) == 1)
     assert np.all(arrays.trial_id[i] == arrays.trial_id[j]) and np.isin(j, rows).all()
     assert np.all(j[i == 19] == 18) and np.all(j[i == 20] == 21) and np.all(j[i == 30] == 29)

@@ -7,17 +7,23 @@ so a run of one epoch still shows whether validation loss fell) and frame | pred
 target images in TensorBoard.
 
 Class imbalance of the difficulty head (hard states are rare) is handled by SMOTE (Chawla et
-al. 2002) in one of two places:
+al. 2002), `smote_increase` new hard samples per real one (10 in the TAGIL reference code's
+T-Gaze training, `minority_increase`), in one of two places:
 
-- `smote="feature"`: at the start of each epoch the combined T-Gaze features of every training
-  row are computed (no gradient), and imbalanced-learn's SMOTE interpolates new hard samples
-  between hard rows and their nearest hard neighbours until hard:easy = `smote_ratio`. Each
-  batch's focal loss also covers its share of these synthetic features, passed through
-  `TGaze.difficulty_from_features`. They are constants, so only the head learns from them.
+- `smote="feature"` (T-Gaze's default; the paper's SMOTE via imbalanced-learn): at the start
+  of each epoch the T-Gaze features of the hard training rows are computed (no gradient), and
+  imbalanced-learn's SMOTE interpolates new hard samples between hard rows and their nearest
+  hard neighbours. Each batch's focal loss also covers its share of these synthetic features,
+  passed through `TGaze.difficulty_from_features`. They are constants, so only the head learns
+  from them.
 - `smote="temporal"`: new hard samples interpolate the inputs (frames, flow, saliency, gaze
   map) of a hard row with a temporal neighbour in the same trial segment,
   x = (1 - lam) x_hard + lam x_neighbour, lam ~ U(0, 0.5), so the sample stays closer to the
   hard state whose label it takes (as the TAGIL reference code does on frames).
+- `smote="none"`: the natural class balance.
+
+Gaze IoU is reported in two definitions: `iou@0.3` (both maps min-max scaled, each thresholded
+at 0.3; `gaze.metrics.iou_at`) and `iou_tagil`, the TAGIL reference code's (`iou_tagil`).
 """
 
 from __future__ import annotations
@@ -42,6 +48,8 @@ IMAGE_LOSSES = ("mse", "kl")
 SMOTE_MODES = ("none", "feature", "temporal")
 # Metrics of all_metrics that mean something for probability maps of the Atari nets.
 ATARI_GAZE_METRICS = ("kl", "cc", "nss", "auc_judd", "sim", f"iou@{IOU_THRESHOLD:g}")
+# TAGIL's IoU: the target map (blurred gaze clipped to [0, 1]) above this is the gazed region.
+TAGIL_IOU_TARGET_THRESHOLD = 0.3
 # lam of temporal SMOTE is drawn from U(0, this): nearer the hard frame than its neighbour.
 TEMPORAL_LAMBDA_MAX = 0.5
 
@@ -68,11 +76,11 @@ class DifficultySettings:
     hard_threshold_ms: float
     kl_weight: float
     focal_weight: float
-    focal_alpha: float
+    focal_alpha: float | None  # None: both classes weighted 1
     focal_gamma: float
     weight_decay: float
     smote: str
-    smote_ratio: float
+    smote_increase: float  # new hard samples per real hard training row
     smote_k_neighbors: int
 
 
@@ -238,6 +246,8 @@ class AtariGazeData:
     val_rows: np.ndarray
     val_fixations: np.ndarray  # (len(val_rows), R, R) bool: pixels holding a gaze sample
     hard: np.ndarray  # (len(arrays),) bool: reaction time above the threshold
+    # (len(val_rows), R, R) bool: TAGIL's gazed region (`tagil_target_masks`), for iou_tagil
+    val_tagil_masks: np.ndarray | None = None
 
 
 @dataclass
@@ -287,33 +297,47 @@ def atari_inputs(
 
 
 def _forward(model: GazeModel, x: dict[str, torch.Tensor]):
-    """(log_probs, difficulty_logits or None, features or None) of an AGIL or T-Gaze net."""
-    if isinstance(model, TGaze):
+    """(log_probs, difficulty_logits or None, features or None) of an AGIL or T-Gaze net;
+    each reads the flow and saliency its branches need."""
+    if model.has_difficulty:
         return model(x["frames"], x["flow"], x["saliency"])
-    return model(x["frames"]), None, None
+    return model(x["frames"], x["flow"], x["saliency"]), None, None
+
+
+def smote_count(n_hard: int, increase: float) -> int:
+    """How many synthetic hard samples SMOTE adds: `increase` per real hard row."""
+    return int(round(increase * n_hard)) if n_hard else 0
 
 
 def smote_features(
-    features: np.ndarray, hard: np.ndarray, ratio: float, k_neighbors: int, seed: int
+    hard_features: np.ndarray, n_new: int, k_neighbors: int, seed: int
 ) -> np.ndarray:
-    """New hard-state feature vectors (M, D) so that (hard + M) / easy = `ratio` (imbalanced-
-    learn's SMOTE, `sampling_strategy=ratio`). Needs two hard rows to interpolate; with one,
-    SMOTE's interpolation degenerates to copies of it; with none, or a ratio already met,
-    there is nothing to add."""
-    hard = np.asarray(hard, dtype=bool)
-    n_hard, n_easy = int(hard.sum()), int((~hard).sum())
-    n_new = int(ratio * n_easy) - n_hard
-    if n_hard == 0 or n_easy == 0 or n_new <= 0:
-        return np.zeros((0, features.shape[1]), dtype=features.dtype)
+    """`n_new` new hard-state feature vectors (n_new, D), each interpolated by imbalanced-
+    learn's SMOTE between a hard row and one of its `k_neighbors` nearest hard neighbours.
+
+    Only the hard rows are needed: SMOTE's neighbours are searched within the minority class.
+    imbalanced-learn wants a second class present, so one placeholder row of class 0 is
+    passed along and never interpolated. With one hard row SMOTE degenerates to copies of it;
+    with none there is nothing to interpolate.
+    """
+    hard_features = np.asarray(hard_features)
+    n_hard, dim = hard_features.shape
+    if n_hard == 0 or n_new <= 0:
+        return np.zeros((0, dim), dtype=hard_features.dtype)
     if n_hard == 1:
-        return np.repeat(features[hard], n_new, axis=0)
+        return np.repeat(hard_features, n_new, axis=0)
     from imblearn.over_sampling import SMOTE
 
+    placeholder = np.zeros((1, dim), dtype=hard_features.dtype)
+    x = np.concatenate([hard_features, placeholder])
+    y = np.concatenate([np.ones(n_hard, np.int64), [0]])
     sampler = SMOTE(
-        sampling_strategy=ratio, k_neighbors=min(k_neighbors, n_hard - 1), random_state=seed
+        sampling_strategy={1: n_hard + n_new},
+        k_neighbors=min(k_neighbors, n_hard - 1),
+        random_state=seed,
     )
-    resampled, _ = sampler.fit_resample(features, hard.astype(np.int64))
-    return resampled[len(features) :]  # imblearn appends the synthetic rows
+    resampled, _ = sampler.fit_resample(x, y)
+    return resampled[len(x) :]  # imblearn appends the synthetic rows
 
 
 def temporal_neighbours(arrays: AtariHeadArrays) -> tuple[np.ndarray, np.ndarray]:
@@ -334,16 +358,16 @@ def temporal_smote(
     hard: np.ndarray,
     prev_ok: np.ndarray,
     next_ok: np.ndarray,
-    ratio: float,
+    increase: float,
     rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """New hard samples (i, j, lam) among `rows`: i a hard row, j its previous or next row in
-    the same segment (and in `rows`), lam ~ U(0, 0.5), so that (hard + M) / easy = `ratio`."""
+    """New hard samples (i, j, lam) among `rows`, `increase` per hard row: i a hard row, j its
+    previous or next row in the same segment (and in `rows`), lam ~ U(0, 0.5)."""
     rows = np.asarray(rows)
     member = np.zeros(len(hard) + 1, dtype=bool)
     member[rows] = True
     is_hard = hard[rows]
-    n_new = int(ratio * int((~is_hard).sum())) - int(is_hard.sum())
+    n_new = smote_count(int(is_hard.sum()), increase)
     candidates = rows[is_hard]
     has_prev = prev_ok[candidates] & member[np.maximum(candidates - 1, 0)]
     has_next = next_ok[candidates] & member[candidates + 1]
@@ -387,6 +411,22 @@ def _atari_loss(
     return diff.kl_weight * kl + diff.focal_weight * fl, {"kl": kl.item(), "focal": fl.item()}
 
 
+def iou_tagil(pred: torch.Tensor, target_mask: torch.Tensor) -> torch.Tensor:
+    """Gaze IoU as the TAGIL reference code computes it (its `iou_metric`), per map (B,).
+
+    The predicted region is where the predicted distribution `pred` (B, 1, H, W) exceeds the
+    mean + std of the whole batch's predicted values (one threshold for the batch, as there);
+    the target region `target_mask` (B, 1, H, W) bool is `tagil_target_masks`. Two empty
+    regions score 0.
+    """
+    p = pred.double()
+    a = p > p.mean() + p.std(correction=0)  # tf.reduce_std is the population std
+    b = target_mask.bool()
+    inter = (a & b).flatten(1).sum(dim=1).double()
+    union = (a | b).flatten(1).sum(dim=1).double()
+    return torch.where(union > 0, inter / union.clamp(min=1), torch.zeros_like(union))
+
+
 @torch.no_grad()
 def evaluate_atari_model(
     model: GazeModel,
@@ -396,9 +436,9 @@ def evaluate_atari_model(
     n_images: int = 0,
     device: torch.device | str = "cpu",
 ) -> tuple[dict[str, float], torch.Tensor | None]:
-    """Validation: loss, gaze metrics (IoU@0.3, KL, CC, NSS, AUC-Judd, SIM) of the predicted
-    distribution, and for T-Gaze difficulty accuracy, recall on hard states and the fraction
-    predicted hard."""
+    """Validation: loss, gaze metrics (IoU@0.3, TAGIL's IoU, KL, CC, NSS, AUC-Judd, SIM) of the
+    predicted distribution, and for T-Gaze difficulty accuracy, recall on hard states and the
+    fraction predicted hard beside the true fraction."""
     model.eval()
     mean = _Mean()
     correct = hard_total = hard_found = predicted_hard = 0
@@ -414,9 +454,11 @@ def evaluate_atari_model(
         fixations = torch.from_numpy(data.val_fixations[s : s + batch_size]).to(device)
         fixations = fixations.float()[:, None]
         scores = all_metrics(probs, x["gaze"], fixations)
-        mean.add(
-            {"loss": float(loss), **parts, **{k: scores[k] for k in ATARI_GAZE_METRICS}}, len(r)
-        )
+        scores = {k: scores[k] for k in ATARI_GAZE_METRICS}
+        if data.val_tagil_masks is not None:
+            masks = torch.from_numpy(data.val_tagil_masks[s : s + batch_size]).to(device)
+            scores["iou_tagil"] = float(iou_tagil(probs, masks[:, None]).mean())
+        mean.add({"loss": float(loss), **parts, **scores}, len(r))
         if logits is not None:
             pred_hard = logits.argmax(dim=1).bool()
             correct += int((pred_hard == hard).sum())
@@ -470,7 +512,7 @@ def train_atari_model(
         samples, synthetic = real, np.zeros((0, 1), dtype=np.float32)
         if smote == "temporal":
             i, j, lam = temporal_smote(
-                data.train_rows, data.hard, *neighbours, diff.smote_ratio, rng
+                data.train_rows, data.hard, *neighbours, diff.smote_increase, rng
             )
             samples = _Samples(
                 np.concatenate([real.i, i]),
@@ -479,13 +521,13 @@ def train_atari_model(
                 np.concatenate([real.hard, np.ones(len(i), dtype=bool)]),
             )
         elif smote == "feature":
+            hard_rows = data.train_rows[real.hard]
             features = _features_of(
-                model, data.arrays, data.train_rows, settings.batch_size, settings.device
+                model, data.arrays, hard_rows, settings.batch_size, settings.device
             )
             synthetic = smote_features(
                 features,
-                real.hard,
-                diff.smote_ratio,
+                smote_count(len(hard_rows), diff.smote_increase),
                 diff.smote_k_neighbors,
                 int(rng.integers(2**31)),
             )
@@ -536,16 +578,13 @@ def train_atari_model(
     return metrics
 
 
-def atari_fixation_maps(
-    labels_by_trial: dict[int, Any], arrays: AtariHeadArrays, rows: np.ndarray
-) -> np.ndarray:
-    """(len(rows), R, R) bool maps of the pixels holding a gaze sample (for NSS and AUC-Judd),
-    from each trial's `AtariHeadLabels` matched to the cached rows by frame id."""
+def _val_points(labels_by_trial: dict[int, Any], arrays: AtariHeadArrays, rows: np.ndarray):
+    """(n, gaze points (K, 2) in R x R map pixels) of each cached row, from its trial's
+    `AtariHeadLabels` matched by frame id."""
     from gazebench.envs.atari import ATARI_FRAME_HEIGHT, ATARI_FRAME_WIDTH
     from gazebench.gaze.heatmap import rescale_points
 
     r = int(arrays.frames.shape[-1])
-    maps = np.zeros((len(rows), r, r), dtype=bool)
     index = {
         tid: {fid: k for k, fid in enumerate(labels.frame_ids)}
         for tid, labels in labels_by_trial.items()
@@ -554,15 +593,63 @@ def atari_fixation_maps(
     frame_ids = np.asarray(arrays.frame_id)[rows]
     for n, (tid, fid) in enumerate(zip(trial_ids, frame_ids, strict=True)):
         labels = labels_by_trial[int(tid)]
-        pts = rescale_points(
-            labels.gaze(index[int(tid)][str(fid)]),
-            (ATARI_FRAME_WIDTH, ATARI_FRAME_HEIGHT),
-            (r, r),
+        yield (
+            n,
+            rescale_points(
+                labels.gaze(index[int(tid)][str(fid)]),
+                (ATARI_FRAME_WIDTH, ATARI_FRAME_HEIGHT),
+                (r, r),
+            ),
         )
+
+
+def atari_fixation_maps(
+    labels_by_trial: dict[int, Any], arrays: AtariHeadArrays, rows: np.ndarray
+) -> np.ndarray:
+    """(len(rows), R, R) bool maps of the pixels holding a gaze sample (for NSS and AUC-Judd),
+    from each trial's `AtariHeadLabels` matched to the cached rows by frame id."""
+    r = int(arrays.frames.shape[-1])
+    maps = np.zeros((len(rows), r, r), dtype=bool)
+    for n, pts in _val_points(labels_by_trial, arrays, rows):
         col = np.clip(np.floor(pts[:, 0]).astype(int), 0, r - 1)
         row = np.clip(np.floor(pts[:, 1]).astype(int), 0, r - 1)
         maps[n, row, col] = True
     return maps
+
+
+# TAGIL reference code's gaze map at 84 px: a filled circle of radius 1 px per gaze sample,
+# blurred by a 17 x 17 Gaussian (OpenCV's sigma for that size), summed and clipped to [0, 1].
+_TAGIL_MAP_PX, _TAGIL_BLUR_PX, _TAGIL_DOT_RADIUS_PX = 84, 17, 1
+
+
+def tagil_target_masks(
+    labels_by_trial: dict[int, Any], arrays: AtariHeadArrays, rows: np.ndarray
+) -> np.ndarray:
+    """(len(rows), R, R) bool: TAGIL's gazed region, its raw clipped gaze map above 0.3.
+
+    The raw map is built as the TAGIL reference code builds its targets (not our
+    sum-normalised one): per gaze sample a filled circle of radius 1 px, blurred by a 17 x 17
+    Gaussian, the blurs summed and clipped to [0, 1]; at R != 84 px both sizes scale by R / 84.
+    """
+    import cv2
+
+    r = int(arrays.frames.shape[-1])
+    scale = r / _TAGIL_MAP_PX
+    ksize = max(1, int(round(_TAGIL_BLUR_PX * scale)) // 2 * 2 + 1)
+    radius = max(1, int(round(_TAGIL_DOT_RADIUS_PX * scale)))
+    dot = np.zeros((2 * radius + 1, 2 * radius + 1), np.float32)
+    cv2.circle(dot, (radius, radius), radius, 1.0, -1)
+    masks = np.zeros((len(rows), r, r), dtype=bool)
+    for n, pts in _val_points(labels_by_trial, arrays, rows):
+        col = np.floor(pts[:, 0]).astype(int)
+        row = np.floor(pts[:, 1]).astype(int)
+        inside = (col >= 0) & (col < r) & (row >= 0) & (row < r)
+        counts = np.zeros((r, r), np.float32)
+        np.add.at(counts, (row[inside], col[inside]), 1.0)
+        dots = cv2.filter2D(counts, -1, dot, borderType=cv2.BORDER_CONSTANT)
+        raw = cv2.GaussianBlur(dots, (ksize, ksize), 0)  # OpenCV's default border, as there
+        masks[n] = np.clip(raw, 0.0, 1.0) > TAGIL_IOU_TARGET_THRESHOLD
+    return masks
 
 
 __all__ = [
@@ -572,13 +659,17 @@ __all__ = [
     "GazeTrainSettings",
     "IMAGE_LOSSES",
     "SMOTE_MODES",
+    "TAGIL_IOU_TARGET_THRESHOLD",
     "atari_fixation_maps",
     "atari_inputs",
     "evaluate_atari_model",
     "evaluate_image_model",
     "image_loss",
+    "iou_tagil",
     "side_by_side",
+    "smote_count",
     "smote_features",
+    "tagil_target_masks",
     "temporal_neighbours",
     "temporal_smote",
     "train_atari_model",

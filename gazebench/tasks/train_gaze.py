@@ -4,8 +4,9 @@
   (`dataset=salicon dataset.root=...`); with `dataset.root=null` a kitchen-gaze set is written
   into the run dir first, so the command works offline out of the box.
 - Atari gaze nets (`model=agil|tgaze`) train on Atari-HEAD (`dataset=atari_head
-  dataset.root=... dataset.game=breakout`), split by load_trial chains and preprocessed into a
-  cache; with `dataset.root=null` synthetic demonstrations are written into the run dir first.
+  dataset.root=... dataset.game=breakout`), split by load_trial chains (`dataset.split_seed`)
+  and preprocessed into a cache; with `dataset.root=null` a synthetic set is written once under
+  `dataset.cache_dir`, the same one train-tagil reads.
 
 Outputs in the run dir: `gaze.pt` (`gazebench.gaze.models.to_checkpoint`: the model's name,
 kind "image" or "atari", constructor kwargs and weights, plus the input resolution, the final
@@ -26,9 +27,9 @@ from typing import Any
 import numpy as np
 import torch
 from hydra.utils import get_class, instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
-from gazebench.gaze.data import ON_ERROR_CHOICES, DatasetError
+from gazebench.gaze.data import DatasetError
 from gazebench.gaze.models import ATARI_KIND, GAZE_MODELS, IMAGE_KIND, GazeModel, to_checkpoint
 from gazebench.gaze.train import (
     IMAGE_LOSSES,
@@ -52,13 +53,11 @@ log = logging.getLogger(__name__)
 GAZE_FILE = "gaze.pt"
 DATASET_KINDS = {"salicon": IMAGE_KIND, "atari_head": ATARI_KIND}
 # Keys of a conf/model/*.yaml that describe the model rather than construct it.
-_MODEL_META_KEYS = ("name", "default_loss")
+_MODEL_META_KEYS = ("name", "default_loss", "default_smote")
 # The smallest input each model's convolutions accept: AGIL's encoder (8/4, 4/2, 3/1) needs 36
 # px; ResNet18 downsamples 32 times; FastHeatmap 8 times.
 _MIN_RESOLUTION = {"fast_heatmap": 8, "resnet_heatmap": 32, "agil": 36, "tgaze": 36}
 _FLOW_CHANNELS = {"dxdy": 2, "magnitude": 1}
-# A synthetic Atari-HEAD set chains trial 2 to trial 1, so it needs 3 trials for two chains.
-_MIN_SYNTH_TRIALS = 3
 
 
 def _model_class(cfg: DictConfig) -> type[GazeModel]:
@@ -91,20 +90,12 @@ def _validate_image_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
 
 
 def _validate_atari_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
-    from gazebench.gaze.data.atari_head import normalise_game_name
-    from gazebench.gaze.data.atari_synth import synth_games
-    from gazebench.gaze.flow import FLOW_MODES
+    from gazebench.gaze.data.atari_cache import validate_atari_head_config
 
-    require_int(cfg, "dataset.resolution", minimum=_MIN_RESOLUTION[cls.model_name])
-    require_int(cfg, "dataset.frame_stack", minimum=1)
-    require_number(cfg, "dataset.val_fraction", 0.0, 1.0, low_inclusive=False, high_inclusive=False)
-    flow_mode = require_choice(cfg, "dataset.flow_mode", FLOW_MODES)
-    require_choice(cfg, "dataset.on_error", ON_ERROR_CHOICES)
-    require_int(cfg, "dataset.threads", minimum=1)
-    require_number(cfg, "dataset.hard_threshold_ms", low=0.0)
-    if OmegaConf.select(cfg, "dataset.gaze_sigma_px") is not None:
-        require_number(cfg, "dataset.gaze_sigma_px", low=0.0)
-    if cls.model_name == "tgaze":
+    with _dataset_errors():
+        validate_atari_head_config(cfg, _MIN_RESOLUTION[cls.model_name])
+    flow_mode = str(cfg.dataset.flow_mode)
+    if "flow_channels" in cfg.model:  # both Atari nets have flow and saliency branches
         flow = require_int(cfg, "model.flow_channels", minimum=0)
         if flow not in (0, _FLOW_CHANNELS[flow_mode]):
             raise ConfigError(
@@ -112,27 +103,14 @@ def _validate_atari_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
                 f"{_FLOW_CHANNELS[flow_mode]} flow channels (or use 0 to drop the branch)"
             )
         require_choice(cfg, "model.saliency_channels", (0, 1))
-    root = OmegaConf.select(cfg, "dataset.root")
-    if root is not None:
-        if not Path(str(root)).is_dir():
-            raise ConfigError(f"dataset.root={root}: no such folder")
-        return
-    games = synth_games()
-    game = str(OmegaConf.select(cfg, "dataset.synth.game"))
-    if normalise_game_name(game) not in {normalise_game_name(g) for g in games}:
-        raise ConfigError(
-            f"dataset.game={game!r}: has no synthetic demonstrator to generate data with "
-            f"(dataset.root=null); choose one of {', '.join(games)} or set dataset.root"
-        )
-    trials = require_int(cfg, "dataset.synth.trials", minimum=1)
-    if trials < _MIN_SYNTH_TRIALS:
-        raise ConfigError(
-            f"dataset.synth.trials={trials}: a synthetic set needs >= {_MIN_SYNTH_TRIALS} trials "
-            "for a train/val split by load_trial chains (trial 2 continues trial 1)"
-        )
-    require_int(cfg, "dataset.synth.frames", minimum=1)
-    require_int(cfg, "dataset.synth.frameskip", minimum=1)
-    require_number(cfg, "dataset.synth.repeat_action_probability", 0.0, 1.0)
+
+
+def _normalise_game(cfg: DictConfig) -> None:
+    """Carry dataset.game in ALE's spelling from here on (any spelling is accepted)."""
+    from gazebench.gaze.data.atari_head import ale_game_name
+
+    with open_dict(cfg):
+        cfg.dataset.game = ale_game_name(str(cfg.dataset.game))
 
 
 def validate(cfg: DictConfig) -> None:
@@ -172,8 +150,9 @@ def validate(cfg: DictConfig) -> None:
     if name == "tgaze":
         for key in ("kl_weight", "focal_weight", "focal_gamma", "weight_decay"):
             require_number(cfg, f"difficulty.{key}", low=0.0)
-        require_number(cfg, "difficulty.focal_alpha", 0.0, 1.0)
-        require_number(cfg, "difficulty.smote_ratio", 0.0, 1.0, low_inclusive=False)
+        if cfg.difficulty.focal_alpha is not None:
+            require_number(cfg, "difficulty.focal_alpha", 0.0, 1.0)
+        require_number(cfg, "difficulty.smote_increase", low=0.0)
         require_int(cfg, "difficulty.smote_k_neighbors", minimum=1)
     if cls.kind == IMAGE_KIND:
         _validate_image_dataset(cfg, cls)
@@ -220,82 +199,46 @@ def _image_data(cfg: DictConfig, run_dir: Path) -> tuple[Any, Any, dict[str, Any
     return train, val, info
 
 
-def _atari_data(cfg: DictConfig, run_dir: Path) -> tuple[AtariGazeData, dict[str, Any]]:
-    from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
-    from gazebench.gaze.data.atari_head import AtariHeadDataset, split_trials
-    from gazebench.gaze.data.atari_synth import write_synth_from_config
+def _atari_data(cfg: DictConfig) -> tuple[AtariGazeData, dict[str, Any]]:
+    from gazebench.gaze.data.atari_cache import load_atari_head_split
+    from gazebench.gaze.train import tagil_target_masks
 
     ds = cfg.dataset
-    info: dict[str, Any] = {"name": ds.name, "game": str(ds.game)}
-    if ds.root is None:
-        root = run_dir / "atari_head"
-        s = ds.synth
-        write_synth_from_config(root, s, int(cfg.seed), overwrite=False)
-        # A set made for this run only caches inside it, not in the shared cache.
-        cache_dir = run_dir / "cache"
-        info["generated"] = True
-    else:
-        root, cache_dir = Path(str(ds.root)), Path(str(ds.cache_dir))
-        info["generated"] = False
-    info["root"] = str(root)
-    settings = AtariPreprocessSettings(
-        resolution=int(ds.resolution),
-        frame_stack=int(ds.frame_stack),
-        flow_mode=str(ds.flow_mode),
-        gaze_sigma_px=None if ds.gaze_sigma_px is None else float(ds.gaze_sigma_px),
-        threads=int(ds.threads),
-    )
-    with AtariHeadDataset(root, str(ds.game), on_error=str(ds.on_error)) as dataset:
-        train_trials, val_trials = split_trials(
-            dataset.trials, float(ds.val_fraction), int(cfg.seed)
-        )
-        if not val_trials:
-            chains = len({t.chain_id for t in dataset.trials})
+    split = load_atari_head_split(ds, val_labels=True)
+    arrays = split.arrays
+    has_gaze = np.asarray(arrays.has_gaze)
+    train_rows = split.rows(split.train_trials)
+    val_rows = split.rows(split.val_trials)
+    train_rows, val_rows = train_rows[has_gaze[train_rows]], val_rows[has_gaze[val_rows]]
+    for name, rows in (("train", train_rows), ("val", val_rows)):
+        if not len(rows):
             raise DatasetError(
-                f"dataset split 'val' of {root} (game {dataset.game}) is empty: its "
-                f"{len(dataset.trials)} trials form {chains} load_trial chain(s), and a split "
-                "needs at least two"
+                f"dataset split '{name}' of {split.root} (game {split.game}) is empty: "
+                "none of its frames has gaze samples"
             )
-        t0 = time.perf_counter()
-        arrays = load_or_build_cache(dataset, cache_dir, settings)
-        log.info(
-            "Atari-HEAD cache %s (%s, %.1f s): %d frames",
-            arrays.path,
-            "hit" if arrays.cache_hit else "built",
-            time.perf_counter() - t0,
-            len(arrays),
-        )
-        has_gaze = np.asarray(arrays.has_gaze)
-        trial_id = np.asarray(arrays.trial_id)
-
-        def rows_of(trials: list) -> np.ndarray:
-            return np.flatnonzero(np.isin(trial_id, [t.trial_id for t in trials]) & has_gaze)
-
-        train_rows, val_rows = rows_of(train_trials), rows_of(val_trials)
-        for split, rows in (("train", train_rows), ("val", val_rows)):
-            if not len(rows):
-                raise DatasetError(
-                    f"dataset split '{split}' of {root} (game {dataset.game}) is empty: "
-                    "none of its frames has gaze samples"
-                )
-        labels = {t.trial_id: dataset.read_labels(t) for t in val_trials}
-        val_fixations = atari_fixation_maps(labels, arrays, val_rows)
+    val_fixations = atari_fixation_maps(split.val_labels, arrays, val_rows)
+    tagil_masks = tagil_target_masks(split.val_labels, arrays, val_rows)
     hard = arrays.hard(float(ds.hard_threshold_ms))
-    info.update(
-        {
-            "cache": str(arrays.path),
-            "trials": {
-                "train": [t.trial_id for t in train_trials],
-                "val": [t.trial_id for t in val_trials],
-            },
-            "frames": {"train": int(len(train_rows)), "val": int(len(val_rows))},
-            "hard_fraction": {
-                "train": float(hard[train_rows].mean()),
-                "val": float(hard[val_rows].mean()),
-            },
-        }
-    )
-    return AtariGazeData(arrays, train_rows, val_rows, val_fixations, hard), info
+    info: dict[str, Any] = {
+        "name": ds.name,
+        "game": str(ds.game),
+        "generated": split.synthetic,
+        "root": str(split.root),
+        "cache": str(arrays.path),
+        "absent_trials": split.absent_trials,
+        "trials": {
+            "train": [t.trial_id for t in split.train_trials],
+            "val": [t.trial_id for t in split.val_trials],
+        },
+        "frames": {"train": int(len(train_rows)), "val": int(len(val_rows))},
+        "hard_states": {"train": int(hard[train_rows].sum()), "val": int(hard[val_rows].sum())},
+        "hard_fraction": {
+            "train": float(hard[train_rows].mean()),
+            "val": float(hard[val_rows].mean()),
+        },
+    }
+    data = AtariGazeData(arrays, train_rows, val_rows, val_fixations, hard, tagil_masks)
+    return data, info
 
 
 def _build_model(cfg: DictConfig) -> GazeModel:
@@ -326,7 +269,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         if cls.kind == IMAGE_KIND:
             train_set, val_set, data_info = _image_data(cfg, run_dir)
         else:
-            atari, data_info = _atari_data(cfg, run_dir)
+            _normalise_game(cfg)
+            atari, data_info = _atari_data(cfg)
     settings = GazeTrainSettings(
         epochs=int(cfg.gaze_train.epochs),
         batch_size=int(cfg.gaze_train.batch_size),
@@ -372,16 +316,23 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                         hard_threshold_ms=float(cfg.dataset.hard_threshold_ms),
                         kl_weight=float(d.kl_weight),
                         focal_weight=float(d.focal_weight),
-                        focal_alpha=float(d.focal_alpha),
+                        focal_alpha=None if d.focal_alpha is None else float(d.focal_alpha),
                         focal_gamma=float(d.focal_gamma),
                         weight_decay=float(d.weight_decay),
                         smote=str(cfg.smote),
-                        smote_ratio=float(d.smote_ratio),
+                        smote_increase=float(d.smote_increase),
                         smote_k_neighbors=int(d.smote_k_neighbors),
                     )
                 metrics = train_atari_model(model, atari, settings, diff, logger, on_epoch)
     finally:
         logger.close()
+    if "eval/predicted_hard_fraction" in metrics:
+        log.info(
+            "difficulty head: predicts %.3f of validation states hard (true %.3f), recall %.3f",
+            metrics["eval/predicted_hard_fraction"],
+            metrics["eval/hard_fraction"],
+            metrics["eval/hard_recall"],
+        )
     gaze_path = save_checkpoint(run_dir / GAZE_FILE, payload(settings.epochs, metrics))
     write_summary(
         cfg,
@@ -392,5 +343,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         epochs=settings.epochs,
         dataset=data_info,
         wall_s=time.perf_counter() - started,
+        **({"smote": str(cfg.smote)} if cls.kind == ATARI_KIND else {}),
     )
     return metrics

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import os
 import re
@@ -53,10 +54,13 @@ from gazebench.gaze.data.atari_head import (
     AtariHeadTrial,
     atari_head_gaze_sigma_px,
     decode_png,
+    split_trials,
 )
 from gazebench.gaze.flow import FLOW_MODES, farneback_flow, farneback_flow_sequence, flow_features
 from gazebench.gaze.heatmap import fixation_heatmaps, rescale_points
 from gazebench.gaze.saliency import itti_koch_saliency_batch
+
+logger = logging.getLogger(__name__)
 
 CACHE_VERSION = 1
 _DECODE_BATCH = 32  # frames per decode + saliency task
@@ -221,6 +225,136 @@ def load_or_build_cache(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return AtariHeadArrays(final, cache_hit=False)
+
+
+@dataclass
+class AtariHeadSplit:
+    """A dataset's cached arrays and its train / validation trials (whole load_trial chains)."""
+
+    root: Path
+    game: str  # as meta_data.csv names it, e.g. "breakout", "ms_pacman"
+    synthetic: bool
+    arrays: AtariHeadArrays
+    train_trials: list[AtariHeadTrial]
+    val_trials: list[AtariHeadTrial]
+    val_labels: dict[int, AtariHeadLabels]  # trial id -> labels, when asked for
+    absent_trials: int  # listed in meta_data.csv, not downloaded
+
+    def rows(self, trials: Sequence[AtariHeadTrial]) -> np.ndarray:
+        return self.arrays.rows_of_trials([t.trial_id for t in trials])
+
+
+def load_atari_head_split(node: Any, val_labels: bool = False) -> AtariHeadSplit:
+    """Open the data a conf/dataset/atari_head node names, split it and preprocess it once.
+
+    `node.root` null: the synthetic set of `node.synth` (written once under `node.cache_dir`,
+    `atari_synth.synthetic_root`). The trials are split by whole load_trial chains with
+    `node.split_seed`; a split without validation trials is a `DatasetError`. With
+    `val_labels`, the validation trials' labels are read too (gaze samples for the metrics).
+    """
+    from gazebench.gaze.data.atari_synth import synthetic_root
+
+    synthetic = node.root is None
+    if synthetic:
+        root = synthetic_root(node.synth, int(node.synth.seed), node.cache_dir)
+    else:
+        root = Path(str(node.root)).expanduser()
+    settings = AtariPreprocessSettings(
+        resolution=int(node.resolution),
+        frame_stack=int(node.frame_stack),
+        flow_mode=str(node.flow_mode),
+        gaze_sigma_px=None if node.gaze_sigma_px is None else float(node.gaze_sigma_px),
+        threads=int(node.threads),
+    )
+    with AtariHeadDataset(root, str(node.game), on_error=str(node.on_error)) as dataset:
+        train, val = split_trials(dataset.trials, float(node.val_fraction), int(node.split_seed))
+        if not val:
+            chains = len({t.chain_id for t in dataset.trials})
+            raise DatasetError(
+                f"dataset split 'val' of {root} (game {dataset.game}) is empty: its "
+                f"{len(dataset.trials)} trials form {chains} load_trial chain(s), and a split "
+                "needs at least two"
+            )
+        t0 = time.perf_counter()
+        arrays = load_or_build_cache(dataset, node.cache_dir, settings)
+        logger.info(
+            "Atari-HEAD %s: %d frames, cache %s (%s, %.1f s)",
+            dataset.game,
+            len(arrays),
+            arrays.path,
+            "hit" if arrays.cache_hit else "built",
+            time.perf_counter() - t0,
+        )
+        labels = {t.trial_id: dataset.read_labels(t) for t in val} if val_labels else {}
+        return AtariHeadSplit(
+            root=root,
+            game=dataset.game,
+            synthetic=synthetic,
+            arrays=arrays,
+            train_trials=train,
+            val_trials=val,
+            val_labels=labels,
+            absent_trials=dataset.absent_trials,
+        )
+
+
+# A synthetic set chains trial 2 to trial 1, so it needs 3 trials for two chains.
+_MIN_SYNTH_TRIALS = 3
+
+
+def validate_atari_head_config(cfg: Any, min_resolution: int, key: str = "dataset") -> str:
+    """Check the conf/dataset/atari_head node at `cfg.<key>`; return its game in ALE's spelling.
+
+    Every problem is a one-line `ConfigError` naming the field (or, for a root that does not
+    open, the loader's one-line `DatasetError`).
+    """
+    from omegaconf import OmegaConf
+
+    from gazebench.gaze.data import ON_ERROR_CHOICES
+    from gazebench.gaze.data.atari_head import ale_game_name, normalise_game_name
+    from gazebench.gaze.data.atari_synth import synth_games
+    from gazebench.runtime.errors import ConfigError
+    from gazebench.runtime.validate import require_choice, require_int, require_number
+
+    raw_game = str(OmegaConf.select(cfg, f"{key}.game"))
+    try:
+        game = ale_game_name(raw_game)
+    except ValueError as e:
+        raise ConfigError(f"{key}.game={raw_game!r}: {e}") from None
+    require_int(cfg, f"{key}.resolution", minimum=min_resolution)
+    require_int(cfg, f"{key}.frame_stack", minimum=1)
+    require_number(cfg, f"{key}.val_fraction", 0.0, 1.0, low_inclusive=False, high_inclusive=False)
+    require_int(cfg, f"{key}.split_seed")
+    require_choice(cfg, f"{key}.flow_mode", FLOW_MODES)
+    require_choice(cfg, f"{key}.on_error", ON_ERROR_CHOICES)
+    require_int(cfg, f"{key}.threads", minimum=1)
+    require_number(cfg, f"{key}.hard_threshold_ms", low=0.0)
+    if OmegaConf.select(cfg, f"{key}.gaze_sigma_px") is not None:
+        require_number(cfg, f"{key}.gaze_sigma_px", low=0.0)
+    root = OmegaConf.select(cfg, f"{key}.root")
+    if root is not None:
+        path = Path(str(root)).expanduser()
+        if not path.is_dir():
+            raise ConfigError(f"{key}.root={root}: no such folder")
+        AtariHeadDataset(path, game, on_error=str(OmegaConf.select(cfg, f"{key}.on_error"))).close()
+        return game
+    games = synth_games()
+    if normalise_game_name(game) not in {normalise_game_name(g) for g in games}:
+        raise ConfigError(
+            f"{key}.game={raw_game!r}: has no synthetic demonstrator to generate data with "
+            f"({key}.root=null); choose one of {', '.join(games)} or set {key}.root"
+        )
+    trials = require_int(cfg, f"{key}.synth.trials", minimum=1)
+    if trials < _MIN_SYNTH_TRIALS:
+        raise ConfigError(
+            f"{key}.synth.trials={trials}: a synthetic set needs >= {_MIN_SYNTH_TRIALS} trials "
+            "for a train/val split by load_trial chains (trial 2 continues trial 1)"
+        )
+    require_int(cfg, f"{key}.synth.frames", minimum=1)
+    require_int(cfg, f"{key}.synth.frameskip", minimum=1)
+    require_int(cfg, f"{key}.synth.seed")
+    require_number(cfg, f"{key}.synth.repeat_action_probability", 0.0, 1.0)
+    return game
 
 
 @dataclass

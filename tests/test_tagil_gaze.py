@@ -1,0 +1,71 @@
+"""TAGIL's gaze side: its IoU definition, its gaze-map targets, and a T-Gaze difficulty head
+that learns to find hard states on the synthetic demonstrations."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from gazebench.gaze.metrics import iou_at
+from gazebench.gaze.train import TAGIL_IOU_TARGET_THRESHOLD, iou_tagil, tagil_target_masks
+
+
+def test_iou_tagil_thresholds_the_prediction_at_the_batch_mean_plus_std():
+    pred = torch.zeros(3, 1, 4, 4)
+    pred[0, 0, 0, :2] = 0.5  # two pixels
+    pred[1, 0, 3, 3] = 1.0  # one pixel
+    pred[2] = 1 / 16  # uniform: below the batch's mean + std everywhere
+    target = torch.zeros(3, 1, 4, 4, dtype=torch.bool)
+    target[0, 0, 0, 0] = True
+    target[1, 0, 2, 2] = True
+    # mean + std over all 48 values: 0.0625 + 0.169 = 0.232 -> {(0,0), (0,1)}, {(3,3)}, {}
+    scores = iou_tagil(pred, target)
+    assert scores.tolist() == pytest.approx([0.5, 0.0, 0.0])
+    # our iou@0.3 min-max scales each map instead: the uniform map is empty there as well,
+    # but a lone map's threshold does not depend on the others in its batch
+    alone = iou_tagil(pred[2:], torch.ones(1, 1, 4, 4, dtype=torch.bool))
+    assert alone.tolist() == [0.0]  # a constant batch: nothing exceeds mean + std
+    assert iou_at(pred[:1], target[:1].float()).item() == pytest.approx(0.5)
+
+
+def _reference_tagil_map(points_xy: np.ndarray) -> np.ndarray:
+    """The TAGIL code's gaze map at 84 px, one sample at a time (its generate_gaze_map)."""
+    gaze_map = np.zeros((84, 84), np.float32)
+    for x, y in points_xy:
+        x, y = int(x * 84 / 160), int(y * 84 / 210)
+        if 0 <= x < 84 and 0 <= y < 84:
+            temp = np.zeros((84, 84), np.float32)
+            cv2.circle(temp, (x, y), 1, 1, -1)
+            gaze_map += cv2.GaussianBlur(temp, (17, 17), 0)
+    return np.clip(gaze_map, 0, 1)
+
+
+def test_tagil_target_masks_match_the_reference_construction():
+    rng = np.random.default_rng(0)
+    frames = [
+        np.array([[80.0, 100.0]]),  # one sample: a peak of ~0.09, below 0.3
+        np.repeat([[80.0, 100.0]], 20, axis=0),  # a fixation: a blob around it
+        np.concatenate([rng.normal([40, 60], 3, (150, 2)), rng.normal([120, 180], 3, (60, 2))]),
+        np.array([[1.0, 1.0]] * 30),  # at the corner: the blur meets the border
+    ]
+    offsets = np.cumsum([0] + [len(f) for f in frames])
+    labels = SimpleNamespace(
+        frame_ids=[str(i) for i in range(len(frames))],
+        gaze=lambda i: np.concatenate(frames)[offsets[i] : offsets[i + 1]],
+    )
+    arrays = SimpleNamespace(
+        frames=np.zeros((len(frames), 84, 84), np.uint8),
+        trial_id=np.zeros(len(frames), np.int32),
+        frame_id=np.array(labels.frame_ids),
+    )
+    masks = tagil_target_masks({0: labels}, arrays, np.arange(len(frames)))
+    for mask, points in zip(masks, frames, strict=True):
+        np.testing.assert_array_equal(
+            mask, _reference_tagil_map(points) > TAGIL_IOU_TARGET_THRESHOLD
+        )
+    assert not masks[0].any() and masks[1].any() and masks[1][int(100 * 84 / 210), 42]
+    assert masks[2].sum() > masks[1].sum() and masks[3][0, 0]
