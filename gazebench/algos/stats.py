@@ -1,12 +1,21 @@
-"""Statistics for ablation tables: mean ± std per group and Welch's t-test between groups.
+"""Statistics for ablation tables: mean ± std, bootstrap CIs, IQM, Welch's t-test and Holm.
+
+A cell's scores are a (runs × episodes) matrix: one row per seed, one column per eval
+episode (eval episode k gets the same layout in every run, so a column is a stratum). Without
+per-episode scores (BC accuracy, a gaze net's IoU, PPO's train window) the matrix has one
+column. The interval estimates follow rliable (Agarwal et al. 2021, "Deep RL at the Edge of
+the Statistical Precipice"): the interquartile mean (IQM) over all runs × episodes, and
+percentile CIs from the stratified bootstrap (runs resampled within each column).
 
 TAGIL's Table 2 compares BC, AGIL and TAGIL by accuracy over repeated runs (mean ± std) and
-tests TAGIL against AGIL; Welch's test does not assume the two groups share a variance.
+tests TAGIL against AGIL; Welch's test does not assume the two groups share a variance. A table
+with several comparisons reports Holm–Bonferroni adjusted p-values (Holm 1979).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Hashable, Iterable, Mapping, Sequence
 from typing import Any
 
@@ -25,6 +34,148 @@ def welch_ttest(a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
         raise ValueError(f"welch_ttest needs >= 2 values per group, got {len(a)} and {len(b)}")
     result = stats.ttest_ind(a, b, equal_var=False)
     return float(result.statistic), float(result.pvalue)
+
+
+def holm(pvalues: Sequence[float]) -> list[float]:
+    """Holm–Bonferroni adjusted p-values (Holm 1979), in the input order.
+
+    The k-th smallest of m p-values becomes max over j <= k of (m - j + 1) * p_(j), capped at
+    1. Rejecting where the adjusted p < alpha controls the family-wise error rate at alpha.
+    NaN p-values (a test that could not run) stay NaN and do not count towards m.
+    """
+    p = np.asarray(pvalues, dtype=np.float64)
+    out = np.full(len(p), math.nan)
+    finite = np.flatnonzero(np.isfinite(p))
+    m = len(finite)
+    order = finite[np.argsort(p[finite], kind="stable")]
+    running = 0.0
+    for k, i in enumerate(order):
+        running = max(running, min(1.0, (m - k) * p[i]))
+        out[i] = running
+    return out.tolist()
+
+
+def score_matrix(runs: Sequence[Sequence[float]]) -> np.ndarray:
+    """Runs (one list of per-episode scores each) as a (runs × episodes) float matrix.
+
+    Runs with any non-finite score are left out. If the runs have different numbers of
+    episodes, each run is reduced to its mean (a one-column matrix), so no run weighs more.
+    """
+    rows = [np.asarray(r, dtype=np.float64) for r in runs]
+    rows = [r for r in rows if r.size and np.isfinite(r).all()]
+    if not rows:
+        return np.zeros((0, 1))
+    if len({r.size for r in rows}) > 1:
+        return np.array([[r.mean()] for r in rows])
+    return np.stack(rows)
+
+
+def interval_estimates(
+    scores: np.ndarray, ci: float = 0.95, reps: int = 2000, seed: int = 0
+) -> dict[str, float]:
+    """Mean and IQM of a (runs × episodes) matrix with stratified-bootstrap percentile CIs.
+
+    Uses rliable's `get_interval_estimates` (stratified bootstrap over runs, per column). With
+    fewer than two runs the CIs are NaN: resampling one run says nothing about seed variance.
+    """
+    from rliable import library as rly
+    from rliable import metrics as rm
+
+    scores = np.asarray(scores, dtype=np.float64)
+    nan = {k: math.nan for k in ("mean", "mean_lo", "mean_hi", "iqm", "iqm_lo", "iqm_hi")}
+    if scores.ndim != 2 or scores.shape[0] == 0:
+        return nan
+    out = {"mean": float(rm.aggregate_mean(scores)), "iqm": float(rm.aggregate_iqm(scores))}
+    if scores.shape[0] < 2:
+        return {**nan, **out}
+
+    def both(x: np.ndarray) -> np.ndarray:
+        return np.array([rm.aggregate_mean(x), rm.aggregate_iqm(x)])
+
+    # rliable's StratifiedBootstrap draws its indices from numpy's global RNG (not from
+    # random_state), so that RNG is seeded here and restored after
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+            _, intervals = rly.get_interval_estimates(
+                {"cell": scores},
+                both,
+                reps=int(reps),
+                confidence_interval_size=float(ci),
+                random_state=np.random.RandomState(seed),
+            )
+    finally:
+        np.random.set_state(saved)
+    (mean_lo, iqm_lo), (mean_hi, iqm_hi) = intervals["cell"]
+    return {
+        **out,
+        "mean_lo": float(mean_lo),
+        "mean_hi": float(mean_hi),
+        "iqm_lo": float(iqm_lo),
+        "iqm_hi": float(iqm_hi),
+    }
+
+
+def difference_ci(
+    a: Sequence[float], b: Sequence[float], ci: float = 0.95, reps: int = 2000, seed: int = 0
+) -> tuple[float, float, float]:
+    """mean(a) - mean(b) and its percentile bootstrap CI, each group resampled on its own.
+
+    (difference, low, high); NaN bounds when a group has fewer than two values.
+    """
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    diff = float(a.mean() - b.mean()) if len(a) and len(b) else math.nan
+    if len(a) < 2 or len(b) < 2:
+        return diff, math.nan, math.nan
+    if np.ptp(a) == 0 and np.ptp(b) == 0:  # every resample gives the same difference
+        return diff, diff, diff
+
+    def statistic(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+        return x.mean(axis=axis) - y.mean(axis=axis)
+
+    res = stats.bootstrap(
+        (a, b),
+        statistic,
+        n_resamples=int(reps),
+        confidence_level=float(ci),
+        method="percentile",
+        vectorized=True,
+        rng=np.random.default_rng(seed),
+    )
+    return diff, float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def bootstrap_band(
+    curves: np.ndarray, ci: float = 0.95, reps: int = 1000, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over runs of (runs × steps) curves and a percentile bootstrap CI band per step.
+
+    NaN entries (no finished episode yet in that window) are ignored at that step; a step with
+    fewer than two finite values gets NaN bounds.
+    """
+    x = np.asarray(curves, dtype=np.float64)
+    finite = np.isfinite(x)
+    count = finite.sum(axis=0)
+    with np.errstate(invalid="ignore"):
+        mean = np.where(count > 0, np.nansum(x, axis=0) / np.maximum(count, 1), np.nan)
+    lo = np.full(x.shape[1], np.nan)
+    hi = np.full(x.shape[1], np.nan)
+    if x.shape[0] >= 2:
+        rng = np.random.default_rng(seed)
+        idx = rng.integers(0, x.shape[0], size=(int(reps), x.shape[0]))
+        sample = x[idx]  # reps × runs × steps
+        ok = np.isfinite(sample)
+        n = ok.sum(axis=1)
+        means = np.where(n > 0, np.where(ok, sample, 0.0).sum(axis=1) / np.maximum(n, 1), np.nan)
+        alpha = (1.0 - float(ci)) / 2.0
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN steps
+            q = np.nanquantile(means, [alpha, 1.0 - alpha], axis=0)
+        enough = count >= 2
+        lo[enough], hi[enough] = q[0][enough], q[1][enough]
+    return mean, lo, hi
 
 
 def mean_std_table(
@@ -58,4 +209,12 @@ def mean_std_table(
     return table
 
 
-__all__ = ["mean_std_table", "welch_ttest"]
+__all__ = [
+    "bootstrap_band",
+    "difference_ci",
+    "holm",
+    "interval_estimates",
+    "mean_std_table",
+    "score_matrix",
+    "welch_ttest",
+]

@@ -1,0 +1,24 @@
+"""Which code produced a result: the git commit of the checkout gazebench runs from."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+_REPO = Path(__file__).resolve().parents[2]
+
+
+def git_commit(repo: str | Path = _REPO) -> str | None:
+    """HEAD's commit hash, with `-dirty` when tracked files differ from it; None outside git."""
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(repo), *args], capture_output=True, text=True, timeout=20, check=True
+        ).stdout.strip()
+
+    try:
+        head = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return f"{head}-dirty" if dirty else head
