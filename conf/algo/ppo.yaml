@@ -3,7 +3,7 @@ lr:
   kind: constant          # constant | linear (anneals from start to end)
   start: 3.0e-4
   end: 0.0
-rollout_steps: 64         # per env (the seed: 128 with 4 envs; the same 512 frames per update)
+rollout_steps: 32         # per env (the seed: 128 with 4 envs; the same 512 frames per update)
 minibatch_size: 64
 epochs: 4
 gamma: 0.99

@@ -1,8 +1,8 @@
 # KitchenSearch: find a target object in procedural MuJoCo kitchens (gazebench/KitchenSearch-v0).
 id: gazebench/KitchenSearch-v0
 # envs per update, and worker processes they are split over (1 = all in this process).
-# 8 (the seed used 4): more layouts per update; docs/results/learning.
-num_envs: 8
+# 16 (the seed used 4): more layouts per update; docs/results/learning.
+num_envs: 16
 workers: 1
 resolution: 84
 fov_deg: 90
@@ -23,7 +23,7 @@ start_max_geodesic_m: null  # start within this geodesic distance of a success c
 # Start-distance curriculum (training only; eval always turns it off): starts lie within a
 # geodesic radius of the goal that grows linearly from curriculum_start_m to the whole layout
 # over the first curriculum_frames frames of the run. null = off.
-# On by default (docs/results/learning: 0.36 vs 0.10 held-out success at 100k frames, seed 0);
-# the seed had none: env.curriculum_start_m=null.
+# On by default (docs/results/learning: held-out success at 100k frames 0.72 and 0.52 on seeds
+# 0 and 1, against 0.00 and 0.36 without); the seed had none: env.curriculum_start_m=null.
 curriculum_start_m: 1.0
-curriculum_frames: 50000
+curriculum_frames: 80000
