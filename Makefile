@@ -8,7 +8,7 @@ TORCH_SPEC ?= torch==2.14.1 torchvision==0.29.1
 export MUJOCO_GL ?= egl
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-all demo bench device-check lint format clean-runs
+.PHONY: help setup setup-browser test test-all demo bench device-check lint format clean-runs
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-11s %s\n", $$1, $$2}'
@@ -21,6 +21,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q $(TORCH_SPEC)
 	$(BIN)/pip install -q -e '.[dev,bench]'
 	@touch $(STAMP)
+
+setup-browser: setup ## Debian's chromium + chromedriver and selenium, for the report.html browser test
+	command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
+		{ apt-get update && apt-get install -y chromium chromium-driver; }
+	$(BIN)/pip install -q 'selenium>=4.20'
 
 test: setup ## run the fast test suite (tiny configs, in-process)
 	$(BIN)/pytest -q

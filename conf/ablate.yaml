@@ -1,6 +1,7 @@
 # gazebench ablate ablation=<preset>: a grid (or one-factor-at-a-time) of train runs around a
-# base config, with seeds, then a table of mean ± std and plots. Presets: conf/ablation/*.yaml.
-# Any other override (env.complexity=complex, debug=tiny, ...) is passed to every cell.
+# base config, with seeds, then tables (mean ± std, bootstrap CIs, IQM, comparisons) and plots.
+# Presets: conf/ablation/*.yaml. Any other override (env.complexity=complex, debug=tiny, ...)
+# is passed to every cell.
 defaults:
   - _self_
   - hydra: default
@@ -14,3 +15,12 @@ name: ${ablation.name}
 seed: 0
 # Overrides applied to every cell (the CLI puts unknown overrides here).
 overrides: []
+# An ablate run dir to finish: its finished runs are kept, the others run (again) there.
+# `gazebench ablate resume=<dir>` brings back that run's overrides.
+resume: null
+ablate:
+  jobs: 1                 # runs at a time, each in its own process with cores // jobs threads
+  estimate: true          # time a short warm-up of the first train-ppo run; print the estimate
+  ci: 0.95                # bootstrap confidence level of every CI in the tables and curves
+  bootstrap_reps: 2000
+  curves: null            # metrics.jsonl keys to plot; null = the preset's metrics (train/ and eval/)

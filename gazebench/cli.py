@@ -188,8 +188,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _ablate_args(rest: list[str]) -> list[str]:
-    """Overrides the ablate config does not own go to every cell (`overrides=[...]`)."""
-    from gazebench.tasks.ablate import OWN_KEYS
+    """Overrides the ablate config does not own go to every cell (`overrides=[...]`);
+    `resume=<dir>` brings back that run's overrides and writes into that dir."""
+    from gazebench.tasks.ablate import OWN_KEYS, resume_args
 
     own, cell = [], []
     for a in rest:
@@ -205,9 +206,9 @@ def _ablate_args(rest: list[str]) -> list[str]:
         if key == "debug":
             cell.append(a)
     if not cell:
-        return own
+        return resume_args(own)
     quoted = ",".join("'" + c.replace("'", "\\'") + "'" for c in cell)
-    return [*own, f"overrides=[{quoted}]"]
+    return resume_args([*own, f"overrides=[{quoted}]"])
 
 
 def _sweep_args(rest: list[str]) -> tuple[str, list[str]] | int:

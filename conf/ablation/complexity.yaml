@@ -16,3 +16,5 @@ metrics:
   success_rate: eval/success_rate
   spl: eval/spl
   episode_length: eval/episode_length
+compare:                  # per complexity: Welch t-test + CI of the difference, Holm-corrected
+  - {factor: fusion, a: weighted, b: none}

@@ -13,3 +13,6 @@ metrics:
   success_rate: eval/success_rate
   spl: eval/spl
   episode_length: eval/episode_length
+compare:                  # Welch t-test + bootstrap CI of the difference, Holm-corrected
+  - {factor: env.fov_deg, a: 90, b: 30}
+  - {factor: backbone, a: resnet18, b: nature_cnn}

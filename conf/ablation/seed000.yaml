@@ -15,3 +15,7 @@ metrics:
   success_rate: eval/success_rate
   spl: eval/spl
   episode_length: eval/episode_length
+compare:                  # Welch t-test + bootstrap CI of the difference, Holm-corrected
+  - {factor: fusion, a: channel, b: none}
+  - {factor: fusion, a: bottleneck, b: none}
+  - {factor: fusion, a: weighted, b: none}

@@ -1,18 +1,40 @@
-"""`gazebench ablate ablation=<preset>`: a named grid of train runs with seeds, then a table.
+"""`gazebench ablate ablation=<preset>`: a named grid of train runs with seeds, then tables.
 
 A preset (conf/ablation/*.yaml) names the command, base overrides, the factors and their
-values, the number of seeds and the metrics. Cells run one after another in this process,
-each in `<run dir>/<k>/` with its full config in `.hydra/`, like a Hydra multirun job. The
-aggregate goes to `ablation.csv`, `ablation.md` (mean ± std over seeds) and `ablation.png`.
+values, the number of seeds, the metrics and the pairwise comparisons (`compare:`). Each run
+(cell × seed) goes to `<run dir>/<k>/` with its full config in `.hydra/`, like a Hydra
+multirun job, and `ablate_job.json` saying which cell and seed it is. `ablate.jobs=N` runs N
+of them at a time in spawned processes, the cores split between them.
+
+Before the first run, a short warm-up of the first train-ppo run's config measures frames/s,
+and the estimated wall time is printed; the actual one is printed at the end. Both go to
+summary.json. `resume=<ablate run dir>` reruns only the runs without summary.json there.
+
+The tables (`ablation.md`, `ablation.csv`) give per cell mean ± std over seeds, a 95%
+stratified bootstrap CI and the IQM over seeds × eval episodes (rliable, Agarwal et al. 2021),
+and for each comparison Welch's t-test, a bootstrap CI of the difference and Holm-adjusted
+p-values. `ablation.png` has bars with CIs; `ablation_curve_<metric>.png` learning curves.
 """
 
 from __future__ import annotations
 
 import csv
+import ctypes
+import importlib
 import itertools
+import json
 import logging
 import math
+import os
+import shutil
+import signal
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +42,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.runtime.errors import ConfigError
-from gazebench.runtime.hydra_entry import write_summary
+from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
 
 log = logging.getLogger(__name__)
 KINDS = ("grid", "ofat")
@@ -30,10 +52,44 @@ COMMANDS = {
     "train-gaze": ("train_gaze", "gazebench.tasks.train_gaze"),
     "train-tagil": ("train_tagil", "gazebench.tasks.train_tagil"),
 }
+# Each command's torch intra-op thread setting (null = all cores); eval's too.
+THREAD_KEYS = {
+    "train-ppo": "train.threads",
+    "train-gaze": "gaze_train.threads",
+    "train-tagil": "bc.threads",
+    "eval": "threads",
+}
+# eval.json's per-episode field behind each eval/... mean (algos/evaluation.py EvalResult.summary).
+EPISODE_FIELDS = {
+    "eval/success_rate": "success",
+    "eval/spl": "spl",
+    "eval/soft_spl": "soft_spl",
+    "eval/episode_length": "length",
+    "eval/episode_reward": "return",
+    "eval/coverage": "coverage",
+    "eval/collisions_per_episode": "collisions",
+    "eval/gaze_iou": "gaze_iou",
+}
 # Keys of the ablate config itself; the CLI passes every other override to the cells.
-OWN_KEYS = ("ablation", "seed", "name", "overrides", "hydra", "paths", "debug", "task_name")
+OWN_KEYS = (
+    "ablation",
+    "ablate",
+    "resume",
+    "seed",
+    "name",
+    "overrides",
+    "hydra",
+    "paths",
+    "debug",
+    "task_name",
+)
+JOB_FILE = "ablate_job.json"  # in each run's dir: its study, cell, seed and number
+START_FILE = "ablate.json"  # in the ablate dir: command, commit, machine, estimate, sessions
+UNFINISHED_DIR = ".unfinished"  # where a resume moves the dirs of runs that did not finish
+_TEST_KEYS = ("factor", "a", "b", "metric", "t", "p", "p_holm", "diff", "diff_lo", "diff_hi")
 
 
+# -- the grid ------------------------------------------------------------------------------------
 def cells(ablation: DictConfig) -> list[dict[str, Any]]:
     """The factor settings of each cell (without seeds), in a stable order."""
     grid = {str(k): list(v) for k, v in ablation.grid.items()}
@@ -70,25 +126,116 @@ def _studies(ab: DictConfig) -> list[tuple[str, DictConfig]]:
     return [*out, ("main", ab)]
 
 
+def _evaluates(study: DictConfig) -> bool:
+    """PPO cells with eval_episodes > 0 get a held-out eval; other metrics come from training."""
+    return int(study.eval_episodes) > 0 and study.command == "train-ppo"
+
+
+def _split(study: DictConfig) -> str:
+    return "eval" if int(study.eval_episodes) > 0 or study.command != "train-ppo" else "train"
+
+
+@dataclass
+class Job:
+    index: int
+    study: str
+    cell: dict[str, Any]
+    seed: int
+    overrides: list[str]
+    dir: Path
+    evaluate: bool = False
+
+
+def _jobs(name: str, study: DictConfig, cfg: DictConfig, start: int, run_dir: Path) -> list[Job]:
+    """The study's runs, numbered from `start` (cells in order, seeds within a cell)."""
+    out = []
+    for cell in cells(study):
+        for s in range(int(study.seeds)):
+            seed = int(cfg.seed) + s
+            k = start + len(out)
+            out.append(
+                Job(
+                    k,
+                    name,
+                    cell,
+                    seed,
+                    cell_overrides(study, list(cfg.overrides), cell, seed),
+                    run_dir / str(k),
+                    _evaluates(study),
+                )
+            )
+    return out
+
+
+def _all_jobs(cfg: DictConfig, run_dir: Path) -> list[tuple[str, DictConfig, list[Job]]]:
+    out, start = [], 0
+    for name, study in _studies(cfg.ablation):
+        jobs = _jobs(name, study, cfg, start, run_dir)
+        out.append((name, study, jobs))
+        start += len(jobs)
+    return out
+
+
+def _finished(job_dir: Path, evaluates: bool) -> bool:
+    train_done = (job_dir / "summary.json").is_file()
+    return train_done and (not evaluates or (job_dir / "eval" / "summary.json").is_file())
+
+
+# -- validation ----------------------------------------------------------------------------------
+def _compare_specs(study: DictConfig) -> list[dict[str, Any]]:
+    """The preset's `compare:` list, plus the older single `ttest:`; metric defaults to the first."""
+    specs = list(study.get("compare") or [])
+    if study.get("ttest"):
+        specs.append(study.ttest)
+    first = next(iter(study.metrics))
+    return [
+        {
+            "factor": str(s.get("factor")),
+            "a": s.get("a"),
+            "b": s.get("b"),
+            "metric": str(s.get("metric") or first),
+        }
+        for s in specs
+    ]
+
+
 def _validate_study(name: str, ab: DictConfig, cfg: DictConfig, compose) -> None:
-    field = "ablation" if name == "main" else f"ablation.studies.{name}"
+    field_ = "ablation" if name == "main" else f"ablation.studies.{name}"
     if ab.command not in COMMANDS:
-        raise ConfigError(f"{field}.command={ab.command!r}: must be one of {', '.join(COMMANDS)}")
+        raise ConfigError(f"{field_}.command={ab.command!r}: must be one of {', '.join(COMMANDS)}")
     if ab.kind not in KINDS:
-        raise ConfigError(f"{field}.kind={ab.kind!r}: must be one of {', '.join(KINDS)}")
+        raise ConfigError(f"{field_}.kind={ab.kind!r}: must be one of {', '.join(KINDS)}")
     for key in ("seeds", "eval_episodes"):
         v = ab.get(key)
         if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "seeds" else 0):
             raise ConfigError(
-                f"{field}.{key}={v!r}: must be an integer >= {1 if key == 'seeds' else 0}"
+                f"{field_}.{key}={v!r}: must be an integer >= {1 if key == 'seeds' else 0}"
             )
     if not ab.grid:
-        raise ConfigError(f"{field}.grid: needs at least one factor with a list of values")
+        raise ConfigError(f"{field_}.grid: needs at least one factor with a list of values")
     for key, values in ab.grid.items():
         if not OmegaConf.is_list(values) or len(values) == 0:
-            raise ConfigError(f"{field}.grid.{key}: must be a non-empty list of values")
+            raise ConfigError(f"{field_}.grid.{key}: must be a non-empty list of values")
+    compare = ab.get("compare")
+    if compare is not None and not OmegaConf.is_list(compare):
+        raise ConfigError(f"{field_}.compare: must be a list of {{factor, a, b[, metric]}}")
+    for spec in _compare_specs(ab):
+        values = [_fmt(v) for v in ab.grid.get(spec["factor"]) or []]
+        if not values:
+            raise ConfigError(
+                f"{field_}.compare: factor {spec['factor']!r} is not in the grid; choose one of {', '.join(map(str, ab.grid))}"
+            )
+        for side in ("a", "b"):
+            if _fmt(spec[side]) not in values:
+                raise ConfigError(
+                    f"{field_}.compare: {spec['factor']}={_fmt(spec[side])} ({side}) is not one of its values {', '.join(values)}"
+                )
+        if spec["metric"] not in ab.metrics:
+            raise ConfigError(
+                f"{field_}.compare: metric {spec['metric']!r} is not one of {', '.join(map(str, ab.metrics))}"
+            )
     config_name, module_name = COMMANDS[ab.command]
-    module = __import__(module_name, fromlist=["validate"])
+    module = importlib.import_module(module_name)
     depends = ab.get("checkpoint_from") is not None
     for cell in cells(ab):
         for seed in range(int(ab.seeds)):
@@ -100,10 +247,87 @@ def _validate_study(name: str, ab: DictConfig, cfg: DictConfig, compose) -> None
 
 
 def validate(cfg: DictConfig) -> None:
+    jobs = OmegaConf.select(cfg, "ablate.jobs")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ConfigError(f"ablate.jobs={jobs!r}: must be an integer >= 1 (runs at a time)")
+    if cfg.get("resume"):
+        _check_resume(cfg)
     ab = cfg.ablation
     with _composer() as compose:
         for name, study in _studies(ab):
             _validate_study(name, study, cfg, compose)
+
+
+def _check_resume(cfg: DictConfig) -> None:
+    """`resume=` must name an ablate run dir of this very preset, overrides and seed."""
+    value = str(cfg.resume)
+    path = Path(value).expanduser()
+    if not path.is_dir():
+        raise ConfigError(f"resume={value}: no such directory")
+    stored_file = path / ".hydra" / "config.yaml"
+    if not stored_file.is_file():
+        raise ConfigError(f"resume={value}: not an ablate run dir (no .hydra/config.yaml)")
+    stored = OmegaConf.load(stored_file)
+    if stored.get("task_name") != "ablate":
+        raise ConfigError(
+            f"resume={value}: a {stored.get('task_name')} run dir, not an ablate run dir"
+        )
+    if str(stored.ablation.name) != str(cfg.ablation.name):
+        raise ConfigError(
+            f"resume={value}: that run is ablation={stored.ablation.name}, not ablation={cfg.ablation.name}; "
+            "resume it without ablation=, or start a new ablation"
+        )
+    for key in ("ablation", "overrides", "seed"):
+        theirs = OmegaConf.to_container(OmegaConf.create({"v": stored[key]}), resolve=True)["v"]
+        ours = OmegaConf.to_container(OmegaConf.create({"v": cfg[key]}), resolve=True)["v"]
+        if theirs != ours:
+            raise ConfigError(
+                f"resume={value}: its {key} ({_short(theirs)}) differ from this command's ({_short(ours)}); "
+                "a resumed ablation must run the same grid"
+            )
+    for _, _, jobs in _all_jobs(cfg, path):
+        for job in jobs:
+            record_file = job.dir / JOB_FILE
+            if not (job.dir / "summary.json").is_file() or not record_file.is_file():
+                continue
+            rec = json.loads(record_file.read_text())
+            if (rec["study"], rec["cell"], rec["seed"]) != (job.study, job.cell, job.seed):
+                raise ConfigError(
+                    f"resume={value}: run {job.index} there is {rec['study']} {rec['cell']} seed {rec['seed']}, "
+                    f"this grid's is {job.study} {job.cell} seed {job.seed}"
+                )
+
+
+def _short(value: Any, width: int = 80) -> str:
+    text = json.dumps(value, default=str)
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def resume_args(args: list[str]) -> list[str]:
+    """`gazebench ablate resume=<dir>`: that run's stored overrides (those not given again) and
+    Hydra's run dir set to <dir>, so the resumed ablation writes into the same dir. Its own
+    record goes to `<dir>/.hydra_resume/`; the original `.hydra/` is kept."""
+    value = next((a.split("=", 1)[1] for a in args if a.startswith("resume=")), None)
+    if not value:
+        return args
+    path = Path(value).expanduser()
+    stored_file = path / ".hydra" / "overrides.yaml"
+
+    def key(a: str) -> str:
+        return a.split("=", 1)[0].lstrip("+~")
+
+    given = {key(a) for a in args if "=" in a}
+    stored = []
+    if stored_file.is_file() and is_ablate_dir(path):
+        try:
+            stored = [str(o) for o in OmegaConf.load(stored_file)]
+        except Exception:  # an unreadable record: validate() names the dir
+            stored = []
+    kept = [
+        o for o in stored if "=" in o and key(o) not in given and not key(o).startswith("hydra")
+    ]
+    quoted = str(path.resolve()).replace("'", "\\'")
+    return [*kept, *args, f"hydra.run.dir='{quoted}'", "hydra.output_subdir=.hydra_resume"]
 
 
 @contextmanager
@@ -128,41 +352,172 @@ def _composer():
             yield _compose
 
 
+# -- running -------------------------------------------------------------------------------------
 def run(cfg: DictConfig) -> dict[str, Any]:
+    from gazebench.runtime.machine import machine_info
+    from gazebench.runtime.provenance import git_commit
+
     ab = cfg.ablation
-    run_dir = Path(cfg.paths.output_dir)
+    started = time.perf_counter()
+    resumed = bool(cfg.get("resume"))
+    run_dir = Path(str(cfg.resume)).expanduser() if resumed else Path(cfg.paths.output_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    done: dict[str, list[dict[str, Any]]] = {}
-    job = 0
-    summary: dict[str, Any] = {}
+    with open_dict(cfg):
+        cfg.paths.output_dir = str(run_dir)
+    opts = cfg.ablate
+    plan = _all_jobs(cfg, run_dir)
+    total = sum(len(jobs) for _, _, jobs in plan)
+    pending = [j for _, _, jobs in plan for j in jobs if not _finished(j.dir, j.evaluate)]
+    width = min(int(opts.jobs), max(1, len(pending)))
+    threads = max(1, (os.cpu_count() or 1) // width)
+    biggest = max(len(jobs) for _, _, jobs in plan)
+    if int(opts.jobs) > biggest:
+        log.warning(
+            "ablate.jobs=%d is more than the %d runs of the largest study: at most %d run at a time",
+            int(opts.jobs),
+            biggest,
+            biggest,
+        )
+    if resumed:
+        print(
+            f"ablate {ab.name}: resuming {run_dir}: {total - len(pending)} of {total} runs finished, "
+            f"{len(pending)} to run",
+            flush=True,
+        )
+
     with _composer() as compose:
-        for name, study in _studies(ab):
-            rows, job = _run_study(name, study, cfg, compose, run_dir, job, done)
-            done[name] = rows
-            factors = [str(k) for k in study.grid]
-            metrics = list(study.metrics)
-            table = aggregate(rows, factors, metrics)
-            tests = significance(rows, factors, study.ttest) if study.get("ttest") else []
-            stem = "ablation" if name == "main" else f"ablation_{name}"
-            split = (
-                "eval" if int(study.eval_episodes) > 0 or study.command != "train-ppo" else "train"
+        estimate = _estimate(cfg, plan, pending, compose, width, threads) if opts.estimate else None
+        start_record = _write_start(run_dir, cfg, estimate, resumed, git_commit(), machine_info())
+        summary: dict[str, Any] = {}
+        done: dict[str, list[dict[str, Any]]] = {}
+        progress = _Progress(len(pending), width, started)
+        for name, study, jobs in plan:
+            for job in jobs:
+                if study.get("checkpoint_from") is not None:
+                    key = str(study.checkpoint_from.key)
+                    job.overrides = [
+                        *job.overrides,
+                        f"{key}={_source_run(study, done, job.seed)}",
+                    ]
+            todo = [j for j in jobs if not _finished(j.dir, j.evaluate)]
+            failures = _run_jobs(
+                todo,
+                lambda j, study=study: _prepare(j, study, cfg, compose, run_dir, threads, width),
+                width,
+                progress,
             )
-            title = f"{ab.name}{'' if name == 'main' else ' / ' + name} ({study.command}, {split}, {study.seeds} seeds)"
-            write_tables(
-                run_dir, rows, table, factors, metrics, title=title, tests=tests, stem=stem
-            )
-            plot(run_dir / f"{stem}.png", table, factors, metrics)
-            summary[name] = {"table": table, "tests": tests, "runs": len(rows)}
+            if failures:
+                first = failures[0]
+                print(
+                    f"gazebench: error: ablate {ab.name}: {len(failures)} of {len(jobs)} runs of study "
+                    f"{name} failed (run {first[0]}: {first[1]}); the finished runs are kept: "
+                    f"gazebench ablate resume={run_dir}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                raise SystemExit(1)
+            summary[name] = summarise_study(name, study, cfg.ablation, opts, run_dir, run_dir)
+            done[name] = summary[name].pop("rows")
+
+    wall_s = time.perf_counter() - started
+    est_s = estimate["wall_s"] if estimate else None
+    print(
+        f"ablate {ab.name}: wall time {hms(wall_s)}"
+        + (f" (estimated {hms(est_s)})" if est_s is not None else "")
+        + f", {len(pending)} runs here, {total - len(pending)} finished before",
+        flush=True,
+    )
     main = summary["main"]
     result = {
         "ablation": str(ab.name),
         "cells": len(cells(ab)),
-        "runs": job,
+        "runs": total,
         "table": main["table"],
         "studies": summary,
     }
-    write_summary(cfg, {"cells": len(cells(ab)), "runs": job}, studies=summary)
+    write_summary(
+        cfg,
+        {"cells": len(cells(ab)), "runs": total},
+        studies=summary,
+        wall_s=wall_s,
+        estimated_wall_s=est_s,
+        estimate=estimate,
+        jobs=width,
+        threads_per_job=threads,
+        runs_this_session=len(pending),
+        resumed=resumed,
+        git_commit=start_record["git_commit"],
+        command_line=start_record["command_line"],
+        sessions=start_record["sessions"],
+    )
     return result
+
+
+def hms(seconds: float | None) -> str:
+    if seconds is None or not math.isfinite(seconds):
+        return "n/a"
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+def command_line(argv: list[str]) -> str:
+    """The command as typed again: `gazebench <command> <args>` from a task's sys.argv."""
+    import shlex
+
+    prog = Path(argv[0]).name if argv else "gazebench"
+    command = prog.removeprefix("gazebench-") if prog.startswith("gazebench-") else None
+    head = ["gazebench", command] if command else [prog]
+    return " ".join([*head, *(shlex.quote(a) for a in argv[1:])])
+
+
+def _write_start(
+    run_dir: Path,
+    cfg: DictConfig,
+    estimate: dict | None,
+    resumed: bool,
+    commit: str | None,
+    machine: dict,
+) -> dict[str, Any]:
+    """ablate.json: what ran where, written before the first run (a killed ablation has it too)."""
+    path = run_dir / START_FILE
+    record = json.loads(path.read_text()) if resumed and path.is_file() else {}
+    session = {
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "command_line": command_line(sys.argv),
+        "git_commit": commit,
+        "machine": machine,
+        "estimate": estimate,
+        "resumed": resumed,
+    }
+    record.setdefault("ablation", str(cfg.ablation.name))
+    record.setdefault("command_line", session["command_line"])
+    record["git_commit"] = commit
+    record["machine"] = machine
+    record["sessions"] = [*record.get("sessions", []), session]
+    write_json_atomic(path, record)
+    return record
+
+
+class _Progress:
+    """One line per finished run: how many are left and about how long they take."""
+
+    def __init__(self, total: int, width: int, started: float) -> None:
+        self.total, self.width, self.started = total, width, started
+        self.seconds: list[float] = []
+
+    def finished(self, job: int, seconds: float) -> None:
+        self.seconds.append(seconds)
+        done = len(self.seconds)
+        left = float(np.mean(self.seconds)) * (self.total - done) / self.width
+        log.info(
+            "ablate: run %d done in %.0f s (%d of %d); elapsed %s, about %s left",
+            job,
+            seconds,
+            done,
+            self.total,
+            hms(time.perf_counter() - self.started),
+            hms(left),
+        )
 
 
 def _source_run(study: DictConfig, done: dict[str, list[dict]], seed: int) -> str:
@@ -178,64 +533,195 @@ def _source_run(study: DictConfig, done: dict[str, list[dict]], seed: int) -> st
     return str(same_seed[0]["run_dir"])
 
 
-def _run_study(
-    name: str, study: DictConfig, cfg: DictConfig, compose, run_dir: Path, job: int, done: dict
-) -> tuple[list[dict[str, Any]], int]:
-    import importlib
+def _threads(value: Any, per_job: int) -> int:
+    """A run's torch threads: its own setting (null = all cores), at most its share of cores."""
+    return per_job if value is None else min(int(value), per_job)
 
-    from gazebench.tasks import evaluate
 
+def _prepare(
+    job: Job,
+    study: DictConfig,
+    cfg: DictConfig,
+    compose,
+    run_dir: Path,
+    threads: int,
+    width: int,
+) -> dict[str, Any]:
+    """Make the run's dir ready and return what a worker needs to run it (picklable).
+
+    A dir left by a run that did not finish is moved to `.unfinished/`; a finished training
+    run whose eval did not finish keeps its training and reruns only the eval.
+    """
     config_name, module_name = COMMANDS[study.command]
-    task = importlib.import_module(module_name)
-    split = "eval" if int(study.eval_episodes) > 0 or study.command != "train-ppo" else "train"
-    all_cells = cells(study)
-    rows: list[dict[str, Any]] = []
-    for cell in all_cells:
-        for s in range(int(study.seeds)):
-            seed = int(cfg.seed) + s
-            overrides = cell_overrides(study, list(cfg.overrides), cell, seed)
-            if study.get("checkpoint_from") is not None:
-                overrides.append(f"{study.checkpoint_from.key}={_source_run(study, done, seed)}")
-            job_dir = run_dir / str(job)
-            sub = compose(config_name, overrides)
-            with open_dict(sub):
-                sub.paths.output_dir = str(job_dir)
-                sub.paths.runs_dir = (
-                    cfg.paths.runs_dir
-                )  # caches and `auto` look-ups as the ablation's
-            _record(job_dir, sub, overrides)
-            log.info("ablate %s/%s: job %d, seed %d: %s", cfg.ablation.name, name, job, seed, cell)
-            metrics = task.run(sub)
-            if int(study.eval_episodes) > 0 and study.command == "train-ppo":
-                ev = compose(
-                    "eval",
-                    [
-                        f"checkpoint={job_dir}",
-                        f"episodes={int(study.eval_episodes)}",
-                        f"seed={seed}",
-                    ],
-                )
-                with open_dict(ev):
-                    ev.paths.output_dir = str(job_dir / "eval")
-                metrics = evaluate.run(ev)
-            rows.append(
-                {
-                    "job": job,
-                    "seed": seed,
-                    **cell,
-                    **{k: _metric(metrics, v, split) for k, v in study.metrics.items()},
-                    "run_dir": str(job_dir),
-                }
-            )
-            job += 1
-    return rows, job
+    train_done = (job.dir / "summary.json").is_file()
+    if job.dir.exists() and not train_done:
+        aside = run_dir / UNFINISHED_DIR / f"{job.index}-{time.strftime('%Y%m%d-%H%M%S')}"
+        aside.parent.mkdir(parents=True, exist_ok=True)
+        n = 0
+        while aside.exists():
+            n += 1
+            aside = aside.with_name(f"{aside.name.split('.')[0]}.{n}")
+        job.dir.rename(aside)
+        log.info("ablate: run %d did not finish; its dir moved to %s", job.index, aside)
+    if train_done and (job.dir / "eval").exists():
+        shutil.rmtree(job.dir / "eval")
+    sub = compose(config_name, job.overrides)
+    with open_dict(sub):
+        sub.paths.output_dir = str(job.dir)
+        sub.paths.runs_dir = cfg.paths.runs_dir  # caches and `auto` look-ups as the ablation's
+        key = THREAD_KEYS[study.command]
+        OmegaConf.update(sub, key, _threads(OmegaConf.select(sub, key), threads))
+        if width > 1 and OmegaConf.select(sub, "train.progress") is not None:
+            sub.train.progress = False  # several progress bars in one terminal are unreadable
+    if not train_done:
+        _record(job.dir, sub, job.overrides)
+        write_json_atomic(
+            job.dir / JOB_FILE,
+            {
+                "job": job.index,
+                "study": job.study,
+                "cell": job.cell,
+                "seed": job.seed,
+                "command": str(study.command),
+            },
+        )
+    ev = None
+    if job.evaluate:
+        ev = compose(
+            "eval",
+            [f"checkpoint={job.dir}", f"episodes={int(study.eval_episodes)}", f"seed={job.seed}"],
+        )
+        with open_dict(ev):
+            ev.paths.output_dir = str(job.dir / "eval")
+            ev.threads = OmegaConf.select(sub, key)  # the run's own thread count
+    log.info(
+        "ablate %s/%s: run %d, seed %d: %s",
+        cfg.ablation.name,
+        job.study,
+        job.index,
+        job.seed,
+        job.cell,
+    )
+    return {
+        "job": job.index,
+        "dir": str(job.dir),
+        "module": module_name,
+        "log_name": str(study.command),
+        "train": None if train_done else OmegaConf.to_container(sub, resolve=False),
+        "eval": None if ev is None else OmegaConf.to_container(ev, resolve=False),
+    }
 
 
-def _metric(metrics: dict, key: str, split: str) -> float:
-    """A preset names `eval/...` keys; with no held-out eval of PPO cells, the train window."""
-    if split == "train" and key.startswith("eval/") and key not in metrics:
-        key = "train/" + key[len("eval/") :]
-    return float(metrics.get(key, math.nan))
+def run_job(spec: dict[str, Any]) -> float:
+    """Train (unless already done) and eval one run, in this process; returns its seconds.
+
+    The same function runs in-process (ablate.jobs=1) and in a spawned worker. Its log also
+    goes to `<run dir>/<command>.log`.
+    """
+    from gazebench.runtime.rundir import register_resolvers
+
+    register_resolvers()
+    t0 = time.perf_counter()
+    job_dir = Path(spec["dir"])
+    job_dir.mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(job_dir / f"{spec['log_name']}.log")
+    handler.setFormatter(logging.Formatter("[%(asctime)s][%(levelname)s] %(message)s", "%H:%M:%S"))
+    root = logging.getLogger()
+    root.addHandler(handler)
+    try:
+        if spec["train"] is not None:
+            importlib.import_module(spec["module"]).run(OmegaConf.create(spec["train"]))
+        if spec["eval"] is not None:
+            from gazebench.tasks import evaluate
+
+            evaluate.run(OmegaConf.create(spec["eval"]))
+    finally:
+        root.removeHandler(handler)
+        handler.close()
+    return time.perf_counter() - t0
+
+
+def _worker_init(parent: int) -> None:
+    """A spawned worker: dies with the ablation (SIGKILL included), and imports torch and
+    torch._dynamo before any MuJoCo EGL context (MACHINE-NOTES: segfault)."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # the ablation died before prctl took effect
+        os._exit(1)
+    import torch  # noqa: F401
+    import torch._dynamo  # noqa: F401
+
+    import gazebench  # noqa: F401  (sets MUJOCO_GL)
+
+    logging.basicConfig(
+        level=logging.INFO,
+        format=f"[%(asctime)s][%(levelname)s][worker {os.getpid()}] %(message)s",
+        datefmt="%H:%M:%S",
+    )
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)
+
+
+def _run_jobs(
+    jobs: list[Job],
+    prepare: Callable[[Job], dict[str, Any]],
+    width: int,
+    progress: _Progress,
+) -> list[tuple[int, str]]:
+    """Run the jobs `width` at a time, each prepared just before it starts (so a killed
+    ablation leaves no dirs of runs that never started); returns (run, error) of failures."""
+    failures: list[tuple[int, str]] = []
+    queue = list(jobs)
+    if width <= 1 or len(queue) <= 1:
+        for job in queue:
+            try:
+                seconds = run_job(prepare(job))
+            except Exception as e:  # one failed run must not lose the others
+                log.exception("ablate: run %d failed", job.index)
+                failures.append((job.index, _error_line(e)))
+                continue
+            progress.finished(job.index, seconds)
+        return failures
+    import multiprocessing
+
+    with ProcessPoolExecutor(
+        max_workers=min(width, len(queue)),
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
+    ) as pool:
+        running: dict[Future, Job] = {}
+
+        def submit_next() -> None:
+            job = queue.pop(0)
+            running[pool.submit(run_job, prepare(job))] = job
+
+        try:
+            while queue and len(running) < width:
+                submit_next()
+            while running:
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    job = running.pop(fut)
+                    try:
+                        progress.finished(job.index, fut.result())
+                    except Exception as e:
+                        log.error("ablate: run %d failed: %s", job.index, _error_line(e))
+                        failures.append((job.index, _error_line(e)))
+                    if queue:
+                        submit_next()
+        except BaseException:
+            # Ctrl-C reaches the workers too: PPO finishes its update and checkpoints
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+    return sorted(failures)
+
+
+def _error_line(e: BaseException) -> str:
+    from gazebench.runtime.errors import one_line
+
+    return one_line(f"{type(e).__name__}: {e}")
 
 
 def _record(job_dir: Path, cfg: DictConfig, overrides: list[str]) -> None:
@@ -245,36 +731,398 @@ def _record(job_dir: Path, cfg: DictConfig, overrides: list[str]) -> None:
     OmegaConf.save(OmegaConf.create(overrides), hydra_dir / "overrides.yaml")
 
 
-def aggregate(rows: list[dict], factors: list[str], metrics: list[str]) -> list[dict[str, Any]]:
-    """One row per cell: each metric's mean and sample std over seeds (NaN std for one seed)."""
-    from gazebench.algos.stats import mean_std_table
+# -- the estimate --------------------------------------------------------------------------------
+def _estimate(
+    cfg: DictConfig,
+    plan: list[tuple[str, DictConfig, list[Job]]],
+    pending: list[Job],
+    compose,
+    width: int,
+    threads: int,
+) -> dict[str, Any] | None:
+    """Estimated wall time of the pending runs, printed before the first one starts.
 
+    A warm-up of the first pending train-ppo run's config (`measure_ppo_rate`) gives its
+    start-up seconds and frames/s at the runs' thread count. A run then costs start-up plus
+    train.total_frames at the training rate, and, with an eval, the eval's start-up plus at
+    most episodes × env.max_steps frames at the collection rate. With N runs at a time the
+    sum is divided by N (the best case). Runs of other commands have no frame rate and are
+    not counted.
+    """
+    todo = {j.index for j in pending}
+    train_frames = eval_frames = train_runs = eval_runs = 0
+    unrated: dict[str, int] = {}
+    first = first_eval = None
+    for _, study, jobs in plan:
+        for job in jobs:
+            if job.index not in todo:
+                continue
+            if study.command != "train-ppo":
+                unrated[str(study.command)] = unrated.get(str(study.command), 0) + 1
+                continue
+            sub = compose(COMMANDS["train-ppo"][0], job.overrides)
+            with open_dict(sub):
+                sub.paths.runs_dir = cfg.paths.runs_dir  # gaze `auto` look-ups, caches
+            first = first or sub
+            if not (job.dir / "summary.json").is_file():
+                train_frames += int(sub.train.total_frames)
+                train_runs += 1
+            if job.evaluate:
+                eval_frames += int(study.eval_episodes) * int(sub.env.max_steps)
+                eval_runs += 1
+                if first_eval is None:
+                    first_eval = compose("eval", ["checkpoint=warmup", f"seed={job.seed}"])
+    if first is None:
+        if unrated:
+            print(
+                f"ablate {cfg.ablation.name}: {len(pending)} runs ({', '.join(unrated)}); no frame "
+                "rate to estimate their wall time from",
+                flush=True,
+            )
+        return None
+    rate = measure_ppo_rate(first, threads, first_eval)
+    serial_s = (
+        train_runs * rate["train_startup_s"]
+        + train_frames / rate["train_fps"]
+        + eval_runs * rate.get("eval_startup_s", 0.0)
+        + eval_frames / rate["collect_fps"]
+    )
+    wall_s = serial_s / width
+    est = {
+        "wall_s": wall_s,
+        "train_frames": train_frames,
+        "eval_frames_max": eval_frames,
+        "jobs": width,
+        "threads_per_job": threads,
+        "runs_not_counted": unrated,
+        **rate,
+    }
+    note = f"; {sum(unrated.values())} {'/'.join(unrated)} runs not counted" if unrated else ""
+    print(
+        f"ablate {cfg.ablation.name}: {len(pending)} runs, {width} at a time; estimated wall time "
+        f"{hms(wall_s)}: {train_frames} train frames at {rate['train_fps']:.0f} frames/s, at most "
+        f"{eval_frames} eval frames at {rate['collect_fps']:.0f} frames/s, "
+        f"{rate['train_startup_s']:.1f} s start-up a run (from a {rate['warmup_s']:.1f} s warm-up){note}",
+        flush=True,
+    )
+    return est
+
+
+def measure_ppo_rate(
+    cfg: DictConfig, threads: int, eval_cfg: DictConfig | None = None
+) -> dict[str, float]:
+    """Start-up seconds and frames/s of this train-ppo config, from a real train-ppo run of
+    three short updates in a temporary dir (the first one, which pays for oneDNN and the
+    allocator, is not timed) and, with `eval_cfg`, a one-episode eval of its checkpoint.
+
+    The rollout is shortened to what one minibatch needs: the per-frame cost of an update
+    depends on the minibatch size and epochs, not on the rollout length.
+    """
+    from gazebench.runtime.metrics_log import read_metrics
+    from gazebench.tasks import train_ppo
+
+    t0 = time.perf_counter()
+    n_envs = int(cfg.env.num_envs)
+    rollout = max(
+        math.ceil(int(cfg.algo.minibatch_size) / n_envs), min(32, int(cfg.algo.rollout_steps))
+    )
+    frames = n_envs * rollout
+    tmp = Path(tempfile.mkdtemp(prefix="gazebench-ablate-warmup-"))
+    root = logging.getLogger()
+    level = root.level
+    root.setLevel(logging.WARNING)  # the warm-up's own log lines are noise here
+    try:
+        w = cfg.copy()
+        with open_dict(w):
+            w.paths.output_dir = str(tmp)
+            w.resume = None
+            w.algo.rollout_steps = rollout
+            w.train.total_frames = 3 * frames
+            w.train.threads = _threads(w.train.threads, threads)
+            w.train.progress = False
+            w.train.tensorboard = False
+            w.train.checkpoint_every_updates = 10**6
+        train_ppo.run(w)
+        train_s = time.perf_counter() - t0
+        rows = read_metrics(tmp / "metrics.jsonl")
+        train_fps = float(np.median([r["time/fps"] for r in rows[1:]]))
+        collect_fps = float(np.median([frames / r["time/collect_s"] for r in rows[1:]]))
+        out = {
+            "train_fps": train_fps,
+            "collect_fps": collect_fps,
+            # everything but the frames themselves: building envs and nets, the first update's
+            # one-off costs, checkpoints and summary
+            "train_startup_s": max(0.0, train_s - 3 * frames / train_fps),
+            "warmup_frames": 3 * frames,
+        }
+        if eval_cfg is not None:
+            ev = eval_cfg.copy()
+            with open_dict(ev):
+                ev.checkpoint = str(tmp)
+                ev.episodes = 1
+                ev.threads = w.train.threads
+                ev.paths.output_dir = str(tmp / "eval")
+                ev.paths.runs_dir = cfg.paths.runs_dir
+            from gazebench.tasks import evaluate
+
+            t1 = time.perf_counter()
+            with _quiet_stdout():
+                evaluate.run(ev)
+            eval_s = time.perf_counter() - t1
+            eps = json.loads((tmp / "eval" / "eval.json").read_text())["episodes"]
+            steps = sum(float(e["length"]) for e in eps)
+            out["eval_startup_s"] = max(0.0, eval_s - steps / collect_fps)
+    finally:
+        root.setLevel(level)
+        shutil.rmtree(tmp, ignore_errors=True)
+    out["warmup_s"] = time.perf_counter() - t0
+    return out
+
+
+@contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """The warm-up eval's table is not a result: keep it off the terminal."""
+    import io
+    from contextlib import redirect_stdout
+
+    with redirect_stdout(io.StringIO()):
+        yield
+
+
+# -- results -------------------------------------------------------------------------------------
+def _metric(metrics: dict, key: str, split: str) -> float:
+    """A preset names `eval/...` keys; with no held-out eval of PPO cells, the train window."""
+    if split == "train" and key.startswith("eval/") and key not in metrics:
+        key = "train/" + key[len("eval/") :]
+    value = metrics.get(key, math.nan)
+    return float(value) if isinstance(value, int | float) else math.nan
+
+
+def load_rows(
+    run_dir: Path, name: str, study: DictConfig
+) -> tuple[list[dict[str, Any]], dict[int, dict[str, list[float]]]]:
+    """The finished runs of study `name` under an ablate dir, read from disk: one row per run
+    (job, seed, the cell's factors, each metric, run_dir), in run order, and each run's
+    per-episode scores of the metrics eval.json has them for."""
+    split, evaluates = _split(study), _evaluates(study)
+    factors = [str(k) for k in study.grid]
+    rows, episodes = [], {}
+    dirs = [p for p in run_dir.iterdir() if p.is_dir() and p.name.isdigit()]
+    for job_dir in sorted(dirs, key=lambda p: int(p.name)):
+        record_file = job_dir / JOB_FILE
+        if not record_file.is_file() or not _finished(job_dir, evaluates):
+            continue
+        rec = json.loads(record_file.read_text())
+        if rec["study"] != name:
+            continue
+        source = job_dir / "eval" if evaluates else job_dir
+        metrics = json.loads((source / "summary.json").read_text()).get("metrics") or {}
+        row = {
+            "job": int(rec["job"]),
+            "seed": int(rec["seed"]),
+            **{f: rec["cell"].get(f) for f in factors},
+            **{k: _metric(metrics, str(v), split) for k, v in study.metrics.items()},
+            "run_dir": str(job_dir),
+        }
+        rows.append(row)
+        if evaluates and (job_dir / "eval" / "eval.json").is_file():
+            eps = json.loads((job_dir / "eval" / "eval.json").read_text()).get("episodes") or []
+            per = {}
+            for k, v in study.metrics.items():
+                fld = EPISODE_FIELDS.get(str(v))
+                if fld and eps and all(fld in e for e in eps):
+                    per[str(k)] = [float(e[fld]) for e in eps]
+            episodes[row["job"]] = per
+    return rows, episodes
+
+
+def summarise_study(
+    name: str,
+    study: DictConfig,
+    ab: DictConfig,
+    opts: DictConfig | dict,
+    run_dir: Path,
+    out_dir: Path,
+    echo: bool = True,
+) -> dict[str, Any]:
+    """Tables, bar chart and learning curves of one study's finished runs, written to out_dir.
+
+    Returns rows, table, tests, runs and the files written ({} and no files with no runs).
+    """
+    opts = OmegaConf.create(dict(opts)) if not isinstance(opts, DictConfig) else opts
+    ci, reps = float(opts.get("ci", 0.95)), int(opts.get("bootstrap_reps", 2000))
+    rows, episodes = load_rows(run_dir, name, study)
+    if not rows:
+        return {"rows": [], "table": [], "tests": [], "runs": 0, "files": {}}
+    factors = [str(k) for k in study.grid]
+    metrics = [str(m) for m in study.metrics]
+    table = aggregate(rows, factors, metrics, episodes=episodes, ci=ci, reps=reps)
+    tests = comparisons(rows, factors, _compare_specs(study), ci=ci, reps=reps)
+    stem = "ablation" if name == "main" else f"ablation_{name}"
+    seeds = len({r["seed"] for r in rows})
+    title = (
+        f"{ab.name}{'' if name == 'main' else ' / ' + name} "
+        f"({study.command}, {_split(study)}, {seeds} seeds)"
+    )
+    write_tables(
+        out_dir, rows, table, factors, metrics, title=title, tests=tests, stem=stem, echo=echo
+    )
+    plot(out_dir / f"{stem}.png", table, factors, metrics)
+    curve_keys = opts.get("curves") or _default_curves(study)
+    curves = plot_curves(
+        out_dir, stem, rows, factors, [str(k) for k in curve_keys], str(study.command), ci, reps
+    )
+    files = {
+        "md": f"{stem}.md",
+        "csv": f"{stem}.csv",
+        "bars": f"{stem}.png",
+        "curves": curves,
+    }
+    return {
+        "rows": rows,
+        "table": table,
+        "tests": tests,
+        "runs": len(rows),
+        "title": title,
+        "factors": factors,
+        "metrics": metrics,
+        "files": files,
+    }
+
+
+def aggregate(
+    rows: list[dict],
+    factors: list[str],
+    metrics: list[str],
+    episodes: dict[int, dict[str, list[float]]] | None = None,
+    ci: float = 0.95,
+    reps: int = 2000,
+) -> list[dict[str, Any]]:
+    """One row per cell: each metric's mean and sample std over seeds (NaN std for one seed),
+    the mean's stratified bootstrap CI, and the IQM over seeds × episodes with its CI.
+
+    `episodes[job][metric]` are a run's per-episode scores; runs without them count with
+    their one final value.
+    """
+    from gazebench.algos.stats import interval_estimates, mean_std_table, score_matrix
+
+    episodes = episodes or {}
     finite = [{**r, **{m: r[m] if np.isfinite(r[m]) else None for m in metrics}} for r in rows]
     table: list[dict[str, Any]] = []
     for m in metrics:
         for k, entry in enumerate(mean_std_table(finite, factors, m)):
             if len(table) <= k:
                 table.append({**{f: entry[f] for f in factors}, "n": entry["n"]})
+            key = tuple(_fmt(entry[f]) for f in factors)
+            runs = [
+                episodes.get(r["job"], {}).get(m) or [r[m]]
+                for r in rows
+                if tuple(_fmt(r[f]) for f in factors) == key
+            ]
+            scores = score_matrix(runs)
+            est = interval_estimates(scores, ci=ci, reps=reps)
+            table[k]["n"] = max(table[k]["n"], entry["n"])
+            table[k]["episodes"] = int(scores.shape[1]) if scores.shape[0] else 0
             table[k][f"{m}_mean"], table[k][f"{m}_std"] = entry["mean"], entry["std"]
+            table[k][f"{m}_ci_lo"], table[k][f"{m}_ci_hi"] = est["mean_lo"], est["mean_hi"]
+            table[k][f"{m}_iqm"] = est["iqm"]
+            table[k][f"{m}_iqm_lo"], table[k][f"{m}_iqm_hi"] = est["iqm_lo"], est["iqm_hi"]
     return table
 
 
-def significance(rows: list[dict], factors: list[str], ttest: DictConfig) -> list[dict[str, Any]]:
-    """Welch's t-test of `ttest.a` vs `ttest.b` on factor `ttest.factor`, per setting of the
-    other factors (e.g. per game, as TAGIL's Table 2)."""
-    from gazebench.algos.stats import welch_ttest
+def significance(
+    rows: list[dict],
+    factors: list[str],
+    ttest: DictConfig | dict,
+    ci: float = 0.95,
+    reps: int = 2000,
+) -> list[dict[str, Any]]:
+    """Welch's t-test and a bootstrap CI of the difference of `ttest.a` vs `ttest.b` on factor
+    `ttest.factor`, per setting of the other factors (e.g. per game, as TAGIL's Table 2)."""
+    from gazebench.algos.stats import difference_ci, welch_ttest
 
-    others = [f for f in factors if f != ttest.factor]
+    metric = str(ttest["metric"])
+    others = [f for f in factors if f != ttest["factor"]]
     out = []
     for key in dict.fromkeys(tuple(r[f] for f in others) for r in rows):
         sel = [r for r in rows if tuple(r[f] for f in others) == key]
-        a = [r[ttest.metric] for r in sel if _fmt(r[ttest.factor]) == _fmt(ttest.a)]
-        b = [r[ttest.metric] for r in sel if _fmt(r[ttest.factor]) == _fmt(ttest.b)]
+
+        def values(side: Any, sel: list[dict] = sel) -> list[float]:
+            vs = [r[metric] for r in sel if _fmt(r[ttest["factor"]]) == _fmt(side)]
+            return [float(v) for v in vs if v is not None and np.isfinite(v)]
+
+        a, b = values(ttest["a"]), values(ttest["b"])
         t, p = welch_ttest(a, b) if len(a) > 1 and len(b) > 1 else (math.nan, math.nan)
+        diff, lo, hi = difference_ci(a, b, ci=ci, reps=reps) if a and b else (math.nan,) * 3
         out.append(
-            {**dict(zip(others, key, strict=True)), "t": t, "p": p, "n_a": len(a), "n_b": len(b)}
+            {
+                **dict(zip(others, key, strict=True)),
+                "factor": str(ttest["factor"]),
+                "a": ttest["a"],
+                "b": ttest["b"],
+                "metric": metric,
+                "t": t,
+                "p": p,
+                "diff": diff,
+                "diff_lo": lo,
+                "diff_hi": hi,
+                "n_a": len(a),
+                "n_b": len(b),
+            }
         )
     return out
+
+
+def comparisons(
+    rows: list[dict], factors: list[str], specs: list[dict], ci: float = 0.95, reps: int = 2000
+) -> list[dict[str, Any]]:
+    """Every named comparison of one table, with Holm–Bonferroni adjusted p-values over all."""
+    from gazebench.algos.stats import holm
+
+    tests = [t for spec in specs for t in significance(rows, factors, spec, ci=ci, reps=reps)]
+    for t, adjusted in zip(tests, holm([t["p"] for t in tests]), strict=True):
+        t["p_holm"] = adjusted
+    return tests
+
+
+def _num(v: float, digits: int = 3) -> str:
+    return f"{v:.{digits}f}" if isinstance(v, int | float) and math.isfinite(v) else "n/a"
+
+
+def _pm(t: dict, m: str) -> str:
+    mean, std = t[f"{m}_mean"], t[f"{m}_std"]
+    return f"{mean:.3f} ± {std:.3f}" if np.isfinite(std) else _num(mean)
+
+
+def _ci(t: dict, m: str, lo: str = "ci_lo", hi: str = "ci_hi") -> str:
+    a, b = t.get(f"{m}_{lo}", math.nan), t.get(f"{m}_{hi}", math.nan)
+    return f"[{_num(a)}, {_num(b)}]" if np.isfinite(a) and np.isfinite(b) else "n/a"
+
+
+def table_header(factors: list[str], metrics: list[str]) -> list[str]:
+    cols = [*factors]
+    for m in metrics:
+        cols += [f"{m} mean ± std", f"{m} 95% CI", f"{m} IQM [95% CI]"]
+    return [*cols, "seeds", "episodes"]
+
+
+def table_cells(t: dict, factors: list[str], metrics: list[str]) -> list[str]:
+    out = [_fmt(t[f]) for f in factors]
+    for m in metrics:
+        out += [_pm(t, m), _ci(t, m), f"{_num(t[f'{m}_iqm'])} {_ci(t, m, 'iqm_lo', 'iqm_hi')}"]
+    return [*out, str(t["n"]), str(t.get("episodes", ""))]
+
+
+def comparison_line(test: dict) -> str:
+    """One comparison as a sentence: Welch's t, p, Holm's p and the difference's CI."""
+    others = [k for k in test if k not in (*_TEST_KEYS, "n_a", "n_b")]
+    where = ", ".join(f"{k}={_fmt(test[k])}" for k in others) or "all runs"
+    return (
+        f"Welch t-test, {test['metric']}: {test['factor']}={_fmt(test['a'])} vs {_fmt(test['b'])}, "
+        f"{where}: t = {_num(test['t'])}, p = {_num(test['p'], 4)}, "
+        f"Holm p = {_num(test.get('p_holm', math.nan), 4)}; difference {_num(test['diff'])} "
+        f"[95% CI {_num(test['diff_lo'])}, {_num(test['diff_hi'])}] (n = {test['n_a']}, {test['n_b']})"
+    )
 
 
 def write_tables(
@@ -286,6 +1134,7 @@ def write_tables(
     title: str,
     tests: list[dict] | None = None,
     stem: str = "ablation",
+    echo: bool = True,
 ) -> None:
     tests = tests or []
     runs_csv = "runs.csv" if stem == "ablation" else f"runs_{stem.removeprefix('ablation_')}.csv"
@@ -297,39 +1146,45 @@ def write_tables(
         w = csv.DictWriter(f, fieldnames=list(table[0]))
         w.writeheader()
         w.writerows(table)
-    header = [*factors, *metrics, "n"]
+    if tests:
+        with (run_dir / f"{stem}_tests.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for t in tests for k in t)))
+            w.writeheader()
+            w.writerows(tests)
+    header = table_header(factors, metrics)
     lines = [f"# {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for t in table:
-        cells_ = [_fmt(t[f]) for f in factors] + [_pm(t, m) for m in metrics] + [str(t["n"])]
-        lines.append("| " + " | ".join(cells_) + " |")
+        lines.append("| " + " | ".join(table_cells(t, factors, metrics)) + " |")
+    lines += [
+        "",
+        "CIs: percentile stratified bootstrap over seeds (rliable, Agarwal et al. 2021); "
+        "IQM over seeds × eval episodes.",
+    ]
     for test in tests:
-        others = [k for k in test if k not in ("t", "p", "n_a", "n_b")]
-        where = ", ".join(f"{k}={_fmt(test[k])}" for k in others) or "all runs"
-        lines.append(
-            f"\nWelch t-test, {where}: t = {test['t']:.3f}, p = {test['p']:.4f} (n = {test['n_a']}, {test['n_b']})"
-        )
+        lines.append("\n" + comparison_line(test))
     (run_dir / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    if not echo:
+        return
 
     from rich.console import Console
     from rich.table import Table
 
-    rt = Table(title=title)
-    for h in header:
-        rt.add_column(h, justify="right" if h in metrics or h == "n" else "left")
+    rt = Table(title=title, caption="mean ± std [95% CI]; IQM over seeds × episodes")
+    for h in [*factors, *metrics, "seeds"]:
+        rt.add_column(h, justify="left" if h in factors else "right")
     for t in table:
-        rt.add_row(*([_fmt(t[f]) for f in factors] + [_pm(t, m) for m in metrics] + [str(t["n"])]))
-    Console(width=max(100, 16 * len(header))).print(rt)
-    for line in lines:
-        if line.startswith("\nWelch"):
-            print(line.strip())
-
-
-def _pm(t: dict, m: str) -> str:
-    mean, std = t[f"{m}_mean"], t[f"{m}_std"]
-    return f"{mean:.3f} ± {std:.3f}" if np.isfinite(std) else f"{mean:.3f}"
+        rt.add_row(
+            *[_fmt(t[f]) for f in factors],
+            *[f"{_pm(t, m)} {_ci(t, m)}\nIQM {_num(t[f'{m}_iqm'])}" for m in metrics],
+            str(t["n"]),
+        )
+    Console(width=max(100, 12 * len(factors) + 34 * len(metrics) + 8)).print(rt)
+    for test in tests:
+        print(comparison_line(test))
 
 
 def plot(path: Path, table: list[dict], factors: list[str], metrics: list[str]) -> None:
+    """Bars of each cell's mean with its bootstrap CI (std where there is no CI), and its IQM."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -339,15 +1194,148 @@ def plot(path: Path, table: list[dict], factors: list[str], metrics: list[str]) 
     fig, axes = plt.subplots(
         1, len(metrics), figsize=(4 * len(metrics), 0.4 * len(labels) + 1.5), squeeze=False
     )
+    ys = np.arange(len(labels))
     for ax, m in zip(axes[0], metrics, strict=True):
-        means = [t[f"{m}_mean"] for t in table]
-        stds = [t[f"{m}_std"] for t in table]
-        ax.barh(range(len(labels)), means, xerr=stds, color="tab:blue", alpha=0.8)
-        ax.set_yticks(
-            range(len(labels)), labels if ax is axes[0][0] else [""] * len(labels), fontsize=8
-        )
-        ax.set_title(m)
+        means = np.array([t[f"{m}_mean"] for t in table], dtype=float)
+        lo = np.array([t.get(f"{m}_ci_lo", math.nan) for t in table], dtype=float)
+        hi = np.array([t.get(f"{m}_ci_hi", math.nan) for t in table], dtype=float)
+        std = np.array([t[f"{m}_std"] for t in table], dtype=float)
+        err = np.where(np.isfinite(lo), [means - lo, hi - means], [std, std])
+        err = np.nan_to_num(np.clip(err, 0, None))
+        ax.barh(ys, np.nan_to_num(means), xerr=err, color="tab:blue", alpha=0.8, capsize=3)
+        iqm = np.array([t.get(f"{m}_iqm", math.nan) for t in table], dtype=float)
+        ax.plot(iqm, ys, "D", color="tab:orange", markersize=4, label="IQM")
+        ax.set_yticks(ys, labels if ax is axes[0][0] else [""] * len(labels), fontsize=8)
+        ax.set_title(f"{m}: mean, 95% CI", fontsize=9)
         ax.invert_yaxis()
+    axes[0][-1].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def _default_curves(study: DictConfig) -> list[str]:
+    """The preset's metrics as logged during training: train/X and eval/X for each eval/X."""
+    keys = []
+    for v in study.metrics.values():
+        v = str(v)
+        if v.startswith("eval/"):
+            keys.append("train/" + v[len("eval/") :])
+        keys.append(v)
+    return list(dict.fromkeys(keys))
+
+
+def _read_curve(run_dir: Path, key: str) -> dict[int, float]:
+    from gazebench.runtime.metrics_log import read_metrics
+
+    path = run_dir / "metrics.jsonl"
+    if not path.is_file():
+        return {}
+    out = {}
+    for row in read_metrics(path):
+        if key in row:
+            v = row[key]
+            out[int(row["step"])] = math.nan if v is None else float(v)
+    return out
+
+
+def plot_curves(
+    out_dir: Path,
+    stem: str,
+    rows: list[dict],
+    factors: list[str],
+    keys: list[str],
+    command: str,
+    ci: float = 0.95,
+    reps: int = 1000,
+) -> list[str]:
+    """One PNG per metrics.jsonl key: per cell the mean over seeds and a shaded bootstrap CI.
+    Keys no run logged are skipped; returns the file names written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gazebench.algos.stats import bootstrap_band
+    from gazebench.runtime.rundir import sanitize
+
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(_fmt(r[f]) for f in factors), []).append(r)
+    written = []
+    for key in keys:
+        series = {g: [_read_curve(Path(r["run_dir"]), key) for r in rs] for g, rs in groups.items()}
+        if not any(np.isfinite(v) for runs in series.values() for c in runs for v in c.values()):
+            continue
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for g, curves in series.items():
+            steps = sorted({s for c in curves for s in c})
+            if not steps:
+                continue
+            m = np.array([[c.get(s, math.nan) for s in steps] for c in curves])
+            mean, lo, hi = bootstrap_band(m, ci=ci, reps=reps)
+            label = ", ".join(f"{f.split('.')[-1]}={v}" for f, v in zip(factors, g, strict=True))
+            (line,) = ax.plot(steps, mean, label=f"{label} (n={len(curves)})")
+            ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
+        ax.set_xlabel("frames" if command == "train-ppo" else "epoch")
+        ax.set_ylabel(key)
+        ax.set_title(f"{key}: mean over seeds, {int(ci * 100)}% bootstrap CI", fontsize=9)
+        ax.legend(fontsize=6)
+        fig.tight_layout()
+        name = f"{stem}_curve_{sanitize(key)}.png"
+        fig.savefig(out_dir / name, dpi=100)
+        plt.close(fig)
+        written.append(name)
+    return written
+
+
+def _iter_studies(run_dir: Path) -> Iterator[tuple[str, DictConfig, DictConfig, DictConfig]]:
+    """(name, study, ablation, ablate options) of the ablate run stored in `run_dir`."""
+    stored = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    ab = stored.ablation
+    opts = stored.get("ablate") or OmegaConf.create({})
+    for name, study in _studies(ab):
+        yield name, study, ab, opts
+
+
+def is_ablate_dir(path: Path) -> bool:
+    record = path / ".hydra" / "config.yaml"
+    if not record.is_file():
+        return False
+    try:
+        return OmegaConf.load(record).get("task_name") == "ablate"
+    except Exception:
+        return False
+
+
+def summarise_dir(
+    run_dir: Path, out_dir: Path, echo: bool = False
+) -> list[tuple[str, dict[str, Any]]]:
+    """Every study of an ablate dir with finished runs, its tables and figures in out_dir."""
+    out = []
+    for name, study, ab, opts in _iter_studies(run_dir):
+        result = summarise_study(name, study, ab, opts, run_dir, out_dir, echo=echo)
+        if result["runs"]:
+            out.append((name, result))
+    return out
+
+
+__all__: list[str] = [
+    "aggregate",
+    "cell_overrides",
+    "cells",
+    "comparisons",
+    "is_ablate_dir",
+    "load_rows",
+    "measure_ppo_rate",
+    "plot",
+    "plot_curves",
+    "resume_args",
+    "run",
+    "run_job",
+    "significance",
+    "summarise_dir",
+    "summarise_study",
+    "validate",
+    "write_tables",
+]

@@ -1,10 +1,18 @@
-"""`gazebench report DIR`: a table of every finished run under DIR, and their learning curves."""
+"""`gazebench report DIR`: a table of every finished run under DIR, their learning curves, and
+`report.html`. For an ablate dir the page also has each study's tables (mean ± std, bootstrap
+CIs, IQM, comparisons), bar charts and learning curves, recomputed from its finished runs,
+with the exact command, git commit, wall time and machine. The page is one file: its
+images are embedded, and it loads nothing from the network.
+"""
 
 from __future__ import annotations
 
+import base64
 import csv
+import html
 import json
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +51,8 @@ def validate(cfg: DictConfig) -> None:
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
+    from gazebench.tasks import ablate
+
     root = _dir(cfg)
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -89,8 +99,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     (out / "report.md").write_text("\n".join(lines) + "\n")
     _print(rows, header, title=f"{len(rows)} finished runs under {root}")
     curves = _plot_curves(out / "report.png", root, runs, str(cfg.curve))
-    write_summary(cfg, {"runs": len(rows), "curves": curves}, dir=str(root))
-    return {"runs": len(rows), "curves": curves}
+    studies = ablate.summarise_dir(root, out) if ablate.is_ablate_dir(root) else []
+    page = write_html(out / "report.html", root, rows, header, studies, out, curves > 0)
+    write_summary(
+        cfg,
+        {"runs": len(rows), "curves": curves, "studies": len(studies)},
+        dir=str(root),
+        html=str(page),
+    )
+    print(f"report: {page}")
+    return {"runs": len(rows), "curves": curves, "studies": len(studies), "html": str(page)}
 
 
 def _cell(v: Any) -> str:
@@ -137,3 +155,156 @@ def _plot_curves(path: Path, root: Path, runs: list[Path], key: str) -> int:
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return n
+
+
+# -- report.html -------------------------------------------------------------------------------
+_CSS = """
+body { font-family: sans-serif; margin: 2em; color: #222; max-width: 1400px; }
+table { border-collapse: collapse; margin: 0.5em 0 1em; font-size: 13px; }
+th, td { border: 1px solid #ccc; padding: 3px 7px; text-align: right; }
+th { background: #f0f0f0; }
+td.f, th.f { text-align: left; }
+dl { display: grid; grid-template-columns: max-content auto; gap: 2px 1em; }
+dt { font-weight: bold; }
+code { background: #f4f4f4; padding: 1px 4px; word-break: break-all; }
+img { max-width: 100%; border: 1px solid #ddd; margin: 4px 0; }
+.note { color: #555; font-size: 13px; }
+.figs { display: flex; flex-wrap: wrap; gap: 8px; align-items: flex-start; }
+"""
+
+
+def _esc(v: Any) -> str:
+    return html.escape(_cell(v) if not isinstance(v, str) else v)
+
+
+def _img(path: Path, alt: str) -> str:
+    data = base64.b64encode(path.read_bytes()).decode("ascii")
+    return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
+
+
+def _provenance(root: Path) -> dict[str, Any]:
+    """What the ablate dir records of its runs: summary.json once finished, else ablate.json."""
+    from gazebench.tasks.ablate import START_FILE, command_line
+
+    summary_file, start_file = root / "summary.json", root / START_FILE
+    summary = json.loads(summary_file.read_text()) if summary_file.is_file() else {}
+    start = json.loads(start_file.read_text()) if start_file.is_file() else {}
+    sessions = summary.get("sessions") or start.get("sessions") or []
+    first = sessions[0] if sessions else {}
+    estimate = first.get("estimate") or {}
+    return {
+        "command": summary.get("command_line")
+        or start.get("command_line")
+        or (command_line(summary["argv"]) if summary.get("argv") else None),
+        "git_commit": summary.get("git_commit") or start.get("git_commit"),
+        "machine": summary.get("machine") or start.get("machine"),
+        "wall_s": summary.get("wall_s"),
+        "estimated_wall_s": summary.get("estimated_wall_s", estimate.get("wall_s")),
+        "finished": summary_file.is_file(),
+        "sessions": len(sessions),
+    }
+
+
+def _machine_text(m: dict | None) -> str:
+    if not m:
+        return "n/a"
+    gpu = f", GPU {m['gpu']}" if m.get("gpu") else ""
+    return (
+        f"{m.get('cpu_model')}, {m.get('cores')} cores, {m.get('torch_threads')} torch threads{gpu}"
+    )
+
+
+def _study_html(name: str, result: dict[str, Any], out_dir: Path) -> list[str]:
+    from gazebench.tasks.ablate import comparison_line, table_cells, table_header
+
+    factors, metrics = result["factors"], result["metrics"]
+    header = table_header(factors, metrics)
+    parts = [f"<h2>{html.escape(result['title'])}</h2>", "<table>", "<tr>"]
+    parts += [f'<th class="{"f" if h in factors else ""}">{html.escape(h)}</th>' for h in header]
+    parts.append("</tr>")
+    for t in result["table"]:
+        cells = table_cells(t, factors, metrics)
+        parts.append(
+            "<tr>"
+            + "".join(
+                f'<td class="{"f" if i < len(factors) else ""}">{html.escape(c)}</td>'
+                for i, c in enumerate(cells)
+            )
+            + "</tr>"
+        )
+    parts.append("</table>")
+    parts.append(
+        '<p class="note">95% CIs: percentile stratified bootstrap over seeds (rliable, '
+        "Agarwal et al. 2021); IQM over seeds × eval episodes.</p>"
+    )
+    if result["tests"]:
+        parts.append("<ul>")
+        parts += [f"<li>{html.escape(comparison_line(t))}</li>" for t in result["tests"]]
+        parts.append("</ul>")
+    files = result["files"]
+    parts.append('<div class="figs">')
+    parts.append(_img(out_dir / files["bars"], f"{name}: bar chart with CIs"))
+    for curve in files["curves"]:
+        parts.append(_img(out_dir / curve, f"{name}: learning curve {curve}"))
+    parts.append("</div>")
+    return parts
+
+
+def write_html(
+    path: Path,
+    root: Path,
+    rows: list[dict],
+    header: list[str],
+    studies: list[tuple[str, dict[str, Any]]],
+    out_dir: Path,
+    has_curves: bool,
+) -> Path:
+    from gazebench.runtime.machine import machine_info
+    from gazebench.runtime.provenance import git_commit
+
+    prov = _provenance(root) if studies else {}
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>gazebench report: {html.escape(root.name)}</title>",
+        f"<style>{_CSS}</style></head><body>",
+        f"<h1>gazebench report: {html.escape(str(root))}</h1>",
+        "<dl>",
+    ]
+
+    def item(key: str, value: str) -> None:
+        parts.append(f"<dt>{html.escape(key)}</dt><dd>{value}</dd>")
+
+    if studies:
+        wall = prov["wall_s"]
+        est = prov["estimated_wall_s"]
+        from gazebench.tasks.ablate import hms
+
+        item("command", f"<code>{html.escape(prov['command'] or 'n/a')}</code>")
+        item("git commit", f"<code>{html.escape(prov['git_commit'] or 'n/a')}</code>")
+        item(
+            "wall time",
+            html.escape(
+                (hms(wall) if wall is not None else "not finished")
+                + (f" (estimated {hms(est)})" if est is not None else "")
+                + (f", {prov['sessions']} sessions" if prov["sessions"] > 1 else "")
+            ),
+        )
+        item("machine", html.escape(_machine_text(prov["machine"])))
+    item("report made", html.escape(time.strftime("%Y-%m-%d %H:%M:%S")))
+    item("report machine", html.escape(_machine_text(machine_info())))
+    item("report code", f"<code>{html.escape(git_commit() or 'n/a')}</code>")
+    parts.append("</dl>")
+    for name, result in studies:
+        parts += _study_html(name, result, out_dir)
+    parts.append(f"<h2>All finished runs ({len(rows)})</h2><table><tr>")
+    parts += [f'<th class="f">{html.escape(h)}</th>' for h in header]
+    parts.append("</tr>")
+    for r in rows:
+        parts.append("<tr>" + "".join(f'<td class="f">{_esc(r[h])}</td>' for h in header) + "</tr>")
+    parts.append("</table>")
+    if has_curves:
+        parts.append(_img(out_dir / "report.png", "learning curves of every run"))
+    parts.append("</body></html>")
+    path.write_text("\n".join(parts) + "\n", encoding="utf-8")
+    return path

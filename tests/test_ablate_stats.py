@@ -1,0 +1,170 @@
+"""The ablation tables' statistics: bootstrap CIs, IQM over seeds × episodes, Welch + Holm."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from gazebench.algos import stats
+from gazebench.algos.evaluation import EvalResult
+from gazebench.envs.measures import EPISODE_KEYS
+from gazebench.tasks import ablate
+
+
+def test_holm_adjusts_like_the_step_down_procedure():
+    # m = 4 finite p-values: sorted 0.01, 0.02, 0.03, 0.2 -> 0.04, 0.06, 0.06 (monotone), 0.2
+    adjusted = stats.holm([0.03, 0.01, 0.2, math.nan, 0.02])
+    assert adjusted[1] == pytest.approx(0.04)
+    assert adjusted[4] == pytest.approx(0.06)
+    assert adjusted[0] == pytest.approx(0.06)
+    assert adjusted[2] == pytest.approx(0.2)
+    assert math.isnan(adjusted[3])
+    assert stats.holm([0.5, 0.6]) == [1.0, 1.0]  # capped at 1
+
+
+def test_iqm_is_over_all_seeds_and_episodes_and_the_ci_covers_it():
+    rng = np.random.default_rng(0)
+    scores = rng.random((4, 10))
+    scores[0, 0] = 50.0  # one outlier episode moves the mean, hardly the IQM
+    est = stats.interval_estimates(scores, reps=500)
+    assert est["iqm"] == pytest.approx(sps.trim_mean(scores.ravel(), 0.25))
+    assert est["mean"] == pytest.approx(scores.mean())
+    assert est["mean"] - est["iqm"] > 1.0
+    assert est["mean_lo"] <= est["mean"] <= est["mean_hi"]
+    assert est["iqm_lo"] <= est["iqm"] <= est["iqm_hi"]
+    assert stats.interval_estimates(scores, reps=500) == est  # seeded: reproducible
+
+
+def test_one_seed_has_no_ci():
+    est = stats.interval_estimates(np.array([[0.0, 1.0, 1.0]]), reps=100)
+    assert est["mean"] == pytest.approx(2 / 3) and math.isnan(est["mean_lo"])
+
+
+def test_score_matrix_drops_bad_runs_and_levels_ragged_ones():
+    assert stats.score_matrix([[1, 2], [3, math.nan], [5, 6]]).tolist() == [[1, 2], [5, 6]]
+    assert stats.score_matrix([[1, 2], [3]]).tolist() == [[1.5], [3.0]]
+
+
+def test_difference_ci_separates_distinct_groups():
+    diff, lo, hi = stats.difference_ci([0.9, 1.0, 1.1, 1.0], [0.0, 0.1, -0.1, 0.05], reps=500)
+    assert diff == pytest.approx(1.0 - 0.0125) and 0 < lo < diff < hi
+    diff, lo, hi = stats.difference_ci([0.1, 0.5, 0.9], [0.2, 0.5, 0.8], reps=500)
+    assert lo < 0 < hi
+    assert stats.difference_ci([1, 1], [0, 0]) == (1.0, 1.0, 1.0)
+    assert math.isnan(stats.difference_ci([1.0], [0.0, 1.0])[1])
+
+
+def test_bootstrap_band_skips_missing_steps():
+    curves = np.array([[0.0, 1.0, math.nan], [2.0, 3.0, math.nan], [4.0, 5.0, 7.0]])
+    mean, lo, hi = stats.bootstrap_band(curves, reps=400)
+    assert mean.tolist() == [2.0, 3.0, 7.0]
+    assert lo[0] < 2.0 < hi[0] and lo[1] < 3.0 < hi[1]
+    assert math.isnan(lo[2]) and math.isnan(hi[2])  # one run only at that step
+
+
+def test_episode_fields_are_the_ones_eval_averages():
+    rng = np.random.default_rng(1)
+    keys = (*EPISODE_KEYS, "gaze_iou")
+    eps = [{"episode": float(i), **{k: float(rng.random()) for k in keys}} for i in range(7)]
+    summary = EvalResult(eps).summary()
+    for metric, fld in ablate.EPISODE_FIELDS.items():
+        assert summary[metric] == pytest.approx(np.mean([e[fld] for e in eps])), metric
+
+
+def _rows(values: dict[str, list[float]]) -> list[dict]:
+    rows, job = [], 0
+    for fusion, vs in values.items():
+        for seed, v in enumerate(vs):
+            rows.append({"job": job, "seed": seed, "fusion": fusion, "acc": v, "run_dir": ""})
+            job += 1
+    return rows
+
+
+def test_aggregate_uses_each_runs_episodes_for_the_iqm():
+    rows = _rows({"none": [0.5, 0.5], "weighted": [0.2, 0.6]})
+    episodes = {0: {"acc": [0, 1, 0, 1]}, 1: {"acc": [1, 0, 1, 0]}}  # 'none' has episodes
+    table = ablate.aggregate(rows, ["fusion"], ["acc"], episodes=episodes, reps=300)
+    none, weighted = table
+    assert (none["episodes"], weighted["episodes"]) == (4, 1)
+    assert none["acc_mean"] == pytest.approx(0.5) and none["acc_std"] == pytest.approx(0.0)
+    assert none["acc_iqm"] == pytest.approx(sps.trim_mean([0, 1, 0, 1, 1, 0, 1, 0], 0.25))
+    assert weighted["acc_std"] == pytest.approx(np.std([0.2, 0.6], ddof=1))
+    assert weighted["acc_ci_lo"] == pytest.approx(0.2) and weighted["acc_ci_hi"] == pytest.approx(
+        0.6
+    )
+
+
+def test_comparisons_run_welch_and_holm_over_the_table():
+    rows = _rows(
+        {"none": [0.1, 0.2, 0.15], "weighted": [0.8, 0.9, 0.85], "channel": [0.1, 0.3, 0.2]}
+    )
+    specs = [
+        {"factor": "fusion", "a": "weighted", "b": "none", "metric": "acc"},
+        {"factor": "fusion", "a": "channel", "b": "none", "metric": "acc"},
+    ]
+    tests = ablate.comparisons(rows, ["fusion"], specs, reps=300)
+    assert len(tests) == 2
+    t, p = sps.ttest_ind([0.8, 0.9, 0.85], [0.1, 0.2, 0.15], equal_var=False)
+    assert tests[0]["t"] == pytest.approx(t) and tests[0]["p"] == pytest.approx(p)
+    assert [x["p_holm"] for x in tests] == pytest.approx(stats.holm([x["p"] for x in tests]))
+    assert tests[0]["p_holm"] >= tests[0]["p"]
+    assert tests[0]["diff_lo"] > 0 and tests[1]["diff_lo"] < tests[1]["diff"]
+    line = ablate.comparison_line(tests[0])
+    assert "Welch t-test" in line and "Holm p" in line and "weighted vs none" in line
+
+
+def test_old_ttest_key_still_counts_as_a_comparison():
+    from omegaconf import OmegaConf
+
+    study = OmegaConf.create(
+        {
+            "metrics": {"accuracy": "eval/accuracy"},
+            "ttest": {"factor": "policy", "a": "tagil", "b": "agil", "metric": "accuracy"},
+            "compare": [{"factor": "policy", "a": "agil", "b": "bc"}],
+        }
+    )
+    specs = ablate._compare_specs(study)
+    assert [(s["a"], s["b"], s["metric"]) for s in specs] == [
+        ("agil", "bc", "accuracy"),
+        ("tagil", "agil", "accuracy"),
+    ]
+
+
+@pytest.mark.parametrize(
+    ("compare", "needle"),
+    [
+        ("[{factor: fusion, a: 1, b: 2}]", "factor 'fusion' is not in the grid"),
+        ("[{factor: env.fov_deg, a: 45, b: 30}]", "env.fov_deg=45 (a) is not one of its values"),
+        ("[{factor: env.fov_deg, a: 90, b: 30, metric: iou}]", "metric 'iou' is not one of"),
+    ],
+)
+def test_a_bad_comparison_names_the_field(tiny_cfg, compare, needle):
+    from gazebench.runtime.errors import ConfigError
+
+    cfg = tiny_cfg(
+        ["ablation=fov", f"ablation.compare={compare}", "overrides=['debug=tiny']"],
+        sub="ab",
+        config_name="ablate",
+    )
+    with pytest.raises(ConfigError, match="ablation.compare") as e:
+        ablate.validate(cfg)
+    assert needle in str(e.value)
+
+
+def test_resume_args_bring_back_the_stored_overrides(tmp_path):
+    run = tmp_path / "ab"
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "config.yaml").write_text("task_name: ablate\n")
+    (run / ".hydra" / "overrides.yaml").write_text(
+        "- ablation=fov\n- debug=tiny\n- overrides=['debug=tiny']\n"
+    )
+    args = ablate.resume_args([f"resume={run}", "ablate.jobs=2"])
+    assert args[:3] == ["ablation=fov", "debug=tiny", "overrides=['debug=tiny']"]
+    assert f"hydra.run.dir='{run.resolve()}'" in args and "ablate.jobs=2" in args
+    # an override given again replaces the stored one (and validate() then compares them)
+    again = ablate.resume_args([f"resume={run}", "ablation=seed000"])
+    assert "ablation=fov" not in again and "ablation=seed000" in again
+    assert ablate.resume_args(["ablation=fov"]) == ["ablation=fov"]
