@@ -323,8 +323,12 @@ def resume_args(args: list[str]) -> list[str]:
             stored = [str(o) for o in OmegaConf.load(stored_file)]
         except Exception:  # an unreadable record: validate() names the dir
             stored = []
+
+    def overridden(k: str) -> bool:  # `ablation=x` given again replaces `ablation.grid=...` too
+        return any(k == g or k.startswith(g + ".") for g in given)
+
     kept = [
-        o for o in stored if "=" in o and key(o) not in given and not key(o).startswith("hydra")
+        o for o in stored if "=" in o and not overridden(key(o)) and not key(o).startswith("hydra")
     ]
     quoted = str(path.resolve()).replace("'", "\\'")
     return [*kept, *args, f"hydra.run.dir='{quoted}'", "hydra.output_subdir=.hydra_resume"]
