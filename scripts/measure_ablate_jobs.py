@@ -26,6 +26,7 @@ def ablation_args(frames: int, resolution: int) -> list[str]:
         "ablation.grid={env.fov_deg:[30,60,75,90],backbone:[nature_cnn]}",
         "ablation.seeds=1",
         "ablation.eval_episodes=0",
+        "ablation.compare=[]",
         "ablate.estimate=false",
         f"env.resolution={resolution}",
         "env.num_envs=2",
@@ -40,9 +41,9 @@ def ablation_args(frames: int, resolution: int) -> list[str]:
 def one(jobs: int, frames: int, resolution: int, runs: Path) -> dict[str, float]:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "GAZEBENCH_RUNS_DIR": str(runs)}
     cmd = [sys.executable, "-m", "gazebench.cli", *ablation_args(frames, resolution)]
-    out = subprocess.run(
-        [*cmd, f"ablate.jobs={jobs}"], capture_output=True, text=True, env=env, check=True
-    )
+    out = subprocess.run([*cmd, f"ablate.jobs={jobs}"], capture_output=True, text=True, env=env)
+    if out.returncode != 0:
+        raise SystemExit(f"ablate.jobs={jobs} failed: {out.stderr.strip()[-2000:]}")
     run_dir = Path(out.stdout.strip().splitlines()[-1].removeprefix("run_dir="))
     summary = json.loads((run_dir / "summary.json").read_text())
     total = sum(

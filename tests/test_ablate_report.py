@@ -5,6 +5,7 @@ Chromium when it is installed: `make setup-browser`)."""
 from __future__ import annotations
 
 import csv
+import html
 import json
 import os
 import shutil
@@ -187,7 +188,7 @@ def test_report_html_has_tables_figures_and_provenance(resumed, tiny_cfg):
     page = _report(resumed, tiny_cfg).read_text()
     summary = json.loads((resumed["run_dir"] / "summary.json").read_text())
     assert summary["command_line"].startswith("gazebench ablate ")
-    assert summary["command_line"].replace("'", "&#x27;") in page
+    assert html.escape(summary["command_line"]) in page
     assert summary["git_commit"] and summary["git_commit"] in page
     assert cpu_model() in page and "IQM" in page and "Holm p" in page
     assert page.count('<img src="data:image/png;base64,') >= 5  # bars, 3 curves, all runs

@@ -159,12 +159,18 @@ def test_resume_args_bring_back_the_stored_overrides(tmp_path):
     (run / ".hydra").mkdir(parents=True)
     (run / ".hydra" / "config.yaml").write_text("task_name: ablate\n")
     (run / ".hydra" / "overrides.yaml").write_text(
-        "- ablation=fov\n- debug=tiny\n- overrides=['debug=tiny']\n"
+        "- ablation=fov\n- debug=tiny\n- overrides=['debug=tiny']\n- ablation.seeds=2\n"
     )
     args = ablate.resume_args([f"resume={run}", "ablate.jobs=2"])
-    assert args[:3] == ["ablation=fov", "debug=tiny", "overrides=['debug=tiny']"]
+    assert args[:4] == [
+        "ablation=fov",
+        "debug=tiny",
+        "overrides=['debug=tiny']",
+        "ablation.seeds=2",
+    ]
     assert f"hydra.run.dir='{run.resolve()}'" in args and "ablate.jobs=2" in args
     # an override given again replaces the stored one (and validate() then compares them)
     again = ablate.resume_args([f"resume={run}", "ablation=seed000"])
     assert "ablation=fov" not in again and "ablation=seed000" in again
+    assert not any(a.startswith("ablation.") for a in again)  # the old preset's settings
     assert ablate.resume_args(["ablation=fov"]) == ["ablation=fov"]

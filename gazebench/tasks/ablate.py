@@ -323,8 +323,15 @@ def resume_args(args: list[str]) -> list[str]:
             stored = [str(o) for o in OmegaConf.load(stored_file)]
         except Exception:  # an unreadable record: validate() names the dir
             stored = []
+    # another preset named: the stored ablation.* overrides were for the old one
+    new_preset = "ablation" in given
     kept = [
-        o for o in stored if "=" in o and key(o) not in given and not key(o).startswith("hydra")
+        o
+        for o in stored
+        if "=" in o
+        and key(o) not in given
+        and not key(o).startswith("hydra")
+        and not (new_preset and key(o).startswith("ablation."))
     ]
     quoted = str(path.resolve()).replace("'", "\\'")
     return [*kept, *args, f"hydra.run.dir='{quoted}'", "hydra.output_subdir=.hydra_resume"]
