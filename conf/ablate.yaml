@@ -19,7 +19,9 @@ overrides: []
 # `gazebench ablate resume=<dir>` brings back that run's overrides.
 resume: null
 ablate:
-  jobs: 1                 # runs at a time, each in its own process with cores // jobs threads
+  # runs at a time, each in its own process with cores // jobs threads. 2 x 1 thread beat
+  # 1 x 2 threads 3.8x on the 2-core Xeon (scripts/measure_ablate_jobs.py; re-measure yours)
+  jobs: 2
   estimate: true          # time a short warm-up of the first train-ppo run; print the estimate
   ci: 0.95                # bootstrap confidence level of every CI in the tables and curves
   bootstrap_reps: 2000
