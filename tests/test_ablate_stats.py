@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -174,3 +175,22 @@ def test_resume_args_bring_back_the_stored_overrides(tmp_path):
     assert "ablation=fov" not in again and "ablation=seed000" in again
     assert not any(a.startswith("ablation.") for a in again)  # the old preset's settings
     assert ablate.resume_args(["ablation=fov"]) == ["ablation=fov"]
+
+
+def test_rliable_leaves_a_borrowed_stderr_open():
+    """absl (rliable's import) binds the stderr of its import time and closes it on logging
+    reconfiguration (Hydra's dictConfig closes every handler) unless it is sys.stderr then. A
+    stream borrowed at import time (pytest's capture) must survive that."""
+    import contextlib
+    import io
+
+    from absl import logging as absl_logging
+
+    from gazebench.algos.stats import interval_estimates
+
+    handler = absl_logging.get_absl_handler()
+    with contextlib.redirect_stderr(io.StringIO()) as borrowed:
+        handler.python_handler.stream = sys.stderr  # as an import under the redirect binds it
+        interval_estimates(np.ones((2, 3)))
+    handler.close()  # what logging.config.dictConfig does to every handler
+    assert not borrowed.closed

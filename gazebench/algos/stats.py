@@ -70,6 +70,25 @@ def score_matrix(runs: Sequence[Sequence[float]]) -> np.ndarray:
     return np.stack(rows)
 
 
+def _rliable():
+    """rliable's `library` and `metrics`, with absl's log handler kept off borrowed streams.
+
+    rliable imports absl, whose handler binds `sys.stderr` as it is at import time, and closes
+    that stream whenever logging is reconfigured (Hydra's dictConfig closes every handler)
+    unless it is `sys.stderr` at that moment. Imported while a harness (pytest's capture, a
+    notebook) had swapped `sys.stderr`, it would later close the harness's file. Pointing it at
+    the process's own stderr, which absl never closes, keeps its messages and closes nothing.
+    """
+    import sys
+
+    from absl import logging as absl_logging
+    from rliable import library as rly
+    from rliable import metrics as rm
+
+    absl_logging.get_absl_handler().python_handler.stream = sys.__stderr__
+    return rly, rm
+
+
 def interval_estimates(
     scores: np.ndarray, ci: float = 0.95, reps: int = 2000, seed: int = 0
 ) -> dict[str, float]:
@@ -78,8 +97,7 @@ def interval_estimates(
     Uses rliable's `get_interval_estimates` (stratified bootstrap over runs, per column). With
     fewer than two runs the CIs are NaN: resampling one run says nothing about seed variance.
     """
-    from rliable import library as rly
-    from rliable import metrics as rm
+    rly, rm = _rliable()
 
     scores = np.asarray(scores, dtype=np.float64)
     nan = {k: math.nan for k in ("mean", "mean_lo", "mean_hi", "iqm", "iqm_lo", "iqm_hi")}
