@@ -151,6 +151,7 @@ def test_tiny_ablation_writes_its_table(tiny_cfg):
             "ablation.seeds=2",
             "ablation.eval_episodes=0",
             "ablation.grid.fusion=[none,weighted]",
+            "ablation.compare=[{factor: fusion, a: weighted, b: none}]",
             "overrides=['debug=tiny','gaze=saliency','train.total_frames=128']",
         ],
         sub="ablate",
