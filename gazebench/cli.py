@@ -10,14 +10,10 @@ import importlib
 import os
 import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import gazebench  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
 from gazebench.runtime.errors import GazebenchError, one_line
-
-CONF_DIR = Path(
-    os.environ.get("GAZEBENCH_CONF_DIR", Path(__file__).resolve().parent.parent / "conf")
-)
+from gazebench.runtime.paths import CONF_DIR  # re-exported: `gazebench.cli.CONF_DIR` still works
 
 
 @dataclass(frozen=True)

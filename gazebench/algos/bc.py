@@ -366,11 +366,11 @@ def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
     cache, run the frozen gaze net (an untrained AGIL net for agil, T-Gaze for tagil: the
     weights do not change the cost), the policy's forward and backward, and Adam.
     """
-    from gazebench.cli import CONF_DIR
     from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
     from gazebench.gaze.data.atari_head import AtariHeadDataset
     from gazebench.gaze.data.atari_synth import write_atari_head_synth
     from gazebench.gaze.models import AGILGazeNet, TGaze
+    from gazebench.runtime.paths import CONF_DIR
 
     p = OmegaConf.create(dict(params) if not isinstance(params, DictConfig) else params)
     missing = [k for k in _BENCH_KEYS if OmegaConf.select(p, k) is None]

@@ -340,8 +340,8 @@ def _composer():
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    from gazebench.cli import CONF_DIR
     from gazebench.runtime.hydra_entry import compose_error
+    from gazebench.runtime.paths import CONF_DIR
 
     def _compose(name: str, overrides: list[str]) -> DictConfig:
         try:

@@ -150,9 +150,9 @@ def _ppo_fps(cfg: DictConfig, frames: int, log_dir: Path) -> float:
 
 def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     """Training frames/s with fusion=weighted gaze=learned vs fusion=none, same run."""
-    from gazebench.cli import CONF_DIR
     from gazebench.gaze.models import FastHeatmap, to_checkpoint
     from gazebench.gaze.provider import resolve_gaze_checkpoint
+    from gazebench.runtime.paths import CONF_DIR
 
     frames = max(int(cfg.bench.frames), int(cfg.env.num_envs) * int(cfg.algo.rollout_steps))
     res = int(cfg.env.resolution)

@@ -296,7 +296,7 @@ def make_observer(
     from gazebench.runtime.errors import ConfigError
 
     if cfg is None:
-        from gazebench.cli import CONF_DIR
+        from gazebench.runtime.paths import CONF_DIR
 
         root = OmegaConf.create({"seed": int(seed)})
         root.observer = OmegaConf.load(CONF_DIR / OBSERVER_CONFIG)
