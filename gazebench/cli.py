@@ -9,59 +9,18 @@ from __future__ import annotations
 import importlib
 import os
 import sys
-from dataclasses import dataclass
 
 import gazebench  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
 from gazebench.runtime.errors import GazebenchError, one_line
 from gazebench.runtime.paths import CONF_DIR  # re-exported: `gazebench.cli.CONF_DIR` still works
+from gazebench.tasks.registry import TASKS, Task  # noqa: F401  (`cli.TASKS`, `cli.Task` as before)
 
-
-@dataclass(frozen=True)
-class Task:
-    config_name: str
-    # defines run(cfg) -> dict, validate(cfg) and optionally GROUP_CHOICES; None until it lands
-    module: str | None
-    description: str
-    positional: str | None = (
-        None  # `gazebench data preview-env` == `gazebench data action=preview-env`
-    )
-    available_with: str = ""
-
-
-TASKS: dict[str, Task] = {
-    "train-gaze": Task(
-        "train_gaze",
-        "gazebench.tasks.train_gaze",
-        "train a gaze model (image heatmap, AGIL or T-Gaze)",
-    ),
-    "train-ppo": Task(
-        "train_ppo", "gazebench.tasks.train_ppo", "PPO on a visual env (KitchenSearch)"
-    ),
-    "train-tagil": Task(
-        "train_tagil",
-        "gazebench.tasks.train_tagil",
-        "behavioural cloning from demonstrations (BC, AGIL, TAGIL)",
-    ),
-    "eval": Task("eval", "gazebench.tasks.evaluate", "evaluate a checkpoint on held-out layouts"),
-    "ablate": Task(
-        "ablate", "gazebench.tasks.ablate", "a named ablation preset with seeds, a table and plots"
-    ),
-    "sweep": Task(
-        "train_ppo", "gazebench.tasks.train_ppo", "a Hydra multirun grid over a train config"
-    ),
-    "data": Task(
-        "data", "gazebench.tasks.data", "write synthetic datasets, preview envs", "action"
-    ),
-    "report": Task(
-        "report", "gazebench.tasks.report", "tables and figures from finished runs", "dir"
-    ),
-    "bench": Task("bench", "gazebench.tasks.bench", "side-by-side throughput figures", "suite"),
-}
 ALIASES = {
     ("train", "ppo"): "train-ppo",
     ("train", "gaze"): "train-gaze",
     ("train", "tagil"): "train-tagil",
 }
+
 # Hydra flags that print something instead of running; no pre-validation for them.
 _INFO_FLAGS = {
     "-h",

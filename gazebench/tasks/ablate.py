@@ -43,14 +43,14 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
+from gazebench.tasks.registry import TASKS
 
 log = logging.getLogger(__name__)
 KINDS = ("grid", "ofat")
-# command -> (config name, task module)
+# command -> (config name, task module), for the commands a preset may ablate; from the CLI's table
 COMMANDS = {
-    "train-ppo": ("train_ppo", "gazebench.tasks.train_ppo"),
-    "train-gaze": ("train_gaze", "gazebench.tasks.train_gaze"),
-    "train-tagil": ("train_tagil", "gazebench.tasks.train_tagil"),
+    name: (TASKS[name].config_name, TASKS[name].module)
+    for name in ("train-ppo", "train-gaze", "train-tagil")
 }
 # Each command's torch intra-op thread setting (null = all cores); eval's too.
 THREAD_KEYS = {
