@@ -1,4 +1,7 @@
-"""Env factories: config -> KitchenSearch envs -> one batched TorchRL env (optionally workers)."""
+"""Env factories: config -> KitchenSearch envs -> one batched TorchRL env (optionally workers).
+
+Envs know nothing of gaze: the gaze transform goes on the batch in one place above them,
+`gazebench.algos.ppo_env.make_ppo_env`."""
 
 from __future__ import annotations
 
@@ -113,23 +116,3 @@ def make_vector_env(
         )
     env.set_seed(seed)
     return env
-
-
-def make_ppo_env(cfg: DictConfig, seed: int, device: Any = "cpu", **overrides: Any) -> EnvBase:
-    """The batched env plus, when `gaze` is set, the gaze transform in this (the main) process.
-
-    The envs render on the CPU; a learned gaze model runs on `device` (the policy's)."""
-    from torchrl.envs import TransformedEnv
-
-    from gazebench.gaze.provider import GazeTransform, make_gaze_source, needs
-
-    env = make_vector_env(cfg.env, cfg.reward, seed=seed, **needs(cfg), **overrides)
-    source = make_gaze_source(
-        cfg.gaze, int(cfg.env.resolution), seed, runs_dir=str(cfg.paths.runs_dir), device=device
-    )
-    if source is None:
-        return env
-    reward = cfg.reward
-    return TransformedEnv(
-        env, GazeTransform(source, reward.get("gaze_scale", 0.0), reward.get("gaze_threshold", 0.3))
-    )

@@ -132,7 +132,7 @@ class InProcessVectorEnv(EnvBase):
                 np.stack([self._last_info[i]["target_mask"] for i in range(n)]).astype(bool)
             )
         if self.with_segmentation:
-            from gazebench.gaze.data.observer import part_kind_map
+            from gazebench.envs.part_kinds import part_kind_map
 
             data["segmentation"] = torch.from_numpy(
                 np.stack([part_kind_map(e) for e in self.envs]).astype(np.int32)

@@ -128,7 +128,7 @@ def _ppo_fps(cfg: DictConfig, frames: int, log_dir: Path) -> float:
     """gazebench PPO training frames/s (env, gaze source, rollout, GAE, updates), after a
     warm-up update that pays for oneDNN primitive creation and the allocator."""
     from gazebench.algos import ppo
-    from gazebench.envs.factory import make_ppo_env
+    from gazebench.algos.ppo_env import make_ppo_env
     from gazebench.models.factory import make_actor_critic
     from gazebench.runtime.metrics_log import MetricLogger
 

@@ -202,7 +202,7 @@ def _trained_policy(
                 td = td.to(device)
             return ac.actor(ac.encoder(td))["action"].cpu()
 
-    from gazebench.gaze.data.observer import part_kind_map
+    from gazebench.envs.part_kinds import part_kind_map
 
     def gaze_fn(obs: torch.Tensor, infos: list[dict], idx: list[int]) -> torch.Tensor:
         extras = None

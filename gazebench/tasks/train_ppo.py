@@ -12,7 +12,8 @@ import torch
 from omegaconf import DictConfig
 
 from gazebench.algos import ppo
-from gazebench.envs.factory import make_ppo_env, validate_env_config
+from gazebench.algos.ppo_env import make_ppo_env
+from gazebench.envs.factory import validate_env_config
 from gazebench.gaze.provider import resolve_auto_source
 from gazebench.models.factory import make_actor_critic
 from gazebench.models.policy import PRECISIONS

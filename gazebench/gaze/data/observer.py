@@ -35,54 +35,13 @@ from typing import Any
 
 import numpy as np
 
+# The part kinds and their per-pixel map are the env's (one home: gazebench.envs.part_kinds);
+# re-exported here, where the observer's context and salient components use them.
+from gazebench.envs.part_kinds import KIND_CODE, NO_PART, PART_KINDS, part_kind_map
 from gazebench.gaze.heatmap import fixation_heatmaps
 from gazebench.gaze.saliency import itti_koch_saliency_batch
 
-# Every `Part.kind` a KitchenSearch layout uses (gazebench.envs.kitchen.layout).
-PART_KINDS = (
-    "floor",
-    "ceiling",
-    "wall",
-    "counter",
-    "cabinet",
-    "island",
-    "stove",
-    "sink",
-    "fridge",
-    "appliance",
-    "table",
-    "chair",
-    "occluder",
-    "obstacle",
-    "distractor",
-    "target",
-)
-NO_PART = -1
-KIND_CODE = {kind: code for code, kind in enumerate(PART_KINDS)}
 COMPONENTS = ("target", "context", "salient", "centre")
-
-
-def part_kind_map(env: Any) -> np.ndarray:
-    """(H, W) int8 codes into PART_KINDS of what each pixel of the env's current view shows.
-
-    One segmentation render through the env's own renderer (no new GL context); call it
-    after `reset`/`step`/`set_pose`, before the camera moves again.
-    """
-    base = getattr(env, "unwrapped", env)
-    renderer, layout = base.renderer, base.layout
-    geom = renderer.segmentation()
-    # The renderer's slot map (geom id of each layout part) is the one record of which
-    # pooled geom shows which part; it is rebuilt on every layout load.
-    geom_ids = np.asarray(renderer._geom_ids)
-    try:
-        codes = [KIND_CODE[part.kind] for part in layout.parts]
-    except KeyError as e:
-        raise ValueError(
-            f"part kind {e.args[0]!r} has no observer code; known: {', '.join(PART_KINDS)}"
-        ) from None
-    lookup = np.full(int(renderer.model.ngeom) + 1, NO_PART, dtype=np.int8)
-    lookup[geom_ids + 1] = codes  # shifted by one so the background (-1) indexes slot 0
-    return lookup[geom + 1]
 
 
 def _kind_weights(weights: Mapping[str, float], field: str) -> np.ndarray:
