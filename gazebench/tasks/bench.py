@@ -128,7 +128,7 @@ def _ppo_fps(cfg: DictConfig, frames: int, log_dir: Path) -> float:
     """gazebench PPO training frames/s (env, gaze source, rollout, GAE, updates), after a
     warm-up update that pays for oneDNN primitive creation and the allocator."""
     from gazebench.algos import ppo
-    from gazebench.envs.factory import make_ppo_env
+    from gazebench.algos.ppo_env import make_ppo_env
     from gazebench.models.factory import make_actor_critic
     from gazebench.runtime.metrics_log import MetricLogger
 
@@ -150,9 +150,9 @@ def _ppo_fps(cfg: DictConfig, frames: int, log_dir: Path) -> float:
 
 def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     """Training frames/s with fusion=weighted gaze=learned vs fusion=none, same run."""
-    from gazebench.cli import CONF_DIR
     from gazebench.gaze.models import FastHeatmap, to_checkpoint
     from gazebench.gaze.provider import resolve_gaze_checkpoint
+    from gazebench.runtime.paths import CONF_DIR
 
     frames = max(int(cfg.bench.frames), int(cfg.env.num_envs) * int(cfg.algo.rollout_steps))
     res = int(cfg.env.resolution)
