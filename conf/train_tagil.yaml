@@ -1,11 +1,13 @@
 # gazebench train-tagil: behavioural cloning from Atari-HEAD-format demonstrations.
 #   gazebench train-tagil                                   # policy=bc on synthetic Breakout
-#   gazebench train-tagil policy=tagil gaze.checkpoint=<train-gaze run> demos.root=<Atari-HEAD>
+#   gazebench train-tagil policy=tagil gaze.checkpoint=<train-gaze run> dataset.root=<Atari-HEAD> dataset.game=breakout
+# The demonstrations are the `dataset:` group train-gaze reads (conf/dataset/atari_head.yaml).
 defaults:
   - _self_
   - hydra: default
   - paths: default
-  - demos: atari_head
+  - dataset: atari_head
+  - demos: atari_head      # deprecated spelling of dataset.* (conf/demos/atari_head.yaml)
   - policy: bc
   - experiment: null
   - debug: null
@@ -28,8 +30,11 @@ bc:
     _target_: torch.optim.Adam
     _partial_: true
     lr: 1.0e-4
-  # Early stopping: stop after `patience` epochs whose validation accuracy is not above the
-  # best by more than min_delta; the best epoch's weights are the result.
+  # Early stopping: stop after `patience` epochs in which the validation `monitor` (loss:
+  # cross-entropy, lower is better | accuracy) has not improved on the best by more than
+  # min_delta; the best epoch's weights are the result. experiment=tagil_paper (the tagil
+  # ablation's cells) sets the paper's: loss, patience 40.
+  monitor: accuracy
   patience: 5
   min_delta: 0.0
   checkpoint_every_epochs: 1

@@ -4,9 +4,11 @@ and the ablation statistics."""
 from __future__ import annotations
 
 import json
+import logging
 import math
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -31,8 +33,8 @@ def shared(tmp_path_factory):
     """One cache dir (synthetic demonstrations + preprocessing) and gaze checkpoints for all."""
     d = tmp_path_factory.mktemp("tagil")
     torch.manual_seed(0)
-    torch.save(to_checkpoint(TGaze()), d / "tgaze.pt")
-    torch.save(to_checkpoint(AGILGazeNet()), d / "agil.pt")
+    torch.save(to_checkpoint(TGaze(difficulty_grid=7)), d / "tgaze.pt")
+    torch.save(to_checkpoint(AGILGazeNet(flow_channels=2, saliency_channels=1)), d / "agil.pt")
     torch.save(to_checkpoint(FastHeatmap()), d / "image.pt")
     return d
 
@@ -41,7 +43,7 @@ def shared(tmp_path_factory):
 def cfg_for(tiny_cfg, shared):
     def _make(overrides: list[str] | None = None, sub: str = "run"):
         return tiny_cfg(
-            [f"demos.cache_dir={shared / 'cache'}", *(overrides or [])],
+            [f"dataset.cache_dir={shared / 'cache'}", "dataset.resolution=48", *(overrides or [])],
             sub=sub,
             config_name="train_tagil",
         )
@@ -91,14 +93,57 @@ def test_tiny_run_of_each_policy(cfg_for, shared, policy, gaze):
         assert metrics["train/mean_weight"] == 1.0
 
 
-def test_early_stopping_keeps_the_best_epoch(cfg_for):
-    # min_delta 1: no epoch can beat the first by more than 1, so patience 1 stops at epoch 2.
-    cfg = cfg_for(["bc.epochs=10", "bc.patience=1", "bc.min_delta=1.0"])
+@pytest.mark.parametrize("monitor", ["accuracy", "loss"])
+def test_early_stopping_keeps_the_best_epoch(cfg_for, monitor):
+    # min_delta 100: no epoch can beat the first by that much, so patience 1 stops at epoch 2.
+    cfg = cfg_for(["bc.epochs=10", "bc.patience=1", "bc.min_delta=100.0", f"bc.monitor={monitor}"])
     metrics = train_tagil.run(cfg)
     assert metrics["train/epochs"] == 2 and metrics["train/best_epoch"] == 1
     assert metrics["train/stopped_early"] == 1.0
     first = read_metrics(Path(cfg.paths.output_dir) / "metrics.jsonl")[0]
     assert metrics["eval/accuracy"] == first["eval/accuracy"]
+    assert metrics["eval/loss"] == first["eval/loss"]
+    summary = _summary(cfg)
+    assert summary["stopped_epoch"] == 2 and summary["best_epoch"] == 1
+    assert summary["early_stopping"]["monitor"] == f"eval/{monitor}"
+
+
+def test_early_stopping_on_loss_stops_when_the_loss_stops_falling(monkeypatch, tmp_path):
+    # Keras' rule, as TAGIL's EarlyStopping(monitor="val_loss") applies it: lower is better.
+    # Validation losses 2, 1, 3, 3 with accuracies that keep rising: patience 2 stops at
+    # epoch 4 and keeps epoch 2, where monitoring accuracy would have kept epoch 4.
+    from gazebench.runtime.metrics_log import MetricLogger
+
+    scripted = iter([(2.0, 0.1), (1.0, 0.2), (3.0, 0.3), (3.0, 0.4)])
+
+    def evaluate(*args, **kwargs):
+        loss, accuracy = next(scripted)
+        return {"eval/loss": loss, "eval/accuracy": accuracy}
+
+    monkeypatch.setattr(bc, "evaluate", evaluate)
+    monkeypatch.setattr(
+        bc, "train_epoch", lambda *a, **k: {"train/loss": 0.0, "train/accuracy": 0.0}
+    )
+    node = OmegaConf.create(
+        {
+            "epochs": 10,
+            "batch_size": 4,
+            "checkpoint_every_epochs": 100,
+            "patience": 2,
+            "min_delta": 0.0,
+            "monitor": "loss",
+        }
+    )
+    demos = SimpleNamespace(train_rows=np.arange(4), val_rows=np.arange(2))
+    state = bc.BCState()
+    logger = MetricLogger(tmp_path, tensorboard=False)
+    policy = ImitationPolicy(4, 36, 18, False, False, 8, 0.0)
+    best = bc.train(
+        policy, None, demos, None, node, 1.0, logger, state, torch.Generator(), lambda s: None
+    )
+    logger.close()
+    assert (state.epoch, state.best_epoch, state.stopped_early) == (4, 2, True)
+    assert best["eval/loss"] == 1.0 and best["eval/accuracy"] == 0.2
 
 
 # -- TAGIL's weighted cross-entropy -----------------------------------------------------------
@@ -207,22 +252,29 @@ def test_tagil_refuses_a_gaze_net_without_difficulty_head(cfg_for, shared):
 
 
 def test_game_without_a_demonstrator_is_refused(cfg_for):
-    with pytest.raises(ConfigError, match=r"demos.game='Pong'.*Breakout, MsPacman"):
-        train_tagil.validate(cfg_for(["demos.game=Pong"]))
+    with pytest.raises(ConfigError, match=r"dataset.game='Pong'.*Breakout, MsPacman"):
+        train_tagil.validate(cfg_for(["dataset.game=Pong"]))
 
 
 def test_missing_meta_data_csv_is_one_line(cfg_for, tmp_path):
     with pytest.raises(GazebenchError, match="meta_data.csv: file not found"):
-        train_tagil.validate(cfg_for([f"demos.root={tmp_path}"]))
+        train_tagil.validate(cfg_for([f"dataset.root={tmp_path}"]))
+
+
+def _synthetic_root(cfg) -> Path:
+    from gazebench.gaze.data.atari_synth import synthetic_root
+
+    d = cfg.dataset
+    return synthetic_root(d.synth, int(d.synth.seed), d.cache_dir)
 
 
 def test_wrong_label_header_exits_2_with_one_line(cfg_for, shared, tmp_path, capsys):
     root = tmp_path / "broken"
-    shutil.copytree(train_tagil.synthetic_root(cfg_for()), root)
+    shutil.copytree(_synthetic_root(cfg_for()), root)
     label = sorted((root / "breakout").glob("*.txt"))[0]
     lines = label.read_text().splitlines(keepends=True)
     label.write_text("frame,episode,score\n" + "".join(lines[1:]))
-    cfg = cfg_for([f"demos.root={root}", f"demos.cache_dir={tmp_path / 'cache'}"])
+    cfg = cfg_for([f"dataset.root={root}", f"dataset.cache_dir={tmp_path / 'cache'}"])
     with pytest.raises(GazebenchError, match=label.name):
         train_tagil.run(cfg)
     with pytest.raises(SystemExit) as e:
@@ -230,6 +282,48 @@ def test_wrong_label_header_exits_2_with_one_line(cfg_for, shared, tmp_path, cap
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and label.name in err and "header" in err
+
+
+# -- one way to name the data ------------------------------------------------------------------
+@pytest.mark.parametrize("spelling", ["breakout", "Breakout", "BREAKOUT"])
+def test_the_dataset_group_names_the_data_and_the_game_is_spelled_once(cfg_for, spelling):
+    cfg = cfg_for([f"dataset.game={spelling}"])
+    train_tagil.validate(cfg)
+    assert cfg.dataset.game == "Breakout" and cfg.dataset.synth.game == "Breakout"
+
+
+def test_deprecated_demos_keys_still_work_and_say_so(cfg_for, caplog):
+    cfg = cfg_for(["demos.game=breakout", "demos.synthetic.frames=30", "demos.split_seed=3"])
+    with caplog.at_level(logging.WARNING, logger="gazebench.tasks.train_tagil"):
+        train_tagil.validate(cfg)
+    assert cfg.dataset.game == "Breakout" and cfg.dataset.synth.frames == 30
+    assert cfg.dataset.split_seed == 3
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert any("demos.game is deprecated; use dataset.game" in w for w in warnings)
+    assert any(
+        "demos.synthetic.frames is deprecated; use dataset.synth.frames" in w for w in warnings
+    )
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["train-tagil", "dataset.game=Pongg"], "dataset.game='Pongg': unknown Atari game"),
+        (["train-gaze", "model=agil", "dataset=atari_head", "dataset.game=pongg"], "'pongg'"),
+        (
+            ["train-gaze", "model=tgaze", "dataset=atari_head", "smote=smite"],
+            "smote='smite': must be one of none, feature, temporal",
+        ),
+        (["train-tagil", "bc.monitor=f1"], "bc.monitor='f1': must be one of loss, accuracy"),
+    ],
+)
+def test_bad_data_names_exit_2_with_one_line(argv, needle, capsys, runs_dir):
+    from gazebench import cli
+
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err
+    assert not runs_dir.exists() or not any(runs_dir.rglob(".hydra"))
 
 
 # -- ablation statistics ----------------------------------------------------------------------

@@ -21,18 +21,15 @@ bench:
   seconds: 0.5
   frames: 256
   train_frames: 256
-# train-tagil: 3 synthetic trials of 40 decisions at 48 px, 2 epochs of batch 16.
-demos:
-  resolution: 48
-  threads: 1
-  synthetic:
-    trials: 3
-    frames: 40
+# train-tagil: 2 epochs of batch 16 (data: dataset.synth below, as train-gaze's Atari nets),
+# ALE rollouts (eval.rollouts > 0) of 20 decisions.
 bc:
   epochs: 2
   batch_size: 16
   threads: 1
   tensorboard: false
+eval:
+  max_steps: 20
 # train-gaze: two epochs (so two per-epoch checkpoints) on a few generated images or frames.
 gaze_train:
   epochs: 2
@@ -43,5 +40,7 @@ dataset:
   generate:
     n: 24
     layouts: 2
-  synth:
+  threads: 1
+  synth:                  # the Atari nets and train-tagil: 3 synthetic trials of 40 decisions
+    trials: 3
     frames: 40

@@ -30,6 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from gazebench.envs.atari import NUM_ALE_ACTIONS, make_atari_env, resize_frame
 from gazebench.gaze.data.atari_cache import AtariHeadArrays
+from gazebench.gaze.data.atari_head import HARD_THRESHOLD_MS
 from gazebench.gaze.flow import farneback_flow, flow_features
 from gazebench.gaze.losses import hard_state_weights, weighted_cross_entropy
 from gazebench.gaze.saliency import itti_koch_saliency
@@ -56,11 +57,17 @@ class Batch:
 class Demos:
     """Cached demonstration arrays and the train / validation rows (whole trial chains)."""
 
-    def __init__(self, arrays: AtariHeadArrays, train_rows: np.ndarray, val_rows: np.ndarray):
+    def __init__(
+        self,
+        arrays: AtariHeadArrays,
+        train_rows: np.ndarray,
+        val_rows: np.ndarray,
+        hard_threshold_ms: float = HARD_THRESHOLD_MS,
+    ):
         self.arrays = arrays
         self.train_rows = np.asarray(train_rows, dtype=np.int64)
         self.val_rows = np.asarray(val_rows, dtype=np.int64)
-        self.hard = arrays.hard()
+        self.hard = arrays.hard(hard_threshold_ms)
 
     def batch(self, rows: np.ndarray, motion: bool) -> Batch:
         # Sorted rows read the memory-mapped arrays front to back; the loss is a mean, so the
@@ -168,7 +175,8 @@ class BCState:
     epoch: int = 0
     samples: int = 0
     wall_s: float = 0.0
-    best_accuracy: float = -math.inf
+    best_accuracy: float = -math.inf  # of the best epoch by the monitored metric
+    best_score: float = -math.inf  # the monitored metric, signed so that higher is better
     best_epoch: int = 0
     best_metrics: dict[str, float] = field(default_factory=dict)
     best_model: dict[str, torch.Tensor] | None = None
@@ -229,10 +237,11 @@ def train(
 ) -> dict[str, float]:
     """Epochs until `bc.epochs` or early stopping; returns the best epoch's metrics.
 
-    Early stopping: training ends after `bc.patience` epochs without a validation accuracy
-    above the best one by more than `bc.min_delta`; the best epoch's weights are kept in
-    `state.best_model`. A checkpoint is written every `bc.checkpoint_every_epochs` epochs and
-    at the end.
+    Early stopping (Keras' EarlyStopping with restore_best_weights, as the TAGIL code uses it):
+    training ends after `bc.patience` epochs in which the validation `bc.monitor` ("loss", the
+    cross-entropy, or "accuracy") has not improved on the best by more than `bc.min_delta`;
+    the best epoch's weights are kept in `state.best_model`. A checkpoint is written every
+    `bc.checkpoint_every_epochs` epochs and at the end.
     """
     epochs, batch_size = int(bc.epochs), int(bc.batch_size)
     every, patience, min_delta = (
@@ -240,6 +249,8 @@ def train(
         int(bc.patience),
         float(bc.min_delta),
     )
+    monitor = str(bc.monitor)
+    sign = -1.0 if monitor == "loss" else 1.0  # higher score is better
     while state.epoch < epochs and not state.stopped_early:
         t0 = time.perf_counter()
         metrics = train_epoch(policy, gaze, demos, optimizer, batch_size, hard_weight, generator)
@@ -248,9 +259,11 @@ def train(
         state.epoch += 1
         state.samples += len(demos.train_rows)
         state.wall_s += time.perf_counter() - t0
-        # early stopping on validation accuracy
-        if metrics["eval/accuracy"] > state.best_accuracy + min_delta:
-            state.best_accuracy, state.best_epoch = metrics["eval/accuracy"], state.epoch
+        # early stopping on the monitored validation metric
+        score = sign * metrics[f"eval/{monitor}"]
+        if score > state.best_score + min_delta:
+            state.best_score, state.best_epoch = score, state.epoch
+            state.best_accuracy = metrics["eval/accuracy"]
             state.best_metrics = dict(metrics)
             state.best_model = copy.deepcopy(policy.state_dict())
             state.epochs_since_best = 0
@@ -279,9 +292,11 @@ def train(
             checkpoint(state)
     if state.stopped_early and state.epoch < epochs:
         log.info(
-            "early stop at epoch %d: no better validation accuracy for %d epochs",
+            "early stop at epoch %d: no better validation %s for %d epochs; best epoch %d",
             state.epoch,
+            monitor,
             patience,
+            state.best_epoch,
         )
     return dict(state.best_metrics)
 
@@ -302,8 +317,9 @@ def rollout_scores(
     """Game score of the cloned policy over `episodes` ALE episodes (the paper reports none).
 
     Observations are preprocessed as the demonstrations were (`make_atari_env` shares
-    `preprocess_frame` with the cache); a T-Gaze also gets the flow between the stack's last
-    two frames and the Itti-Koch saliency of the colour screen, as the cache computes them.
+    `preprocess_frame` with the cache); a gaze net with flow and saliency branches also gets
+    the flow between the stack's last two frames and the Itti-Koch saliency of the colour
+    screen, as the cache computes them.
     """
     policy.eval()
     env = make_atari_env(
@@ -363,14 +379,14 @@ def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
     `batch_size`, `resolution`, `frames` (synthetic Atari-HEAD frames to write, untimed),
     `seconds` (the least time to measure), `threads` and `seed`. A step is what
     `train_epoch` does per batch: gather stacks (and flow, saliency) from the memory-mapped
-    cache, run the frozen gaze net (an untrained AGIL net for agil, T-Gaze for tagil: the
-    weights do not change the cost), the policy's forward and backward, and Adam.
+    cache, run the frozen gaze net (an untrained AGIL net for agil, T-Gaze for tagil, as
+    conf/model/ builds them: the weights do not change the cost), the policy's forward and
+    backward, and Adam.
     """
     from gazebench.cli import CONF_DIR
     from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
     from gazebench.gaze.data.atari_head import AtariHeadDataset
     from gazebench.gaze.data.atari_synth import write_atari_head_synth
-    from gazebench.gaze.models import AGILGazeNet, TGaze
 
     p = OmegaConf.create(dict(params) if not isinstance(params, DictConfig) else params)
     missing = [k for k in _BENCH_KEYS if OmegaConf.select(p, k) is None]
@@ -388,7 +404,12 @@ def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
     torch.set_num_threads(int(p.threads))
     torch.manual_seed(int(p.seed))
     need = gaze_requirement(policy_cfg)
-    gaze = None if need is None else GazePredictor(TGaze() if need == "tgaze" else AGILGazeNet())
+    gaze = None
+    if need is not None:  # the gaze net as conf/model/<need>.yaml builds it
+        model_cfg = OmegaConf.load(Path(CONF_DIR) / "model" / f"{need}.yaml")
+        for key in ("name", "default_loss", "default_smote"):
+            model_cfg.pop(key, None)
+        gaze = GazePredictor(instantiate(model_cfg))
     policy = instantiate(policy_cfg.net)(
         in_frames=4, resolution=resolution, n_actions=NUM_ALE_ACTIONS
     )

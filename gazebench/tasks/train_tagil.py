@@ -1,17 +1,17 @@
 """`gazebench train-tagil`: behavioural cloning (BC, AGIL, TAGIL) from Atari-HEAD-format data.
 
-`run(cfg)` is callable in-process by tests. Data: `demos.root` in the Atari-HEAD format, or,
-with `demos.root=null`, a synthetic set written once under `demos.cache_dir` (the same
-arguments write the same bytes, so runs and resumptions share it and its preprocessing cache).
+`run(cfg)` is callable in-process by tests. Data: the `dataset:` group train-gaze reads
+(conf/dataset/atari_head.yaml): `dataset.root` in the Atari-HEAD format, or, with
+`dataset.root=null`, a synthetic set written once under `dataset.cache_dir` (the same
+arguments write the same bytes, so runs, resumptions and train-gaze runs share it and its
+preprocessing cache). `demos.*` is a deprecated spelling of `dataset.*`.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import shutil
 import time
-import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -20,12 +20,11 @@ from typing import Any
 import numpy as np
 import torch
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.algos import bc
 from gazebench.envs.atari import NUM_ALE_ACTIONS
-from gazebench.gaze.data import ON_ERROR_CHOICES, DatasetError
-from gazebench.gaze.flow import FLOW_MODES
+from gazebench.gaze.data import DatasetError
 from gazebench.gaze.models import ATARI_KIND, from_checkpoint
 from gazebench.models.bc_policy import MIN_RESOLUTION, GazePredictor
 from gazebench.runtime.checkpoint import (
@@ -57,43 +56,63 @@ _RESUME_FREE_KEYS = (
     "bc.keep_checkpoints",
     "bc.threads",
     "bc.tensorboard",
-    "demos.cache_dir",
-    "demos.threads",
+    "dataset.cache_dir",
+    "dataset.threads",
+    "demos",
     "eval",
 )
+# demos.<key> (deprecated) -> dataset.<key>
+_DEMOS_ALIAS = {
+    **{
+        k: k
+        for k in (
+            "root",
+            "game",
+            "on_error",
+            "val_fraction",
+            "split_seed",
+            "resolution",
+            "frame_stack",
+            "flow_mode",
+            "cache_dir",
+            "threads",
+        )
+    },
+    **{f"synthetic.{k}": f"synth.{k}" for k in ("trials", "frames", "frameskip", "seed")},
+}
+MONITORS = ("loss", "accuracy")
 _MAKE_GAZE = {
     "tgaze": "gazebench train-gaze model=tgaze dataset=atari_head",
     "agil": "gazebench train-gaze model=agil dataset=atari_head",
 }
 
 
-def validate(cfg: DictConfig) -> None:
-    d = cfg.demos
-    require_int(cfg, "demos.resolution", minimum=MIN_RESOLUTION)
-    require_int(cfg, "demos.frame_stack", minimum=1)
-    require_choice(cfg, "demos.flow_mode", FLOW_MODES)
-    require_choice(cfg, "demos.on_error", ON_ERROR_CHOICES)
-    require_number(cfg, "demos.val_fraction", 0.0, 1.0, low_inclusive=False, high_inclusive=False)
-    require_int(cfg, "demos.threads", minimum=1)
-    if d.root is None:
-        from gazebench.gaze.data.atari_head import normalise_game_name
-        from gazebench.gaze.data.atari_synth import synth_games
+def apply_deprecated_demos(cfg: DictConfig) -> None:
+    """Copy values set under the deprecated `demos.*` to `dataset.*`, with a warning each."""
+    if OmegaConf.select(cfg, "demos") is None:
+        return
+    for old, new in _DEMOS_ALIAS.items():
+        value = OmegaConf.select(cfg, f"demos.{old}")
+        if value is None:
+            continue
+        log.warning("demos.%s is deprecated; use dataset.%s (set to %r)", old, new, value)
+        with open_dict(cfg):
+            OmegaConf.update(cfg, f"dataset.{new}", value, merge=False)
+            OmegaConf.update(cfg, f"demos.{old}", None, merge=False)
 
-        games = synth_games()
-        if normalise_game_name(str(d.game)) not in {normalise_game_name(g) for g in games}:
-            raise ConfigError(
-                f"demos.game={d.game!r}: no synthetic demonstrator for this game (demos.root=null "
-                f"writes synthetic demonstrations); games with one: {', '.join(games)}; or set "
-                "demos.root=<Atari-HEAD root>"
-            )
-        require_int(cfg, "demos.synthetic.trials", minimum=3)
-        require_int(cfg, "demos.synthetic.frames", minimum=1)
-        require_int(cfg, "demos.synthetic.frameskip", minimum=1)
-    else:
-        with _dataset_errors():
-            _open_dataset(cfg).close()
+
+def validate(cfg: DictConfig) -> None:
+    from gazebench.gaze.data.atari_cache import validate_atari_head_config
+
+    apply_deprecated_demos(cfg)
+    with _dataset_errors():
+        game = validate_atari_head_config(cfg, MIN_RESOLUTION)
+    with open_dict(cfg):
+        cfg.dataset.game = game  # ALE's spelling from here on
+    require_number(cfg, "dataset.hard_threshold_ms", low=0.0)
     require_int(cfg, "bc.epochs", minimum=1)
     require_int(cfg, "bc.batch_size", minimum=1)
+    require_choice(cfg, "bc.monitor", MONITORS)
     require_int(cfg, "bc.patience", minimum=1)
     require_number(cfg, "bc.min_delta", low=0.0)
     require_int(cfg, "bc.checkpoint_every_epochs", minimum=1)
@@ -150,119 +169,54 @@ def load_gaze(cfg: DictConfig) -> GazePredictor | None:
             f"gaze.checkpoint={path}: holds a gaze net without a difficulty head, but "
             f"policy={policy} needs a T-Gaze one; make one with: {_MAKE_GAZE['tgaze']}"
         )
-    if gaze.in_frames != int(cfg.demos.frame_stack):
+    if gaze.in_frames != int(cfg.dataset.frame_stack):
         raise ConfigError(
             f"gaze.checkpoint={path}: the gaze net reads {gaze.in_frames} frames but "
-            f"demos.frame_stack={cfg.demos.frame_stack}"
+            f"dataset.frame_stack={cfg.dataset.frame_stack}"
         )
-    flow_channels = 2 if cfg.demos.flow_mode == "dxdy" else 1
+    flow_channels = 2 if cfg.dataset.flow_mode == "dxdy" else 1
     if gaze.needs_motion and gaze.flow_channels not in (0, flow_channels):
         raise ConfigError(
-            f"gaze.checkpoint={path}: the T-Gaze net reads {gaze.flow_channels} flow channel(s) "
-            f"but demos.flow_mode={cfg.demos.flow_mode} gives {flow_channels}; set "
-            f"demos.flow_mode={'dxdy' if gaze.flow_channels == 2 else 'magnitude'}"
+            f"gaze.checkpoint={path}: the gaze net reads {gaze.flow_channels} flow channel(s) "
+            f"but dataset.flow_mode={cfg.dataset.flow_mode} gives {flow_channels}; set "
+            f"dataset.flow_mode={'dxdy' if gaze.flow_channels == 2 else 'magnitude'}"
         )
     log.info("gaze net: %s from %s", type(gaze.model).__name__, path)
     return gaze
 
 
 # -- demonstrations --------------------------------------------------------------------------
-def synthetic_root(cfg: DictConfig) -> Path:
-    """The synthetic Atari-HEAD set of these settings under demos.cache_dir, written once.
-
-    It is written into a temporary folder and renamed into place, so a concurrent or
-    interrupted run never sees a partial set.
-    """
-    from gazebench.gaze.data.atari_head import META_FILE, normalise_game_name
-    from gazebench.gaze.data.atari_synth import write_atari_head_synth
-
-    s = cfg.demos.synthetic
-    key = f"{normalise_game_name(cfg.demos.game)}-trials{s.trials}-frames{s.frames}"
-    key += f"-frameskip{s.frameskip}-seed{s.seed}"
-    root = Path(cfg.demos.cache_dir) / "atari_head_synth" / key
-    if (root / META_FILE).is_file():
-        return root
-    root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = root.parent / f".{key}-{uuid.uuid4().hex[:8]}"
-    try:
-        log.info("writing synthetic Atari-HEAD demonstrations to %s", root)
-        write_atari_head_synth(
-            tmp,
-            game=str(cfg.demos.game),
-            trials=int(s.trials),
-            frames=int(s.frames),
-            seed=int(s.seed),
-            frameskip=int(s.frameskip),
-        )
-        try:
-            os.rename(tmp, root)
-        except OSError:
-            if not (root / META_FILE).is_file():  # not a concurrent run that finished first
-                raise
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return root
-
-
-def _open_dataset(cfg: DictConfig, root: Path | None = None):
-    from gazebench.gaze.data.atari_head import AtariHeadDataset
-
-    root = Path(str(cfg.demos.root)).expanduser() if root is None else root
-    return AtariHeadDataset(root, str(cfg.demos.game), on_error=str(cfg.demos.on_error))
-
-
 def load_demos(cfg: DictConfig) -> tuple[bc.Demos, dict[str, Any]]:
     """Split the trials by chain, preprocess (or open the cache), and pick the valid rows."""
-    from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
-    from gazebench.gaze.data.atari_head import split_trials
+    from gazebench.gaze.data.atari_cache import load_atari_head_split
 
-    d = cfg.demos
-    synthetic = d.root is None
-    root = synthetic_root(cfg) if synthetic else Path(str(d.root)).expanduser()
-    settings = AtariPreprocessSettings(
-        resolution=int(d.resolution),
-        frame_stack=int(d.frame_stack),
-        flow_mode=str(d.flow_mode),
-        threads=int(d.threads),
-    )
-    with _dataset_errors(), _open_dataset(cfg, root) as dataset:
-        train_trials, val_trials = split_trials(
-            dataset.trials, float(d.val_fraction), int(d.split_seed)
-        )
-        if not val_trials:
-            raise ConfigError(
-                f"demos: the {len(dataset.trials)} trial(s) of {dataset.game} form one load_trial "
-                "chain; validation needs a chain of its own (add trials)"
-            )
-        t0 = time.perf_counter()
-        arrays = load_or_build_cache(dataset, d.cache_dir, settings)
-        log.info(
-            "demonstrations: %d frames, cache %s (%s, %.1f s)",
-            len(arrays),
-            arrays.path,
-            "hit" if arrays.cache_hit else "built",
-            time.perf_counter() - t0,
-        )
+    d = cfg.dataset
+    with _dataset_errors():
+        split = load_atari_head_split(d)
+    arrays = split.arrays
     valid = np.asarray(arrays.valid)
-    train_rows = arrays.rows_of_trials([t.trial_id for t in train_trials])
-    val_rows = arrays.rows_of_trials([t.trial_id for t in val_trials])
+    train_rows = split.rows(split.train_trials)
+    val_rows = split.rows(split.val_trials)
     train_rows, val_rows = train_rows[valid[train_rows]], val_rows[valid[val_rows]]
     for name, rows in (("train", train_rows), ("validation", val_rows)):
         if len(rows) == 0:
-            raise ConfigError(f"demos: the {name} trials have no row with an action")
+            raise ConfigError(f"dataset: the {name} trials have no row with an action")
+    threshold = float(d.hard_threshold_ms)
+    hard = arrays.hard(threshold)
     info = {
-        "root": str(root),
-        "game": arrays.meta["game"],
-        "synthetic": synthetic,
-        "train_trials": [t.trial_id for t in train_trials],
-        "val_trials": [t.trial_id for t in val_trials],
+        "root": str(split.root),
+        "game": split.game,
+        "synthetic": split.synthetic,
+        "absent_trials": split.absent_trials,
+        "train_trials": [t.trial_id for t in split.train_trials],
+        "val_trials": [t.trial_id for t in split.val_trials],
         "train_rows": len(train_rows),
         "val_rows": len(val_rows),
-        "hard_fraction": float(arrays.hard()[np.concatenate([train_rows, val_rows])].mean()),
+        "hard_fraction": float(hard[np.concatenate([train_rows, val_rows])].mean()),
         "cache": str(arrays.path),
         "skipped": int(arrays.meta.get("skipped", 0)),
     }
-    return bc.Demos(arrays, train_rows, val_rows), info
+    return bc.Demos(arrays, train_rows, val_rows, threshold), info
 
 
 # -- the command -----------------------------------------------------------------------------
@@ -281,7 +235,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
     gaze = load_gaze(cfg)
     demos, data_info = load_demos(cfg)
-    resolution, frame_stack = int(cfg.demos.resolution), int(cfg.demos.frame_stack)
+    resolution, frame_stack = int(cfg.dataset.resolution), int(cfg.dataset.frame_stack)
     policy = instantiate(cfg.policy.net)(
         in_frames=frame_stack, resolution=resolution, n_actions=NUM_ALE_ACTIONS
     )
@@ -348,12 +302,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             scores = bc.rollout_scores(
                 policy,
                 gaze,
-                str(cfg.demos.game),
+                str(cfg.dataset.game),
                 int(cfg.eval.rollouts),
                 cfg.eval,
                 resolution,
                 frame_stack,
-                str(cfg.demos.flow_mode),
+                str(cfg.dataset.flow_mode),
                 seed=int(cfg.seed),
             )
             logger.log(state.epoch, scores)
@@ -375,6 +329,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         epochs=state.epoch,
         best_epoch=state.best_epoch,
         stopped_early=state.stopped_early,
+        # the epoch early stopping ended the run at (None: it ran all bc.epochs)
+        stopped_epoch=state.epoch if state.stopped_early else None,
+        early_stopping={
+            "monitor": f"eval/{cfg.bc.monitor}",
+            "patience": int(cfg.bc.patience),
+            "min_delta": float(cfg.bc.min_delta),
+        },
         samples=state.samples,
         wall_s=state.wall_s,
         session_wall_s=time.perf_counter() - started,
