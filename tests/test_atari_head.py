@@ -363,7 +363,7 @@ def test_reaction_time_model_separates_easy_and_hard() -> None:
     rng = np.random.default_rng(0)
     easy = reaction_time_ms(np.zeros(20000), rng)
     hard = reaction_time_ms(np.ones(20000), rng)
-    assert 0.005 < (easy > 60).mean() < 0.02  # attention lapses only
+    assert 0.002 < (easy > 60).mean() < 0.01  # attention lapses only
     assert (hard > 60).mean() > 0.85
 
 

@@ -16,13 +16,14 @@ representation learning in Atari") and were checked here against the rendered fr
 Difficulty and reaction time. Each decision gets a difficulty d in [0, 1] from the game state
 (see the demonstrators), and its reaction time is
 
-    duration_ms = 28 + 42 d + 7 z,   z ~ N(0, 1),
+    duration_ms = 30 + 42 d + 4 z,   z ~ N(0, 1),
 
-plus, with probability 1 %, an attention lapse of U(40, 120) ms; clipped to >= 5 ms and
-rounded. Without a lapse an easy state (d = 0) exceeds the 60 ms that TAGIL calls hard with
-probability 2e-6 (4.6 sigma), d = 0.5 6 % of the time and d = 1 92 %. Over the states these
-demonstrators meet (300-frame trials, seeds 0-3) the expected hard fraction is 2-3 % for
-Breakout and 1.5-9.5 % for MsPacman.
+plus, with probability 0.5 %, an attention lapse of U(40, 120) ms; clipped to >= 5 ms and
+rounded. Without a lapse an easy state (d = 0) never exceeds the 60 ms that TAGIL calls hard
+(7.5 sigma), d = 0.5 does 1 % of the time, d = 0.71 half the time and d = 1 99.9 %, so
+whether a state is hard follows mostly from the state: a difficulty head can learn it (with d
+itself known, flagging P(hard | d) > 0.5 finds 70 % of the hard states of the default set).
+Over the states the Breakout demonstrator meets (6 x 500 decisions, seed 0) 7 % are hard.
 
 Gaze. About one sample per ms of reaction time (the EyeLink 1000 in Atari-HEAD samples at
 1 kHz), capped at 400: a fixation on each attended object in turn, offset from the object by
@@ -64,8 +65,10 @@ from gazebench.gaze.data.atari_head import (
 )
 
 # Reaction-time model (module docstring).
-_RT_BASE_MS, _RT_GAIN_MS, _RT_NOISE_MS = 28.0, 42.0, 7.0
-_LAPSE_P, _LAPSE_MS = 0.01, (40.0, 120.0)
+_RT_BASE_MS, _RT_GAIN_MS, _RT_NOISE_MS = 30.0, 42.0, 4.0
+_LAPSE_P, _LAPSE_MS = 0.005, (40.0, 120.0)
+# Part of a synthetic set's cache key: a set written by an older generator is not reused.
+SYNTH_VERSION = 2
 _MIN_RT_MS = 5.0
 _MAX_GAZE_SAMPLES = 400
 _FIXATION_OFFSET_PX = 3.0
@@ -546,7 +549,7 @@ def synthetic_root(node: Any, seed: int, cache_dir: str | os.PathLike) -> Path:
 
     values = {k: node[k] for k in _SYNTH_CONTENT_KEYS if k in node and node[k] is not None}
     values["game"] = normalise_game_name(str(values.get("game", "Breakout")))
-    key = "-".join(f"{k}{v}" for k, v in values.items()) + f"-seed{int(seed)}"
+    key = "-".join(f"{k}{v}" for k, v in values.items()) + f"-seed{int(seed)}-v{SYNTH_VERSION}"
     root = Path(cache_dir) / "atari_head_synth" / key
     if (root / META_FILE).is_file():
         return root
