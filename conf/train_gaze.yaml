@@ -18,7 +18,7 @@ task_name: train-gaze
 name: ${model.name}
 seed: 0
 loss: ${model.default_loss}  # image models: mse (the seed's) | kl; agil and tgaze: kl
-# tgaze: feature (its default) | temporal | none (see gazebench/gaze/train.py); others: none
+# tgaze: temporal (its default) | feature | none (see gazebench/gaze/train.py); others: none
 smote: ${oc.select:model.default_smote,none}
 gaze_train:
   epochs: 10
@@ -40,5 +40,5 @@ difficulty:               # tgaze's difficulty head (TAGIL)
   focal_alpha: null
   focal_gamma: 2.0
   weight_decay: 1.0e-4    # L2 on the difficulty head
-  smote_increase: 10      # new hard samples per real one (smote != none; TAGIL code: 10)
+  smote_increase: 10      # new hard samples per real one (TAGIL code's minority_increase)
   smote_k_neighbors: 5    # SMOTE's neighbours (smote=feature)

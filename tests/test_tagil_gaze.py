@@ -3,6 +3,7 @@ that learns to find hard states on the synthetic demonstrations."""
 
 from __future__ import annotations
 
+import json
 from types import SimpleNamespace
 
 import cv2
@@ -69,3 +70,26 @@ def test_tagil_target_masks_match_the_reference_construction():
         )
     assert not masks[0].any() and masks[1].any() and masks[1][int(100 * 84 / 210), 42]
     assert masks[2].sum() > masks[1].sum() and masks[3][0, 0]
+
+
+@pytest.mark.slow  # the default set (3,000 frames at 84 px) and 10 epochs: minutes on one thread
+def test_default_tgaze_run_learns_to_find_hard_states(tmp_path):
+    """`gazebench train-gaze model=tgaze dataset=atari_head` on its defaults: a synthetic set
+    with over 100 hard training states and more training than validation frames, on which
+    the difficulty head finds half the hard validation states and does not collapse."""
+    from conftest import make_cfg
+
+    from gazebench.tasks import train_gaze
+
+    overrides = ["model=tgaze", "dataset=atari_head", "gaze_train.threads=1", "dataset.threads=1"]
+    cfg = make_cfg("train_gaze", [*overrides, "gaze_train.tensorboard=false"], tmp_path / "run")
+    train_gaze.validate(cfg)
+    metrics = train_gaze.run(cfg)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    data = summary["dataset"]
+    assert data["generated"] and summary["smote"] == "temporal"
+    assert data["hard_states"]["train"] >= 100
+    assert data["frames"]["train"] > data["frames"]["val"]
+    assert metrics["eval/hard_recall"] >= 0.5
+    assert metrics["eval/predicted_hard_fraction"] >= 0.25 * metrics["eval/hard_fraction"]
+    assert metrics["eval/iou_tagil"] > 0.3 and metrics["eval/kl"] < 1.0  # it learned gaze too

@@ -21,7 +21,7 @@ from gazebench.gaze.train import (
     atari_inputs,
     evaluate_image_model,
     smote_count,
-    smote_features,
+    smote_pairs,
     temporal_neighbours,
     temporal_smote,
 )
@@ -98,9 +98,7 @@ def _atari_cfg(tmp_path_factory, atari: Path, overrides: list[str]) -> DictConfi
 
 @pytest.fixture(scope="module")
 def tgaze_run(tmp_path_factory, atari):
-    cfg = _atari_cfg(
-        tmp_path_factory, atari, ["model=tgaze", "smote=feature", "gaze_train.epochs=3"]
-    )
+    cfg = _atari_cfg(tmp_path_factory, atari, ["model=tgaze", "gaze_train.epochs=3"])
     return (*_run(cfg),)
 
 
@@ -211,9 +209,9 @@ def _smoted_fraction(summary: dict, increase: float) -> float:
     return (1 + increase) * h / (n + increase * h)
 
 
-def test_feature_smote_is_the_tgaze_default_and_raises_the_hard_fraction(tgaze_run):
+def test_temporal_smote_is_the_tgaze_default_and_raises_the_hard_fraction(tgaze_run):
     _, summary, rows = tgaze_run
-    assert summary["smote"] == "feature"  # not asked for: the default
+    assert summary["smote"] == "temporal"  # not asked for: the default
     natural = summary["dataset"]["hard_fraction"]["train"]
     assert 0 < natural < 0.2 and summary["dataset"]["hard_states"]["train"] > 0
     # smote_increase 10 (the TAGIL code's): 10 new hard samples per real one.
@@ -222,12 +220,12 @@ def test_feature_smote_is_the_tgaze_default_and_raises_the_hard_fraction(tgaze_r
         assert r["train/hard_fraction"] > 3 * natural
 
 
-def test_temporal_smote_none_and_agil_runs(tmp_path_factory, atari):
+def test_feature_smote_none_and_agil_runs(tmp_path_factory, atari):
     _, summary, rows = _run(
         _atari_cfg(
             tmp_path_factory,
             atari,
-            ["model=tgaze", "smote=temporal", "difficulty.smote_increase=2"],
+            ["model=tgaze", "smote=feature", "difficulty.smote_increase=2"],
         )
     )
     assert rows[-1]["train/hard_fraction"] == pytest.approx(_smoted_fraction(summary, 2))
@@ -248,22 +246,38 @@ def test_temporal_smote_none_and_agil_runs(tmp_path_factory, atari):
     assert model.flow_branch is not None and model.saliency_branch is not None
 
 
-def test_smote_features_interpolates_between_hard_samples():
+def test_smote_pairs_a_hard_row_with_one_of_its_nearest_hard_neighbours():
     rng = np.random.default_rng(0)
     h = rng.normal(size=(10, 8)).astype(np.float32)
     assert smote_count(10, 10) == 100 and smote_count(0, 10) == 0
-    new = smote_features(h, 100, k_neighbors=5, seed=0)
-    assert new.shape == (100, 8)
-    # Each new point lies on a segment between two hard samples.
-    a, b = h[:, None, None, :], h[None, :, None, :]
-    d = b - a
-    t = np.clip(((new[None, None] - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0, 1)
-    dist = np.linalg.norm(a + t[..., None] * d - new[None, None], axis=-1).min(axis=(0, 1))
-    assert dist.max() < 1e-4
-    assert len({tuple(p) for p in new.round(5)}) > 50  # interpolations, not copies
-    # Nothing asked for, or no hard sample: nothing to add.
-    assert len(smote_features(h, 0, k_neighbors=5, seed=0)) == 0
-    assert len(smote_features(h[:0], 10, 5, 0)) == 0
+    i, j, lam = smote_pairs(h, 100, k_neighbors=3, rng=rng)
+    assert len(i) == len(j) == len(lam) == 100 and np.all(i != j)
+    dist = np.linalg.norm(h[:, None] - h[None], axis=-1)
+    nearest = np.argsort(dist, axis=1)[:, 1:4]  # column 0 is the row itself
+    assert all(jj in nearest[ii] for ii, jj in zip(i, j, strict=True))
+    assert lam.min() >= 0 and lam.max() <= 1 and len(set(i)) > 5
+    # Nothing asked for, no hard sample: nothing; one hard sample: copies of it.
+    assert len(smote_pairs(h, 0, 3, rng)[0]) == 0 and len(smote_pairs(h[:0], 10, 3, rng)[0]) == 0
+    one_i, one_j, _ = smote_pairs(h[:1], 4, 3, rng)
+    assert one_i.tolist() == one_j.tolist() == [0, 0, 0, 0]
+
+
+def test_feature_smote_mixes_live_features_of_the_pair(tgaze_run):
+    from gazebench.gaze.data.atari_cache import AtariHeadArrays
+    from gazebench.gaze.train import _mixed_features
+
+    arrays = AtariHeadArrays(Path(tgaze_run[1]["dataset"]["cache"]), cache_hit=True)
+    torch.manual_seed(0)
+    net = TGaze(difficulty_grid=2).train()
+    i, j, lam = np.array([5, 9, 5]), np.array([9, 12, 5]), np.array([0.25, 0.5, 0.9], np.float32)
+    mixed = _mixed_features(net, arrays, i, j, lam, "cpu")
+    assert mixed.requires_grad  # the encoder learns from synthetic samples too
+    x = atari_inputs(arrays, np.array([5, 9, 12]))
+    with torch.no_grad():
+        f = dict(zip([5, 9, 12], net.features(x["frames"], x["flow"], x["saliency"]), strict=True))
+    for k in range(3):
+        expected = (1 - lam[k]) * f[int(i[k])] + lam[k] * f[int(j[k])]
+        torch.testing.assert_close(mixed[k].detach(), expected)
 
 
 def test_temporal_smote_pairs_a_hard_row_with_a_neighbour_of_its_trial():

@@ -13,4 +13,4 @@ dropout: 0.3              # in the difficulty head
 encoder_dropout: 0.0
 name: tgaze
 default_loss: kl
-default_smote: feature    # SMOTE (imbalanced-learn) on the difficulty head's features, TAGIL
+default_smote: temporal   # the TAGIL code's SMOTE: interpolated hard states (gaze/train.py)

@@ -335,13 +335,9 @@ class TGaze(GazeModel):
             raise ValueError(f"TGaze was built with a {name} branch; pass `{name}`")
         return encoder(x.float())
 
-    def forward(
-        self,
-        frames: torch.Tensor,
-        flow: torch.Tensor | None = None,
-        saliency: torch.Tensor | None = None,
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        x = as_unit_float(frames)
+    def _combined(
+        self, x: torch.Tensor, flow: torch.Tensor | None, saliency: torch.Tensor | None
+    ) -> torch.Tensor:
         maps = [self.frames_encoder(x)]
         for encoder, inp, name in (
             (self.flow_encoder, flow, "flow"),
@@ -350,13 +346,33 @@ class TGaze(GazeModel):
             fmap = self._branch(encoder, inp, name)
             if fmap is not None:
                 maps.append(fmap)
-        combined = self.combine(torch.cat(maps, dim=1))
-        log_probs = _logits_to_log_probs(self.gaze_decoder(combined), x.shape[-2:])
+        return self.combine(torch.cat(maps, dim=1))
+
+    def _pooled(self, combined: torch.Tensor) -> torch.Tensor:
         if self.difficulty_pool is None:
-            features = combined.mean(dim=(2, 3))
-        else:
-            features = self.difficulty_pool(combined).flatten(1)
+            return combined.mean(dim=(2, 3))
+        return self.difficulty_pool(combined).flatten(1)
+
+    def forward(
+        self,
+        frames: torch.Tensor,
+        flow: torch.Tensor | None = None,
+        saliency: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        x = as_unit_float(frames)
+        combined = self._combined(x, flow, saliency)
+        log_probs = _logits_to_log_probs(self.gaze_decoder(combined), x.shape[-2:])
+        features = self._pooled(combined)
         return log_probs, self.difficulty_head(features), features
+
+    def features(
+        self,
+        frames: torch.Tensor,
+        flow: torch.Tensor | None = None,
+        saliency: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """The difficulty head's input (B, feature_dim), without decoding a gaze map."""
+        return self._pooled(self._combined(as_unit_float(frames), flow, saliency))
 
     def difficulty_from_features(self, features: torch.Tensor) -> torch.Tensor:
         """Difficulty logits (B, 2) from pooled features, e.g. after SMOTE resampling."""

@@ -10,16 +10,18 @@ Class imbalance of the difficulty head (hard states are rare) is handled by SMOT
 al. 2002), `smote_increase` new hard samples per real one (10 in the TAGIL reference code's
 T-Gaze training, `minority_increase`), in one of two places:
 
-- `smote="feature"` (T-Gaze's default; the paper's SMOTE via imbalanced-learn): at the start
-  of each epoch the T-Gaze features of the hard training rows are computed (no gradient), and
-  imbalanced-learn's SMOTE interpolates new hard samples between hard rows and their nearest
-  hard neighbours. Each batch's focal loss also covers its share of these synthetic features,
-  passed through `TGaze.difficulty_from_features`. They are constants, so only the head learns
-  from them.
-- `smote="temporal"`: new hard samples interpolate the inputs (frames, flow, saliency, gaze
-  map) of a hard row with a temporal neighbour in the same trial segment,
-  x = (1 - lam) x_hard + lam x_neighbour, lam ~ U(0, 0.5), so the sample stays closer to the
-  hard state whose label it takes (as the TAGIL reference code does on frames).
+- `smote="temporal"` (T-Gaze's default, as the TAGIL reference code trains it): new hard
+  samples interpolate the inputs (frames, flow, saliency, gaze map) of a hard row with a
+  temporal neighbour in the same trial segment, x = (1 - lam) x_hard + lam x_neighbour,
+  lam ~ U(0, 0.5), so the sample stays closer to the hard state whose label it takes. They
+  train the whole net like real rows.
+- `smote="feature"`: SMOTE in the difficulty head's feature space. At the start of each epoch
+  the features of the hard training rows give each one its `smote_k_neighbors` nearest hard
+  neighbours (as imbalanced-learn's SMOTE finds them); a new sample is a pair (i, j) and
+  lam ~ U(0, 1). In its batch the pair's features are computed by the live encoder and mixed,
+  f = (1 - lam) f(x_i) + lam f(x_j), then the head reads it. (Features frozen at the epoch's
+  start let the head tell synthetic from real samples by their age alone: it learned
+  "stale = hard" and called every real state easy.)
 - `smote="none"`: the natural class balance.
 
 Gaze IoU is reported in two definitions: `iou@0.3` (both maps min-max scaled, each thresholded
@@ -71,7 +73,7 @@ class GazeTrainSettings:
 
 @dataclass(frozen=True)
 class DifficultySettings:
-    """T-Gaze's difficulty head (model.difficulty.* in conf/model/tgaze.yaml)."""
+    """T-Gaze's difficulty head (difficulty.* and smote in conf/train_gaze.yaml)."""
 
     hard_threshold_ms: float
     kl_weight: float
@@ -311,35 +313,28 @@ def smote_count(n_hard: int, increase: float) -> int:
     return int(round(increase * n_hard)) if n_hard else 0
 
 
-def smote_features(
-    hard_features: np.ndarray, n_new: int, k_neighbors: int, seed: int
-) -> np.ndarray:
-    """`n_new` new hard-state feature vectors (n_new, D), each interpolated by imbalanced-
-    learn's SMOTE between a hard row and one of its `k_neighbors` nearest hard neighbours.
-
-    Only the hard rows are needed: SMOTE's neighbours are searched within the minority class.
-    imbalanced-learn wants a second class present, so one placeholder row of class 0 is
-    passed along and never interpolated. With one hard row SMOTE degenerates to copies of it;
-    with none there is nothing to interpolate.
-    """
+def smote_pairs(
+    hard_features: np.ndarray, n_new: int, k_neighbors: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """SMOTE (Chawla et al. 2002) as `n_new` pairs (i, j, lam) of rows of `hard_features`: i a
+    random hard row, j one of its `k_neighbors` nearest hard neighbours (Euclidean, itself left
+    out), lam ~ U(0, 1); the new sample is (1 - lam) x_i + lam x_j. With one hard row, j = i
+    (copies); with none, or n_new = 0, there is nothing to pair."""
     hard_features = np.asarray(hard_features)
-    n_hard, dim = hard_features.shape
+    n_hard = len(hard_features)
+    empty = np.zeros(0, dtype=np.int64)
     if n_hard == 0 or n_new <= 0:
-        return np.zeros((0, dim), dtype=hard_features.dtype)
+        return empty, empty, np.zeros(0, dtype=np.float32)
+    i = rng.integers(n_hard, size=n_new)
+    lam = rng.random(n_new).astype(np.float32)
     if n_hard == 1:
-        return np.repeat(hard_features, n_new, axis=0)
-    from imblearn.over_sampling import SMOTE
+        return i, i.copy(), lam
+    from sklearn.neighbors import NearestNeighbors
 
-    placeholder = np.zeros((1, dim), dtype=hard_features.dtype)
-    x = np.concatenate([hard_features, placeholder])
-    y = np.concatenate([np.ones(n_hard, np.int64), [0]])
-    sampler = SMOTE(
-        sampling_strategy={1: n_hard + n_new},
-        k_neighbors=min(k_neighbors, n_hard - 1),
-        random_state=seed,
-    )
-    resampled, _ = sampler.fit_resample(x, y)
-    return resampled[len(x) :]  # imblearn appends the synthetic rows
+    k = min(k_neighbors, n_hard - 1)
+    _, nn = NearestNeighbors(n_neighbors=k + 1).fit(hard_features).kneighbors(hard_features)
+    j = nn[i, 1 + rng.integers(k, size=n_new)]  # column 0 is the row itself
+    return i, j, lam
 
 
 def temporal_neighbours(arrays: AtariHeadArrays) -> tuple[np.ndarray, np.ndarray]:
@@ -396,6 +391,25 @@ def _features_of(
         x = atari_inputs(arrays, rows[s : s + batch], device=device)
         out.append(_forward(model, x)[2].cpu().numpy())
     return np.concatenate(out) if out else np.zeros((0, model.feature_dim), np.float32)
+
+
+def _mixed_features(
+    model: TGaze,
+    arrays: AtariHeadArrays,
+    rows_i: np.ndarray,
+    rows_j: np.ndarray,
+    lam: np.ndarray,
+    device: torch.device | str,
+) -> torch.Tensor:
+    """(1 - lam) f(x_i) + lam f(x_j) from the live encoder (with gradient), each row once."""
+    rows, inverse = np.unique(np.concatenate([rows_i, rows_j]), return_inverse=True)
+    x = atari_inputs(arrays, rows, device=device)
+    f = model.features(x["frames"], x["flow"], x["saliency"])
+    n = len(rows_i)
+    w = torch.from_numpy(lam).to(device)[:, None]
+    fi = f[torch.from_numpy(inverse[:n]).to(device)]
+    fj = f[torch.from_numpy(inverse[n:]).to(device)]
+    return (1.0 - w) * fi + w * fj
 
 
 def _atari_loss(
@@ -511,7 +525,9 @@ def train_atari_model(
     for epoch in range(1, settings.epochs + 1):
         t0 = time.perf_counter()
         # oversample hard states
-        samples, synthetic = real, np.zeros((0, 1), dtype=np.float32)
+        samples = real
+        pair_i = pair_j = np.zeros(0, dtype=np.int64)  # feature SMOTE: rows of data.arrays
+        pair_lam = np.zeros(0, dtype=np.float32)
         if smote == "temporal":
             i, j, lam = temporal_smote(
                 data.train_rows, data.hard, *neighbours, diff.smote_increase, rng
@@ -527,16 +543,16 @@ def train_atari_model(
             features = _features_of(
                 model, data.arrays, hard_rows, settings.batch_size, settings.device
             )
-            synthetic = smote_features(
+            a, b, pair_lam = smote_pairs(
                 features,
                 smote_count(len(hard_rows), diff.smote_increase),
                 diff.smote_k_neighbors,
-                int(rng.integers(2**31)),
+                rng,
             )
+            pair_i, pair_j = hard_rows[a], hard_rows[b]
         samples = samples.take(rng.permutation(len(samples)))
         n_batches = max(1, math.ceil(len(samples) / settings.batch_size))
-        synthetic = synthetic[rng.permutation(len(synthetic))]
-        synthetic_parts = np.array_split(synthetic, n_batches)
+        pair_parts = np.array_split(np.arange(len(pair_lam)), n_batches)
         # train
         model.train()
         totals = _Mean()
@@ -548,9 +564,18 @@ def train_atari_model(
             x = atari_inputs(data.arrays, batch.i, batch.j, batch.lam, device=settings.device)
             log_probs, logits, _ = _forward(model, x)
             hard = torch.from_numpy(batch.hard).to(settings.device)
-            if logits is not None and len(synthetic_parts[b]):
-                features = torch.from_numpy(synthetic_parts[b]).to(settings.device)
-                extra = model.difficulty_from_features(features)
+            part = pair_parts[b]
+            if logits is not None and len(part):
+                extra = model.difficulty_from_features(
+                    _mixed_features(
+                        model,
+                        data.arrays,
+                        pair_i[part],
+                        pair_j[part],
+                        pair_lam[part],
+                        settings.device,
+                    )
+                )
                 logits = torch.cat([logits, extra])
                 hard = torch.cat(
                     [hard, torch.ones(len(extra), dtype=torch.bool, device=hard.device)]
@@ -670,7 +695,7 @@ __all__ = [
     "iou_tagil",
     "side_by_side",
     "smote_count",
-    "smote_features",
+    "smote_pairs",
     "tagil_target_masks",
     "temporal_neighbours",
     "temporal_smote",
