@@ -32,10 +32,12 @@ bc:
     lr: 1.0e-4
   # Early stopping: stop after `patience` epochs in which the validation `monitor` (loss:
   # cross-entropy, lower is better | accuracy) has not improved on the best by more than
-  # min_delta; the best epoch's weights are the result. experiment=tagil_paper (the tagil
-  # ablation's cells) sets the paper's: loss, patience 40.
-  monitor: accuracy
-  patience: 5
+  # min_delta; the best epoch's weights are the result (evaluated, rolled out, and recorded in
+  # summary.json with best_epoch and stopped_epoch). patience: null trains all `epochs`, still
+  # keeping the best epoch. experiment=tagil_paper (the tagil ablation's cells) sets the
+  # paper's: loss, patience 40.
+  monitor: accuracy         # loss | accuracy
+  patience: 5               # epochs without improvement; null: no early stopping
   min_delta: 0.0
   checkpoint_every_epochs: 1
   keep_checkpoints: 3

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import re
 import shutil
 from pathlib import Path
 from types import SimpleNamespace
@@ -106,6 +107,37 @@ def test_early_stopping_keeps_the_best_epoch(cfg_for, monitor):
     summary = _summary(cfg)
     assert summary["stopped_epoch"] == 2 and summary["best_epoch"] == 1
     assert summary["early_stopping"]["monitor"] == f"eval/{monitor}"
+    # policy.pt holds the best epoch's weights, not the last epoch's
+    best = torch.load(summary["best_checkpoint"], weights_only=False)
+    last = torch.load(
+        Path(cfg.paths.output_dir) / "checkpoints" / "epoch_00002.pt", weights_only=False
+    )
+    assert best["epoch"] == 1
+    for key, value in best["model"].items():
+        assert torch.equal(value, last["bc_state"].best_model[key])
+    assert any(not torch.equal(v, last["model"][k]) for k, v in best["model"].items())
+
+
+def test_patience_null_trains_every_epoch_and_keeps_the_best(cfg_for):
+    cfg = cfg_for(["bc.epochs=3", "bc.patience=null", "bc.min_delta=100.0"])
+    metrics = train_tagil.run(cfg)
+    summary = _summary(cfg)
+    assert metrics["train/epochs"] == 3 and metrics["train/stopped_early"] == 0.0
+    assert summary["stopped_epoch"] is None and summary["best_epoch"] == 1
+    assert summary["early_stopping"]["patience"] is None
+
+
+@pytest.mark.parametrize(
+    ("override", "needle"),
+    [
+        ("bc.patience=0", "bc.patience=0: must be an integer >= 1"),
+        ("bc.patience=forty", "bc.patience='forty': must be an integer"),
+        ("bc.monitor=f1", "bc.monitor='f1': must be one of loss, accuracy"),
+    ],
+)
+def test_bad_early_stopping_values_name_the_field(cfg_for, override, needle):
+    with pytest.raises(ConfigError, match=re.escape(needle)):
+        train_tagil.validate(cfg_for([override]))
 
 
 def test_early_stopping_on_loss_stops_when_the_loss_stops_falling(monkeypatch, tmp_path):
@@ -292,17 +324,25 @@ def test_the_dataset_group_names_the_data_and_the_game_is_spelled_once(cfg_for, 
     assert cfg.dataset.game == "Breakout" and cfg.dataset.synth.game == "Breakout"
 
 
-def test_deprecated_demos_keys_still_work_and_say_so(cfg_for, caplog):
+def test_deprecated_demos_keys_still_work_and_say_so(cfg_for, caplog, monkeypatch):
+    monkeypatch.setattr(train_tagil, "_DEPRECATIONS_SAID", set())
     cfg = cfg_for(["demos.game=breakout", "demos.synthetic.frames=30", "demos.split_seed=3"])
     with caplog.at_level(logging.WARNING, logger="gazebench.tasks.train_tagil"):
         train_tagil.validate(cfg)
     assert cfg.dataset.game == "Breakout" and cfg.dataset.synth.frames == 30
     assert cfg.dataset.split_seed == 3
     warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
-    assert any("demos.game is deprecated; use dataset.game" in w for w in warnings)
-    assert any(
-        "demos.synthetic.frames is deprecated; use dataset.synth.frames" in w for w in warnings
-    )
+    deprecations = [w for w in warnings if "deprecated" in w]
+    assert len(deprecations) == 1 and "\n" not in deprecations[0]
+    assert "demos.game -> dataset.game" in deprecations[0]
+    assert "demos.synthetic.frames -> dataset.synth.frames" in deprecations[0]
+    # the CLI validates a config twice (precheck, then run): still one line
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="gazebench.tasks.train_tagil"):
+        train_tagil.validate(
+            cfg_for(["demos.game=breakout", "demos.synthetic.frames=30", "demos.split_seed=3"])
+        )
+    assert not [r for r in caplog.records if "deprecated" in r.getMessage()]
 
 
 @pytest.mark.parametrize(

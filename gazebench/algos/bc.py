@@ -30,7 +30,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from gazebench.envs.atari import NUM_ALE_ACTIONS, make_atari_env, resize_frame
 from gazebench.gaze.data.atari_cache import AtariHeadArrays
-from gazebench.gaze.data.atari_head import HARD_THRESHOLD_MS
 from gazebench.gaze.flow import farneback_flow, flow_features
 from gazebench.gaze.losses import hard_state_weights, weighted_cross_entropy
 from gazebench.gaze.saliency import itti_koch_saliency
@@ -62,12 +61,13 @@ class Demos:
         arrays: AtariHeadArrays,
         train_rows: np.ndarray,
         val_rows: np.ndarray,
-        hard_threshold_ms: float = HARD_THRESHOLD_MS,
+        hard_threshold_ms: float | None = None,
     ):
         self.arrays = arrays
         self.train_rows = np.asarray(train_rows, dtype=np.int64)
         self.val_rows = np.asarray(val_rows, dtype=np.int64)
-        self.hard = arrays.hard(hard_threshold_ms)
+        # None: Atari-HEAD's 60 ms (the arrays' default)
+        self.hard = arrays.hard() if hard_threshold_ms is None else arrays.hard(hard_threshold_ms)
 
     def batch(self, rows: np.ndarray, motion: bool) -> Batch:
         # Sorted rows read the memory-mapped arrays front to back; the loss is a mean, so the
@@ -238,17 +238,14 @@ def train(
     """Epochs until `bc.epochs` or early stopping; returns the best epoch's metrics.
 
     Early stopping (Keras' EarlyStopping with restore_best_weights, as the TAGIL code uses it):
-    training ends after `bc.patience` epochs in which the validation `bc.monitor` ("loss", the
+    unless `bc.patience` is None, training ends after `bc.patience` epochs in which the validation `bc.monitor` ("loss", the
     cross-entropy, or "accuracy") has not improved on the best by more than `bc.min_delta`;
     the best epoch's weights are kept in `state.best_model`. A checkpoint is written every
     `bc.checkpoint_every_epochs` epochs and at the end.
     """
     epochs, batch_size = int(bc.epochs), int(bc.batch_size)
-    every, patience, min_delta = (
-        int(bc.checkpoint_every_epochs),
-        int(bc.patience),
-        float(bc.min_delta),
-    )
+    every, min_delta = int(bc.checkpoint_every_epochs), float(bc.min_delta)
+    patience = None if bc.patience is None else int(bc.patience)  # None: no early stopping
     monitor = str(bc.monitor)
     sign = -1.0 if monitor == "loss" else 1.0  # higher score is better
     while state.epoch < epochs and not state.stopped_early:
@@ -269,7 +266,7 @@ def train(
             state.epochs_since_best = 0
         else:
             state.epochs_since_best += 1
-            state.stopped_early = state.epochs_since_best >= patience
+            state.stopped_early = patience is not None and state.epochs_since_best >= patience
         metrics.update(
             {
                 "train/epoch": state.epoch,
@@ -379,14 +376,14 @@ def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
     `batch_size`, `resolution`, `frames` (synthetic Atari-HEAD frames to write, untimed),
     `seconds` (the least time to measure), `threads` and `seed`. A step is what
     `train_epoch` does per batch: gather stacks (and flow, saliency) from the memory-mapped
-    cache, run the frozen gaze net (an untrained AGIL net for agil, T-Gaze for tagil, as
-    conf/model/ builds them: the weights do not change the cost), the policy's forward and
-    backward, and Adam.
+    cache, run the frozen gaze net (an untrained AGIL net for agil, T-Gaze for tagil: the
+    weights do not change the cost), the policy's forward and backward, and Adam.
     """
     from gazebench.cli import CONF_DIR
     from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
     from gazebench.gaze.data.atari_head import AtariHeadDataset
     from gazebench.gaze.data.atari_synth import write_atari_head_synth
+    from gazebench.gaze.models import AGILGazeNet, TGaze
 
     p = OmegaConf.create(dict(params) if not isinstance(params, DictConfig) else params)
     missing = [k for k in _BENCH_KEYS if OmegaConf.select(p, k) is None]
@@ -404,12 +401,7 @@ def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
     torch.set_num_threads(int(p.threads))
     torch.manual_seed(int(p.seed))
     need = gaze_requirement(policy_cfg)
-    gaze = None
-    if need is not None:  # the gaze net as conf/model/<need>.yaml builds it
-        model_cfg = OmegaConf.load(Path(CONF_DIR) / "model" / f"{need}.yaml")
-        for key in ("name", "default_loss", "default_smote"):
-            model_cfg.pop(key, None)
-        gaze = GazePredictor(instantiate(model_cfg))
+    gaze = None if need is None else GazePredictor(TGaze() if need == "tgaze" else AGILGazeNet())
     policy = instantiate(policy_cfg.net)(
         in_frames=4, resolution=resolution, n_actions=NUM_ALE_ACTIONS
     )

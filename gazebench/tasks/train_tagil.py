@@ -45,6 +45,7 @@ from gazebench.runtime.validate import require_choice, require_int, require_numb
 
 log = logging.getLogger(__name__)
 CHECKPOINT_KIND = "bc_policy"
+POLICY_FILE = "policy.pt"  # the best epoch's weights, the run's result
 # conf/policy is shared with train-ppo and eval; behavioural cloning takes these.
 GROUP_CHOICES = {"policy": ("bc", "agil", "tagil")}
 # Keys a resumption may change: the run's length, checkpointing, logging, speed, evaluation.
@@ -81,6 +82,7 @@ _DEMOS_ALIAS = {
     **{f"synthetic.{k}": f"synth.{k}" for k in ("trials", "frames", "frameskip", "seed")},
 }
 MONITORS = ("loss", "accuracy")
+_DEPRECATIONS_SAID: set[str] = set()
 _MAKE_GAZE = {
     "tgaze": "gazebench train-gaze model=tgaze dataset=atari_head",
     "agil": "gazebench train-gaze model=agil dataset=atari_head",
@@ -88,17 +90,22 @@ _MAKE_GAZE = {
 
 
 def apply_deprecated_demos(cfg: DictConfig) -> None:
-    """Copy values set under the deprecated `demos.*` to `dataset.*`, with a warning each."""
+    """Copy values set under the deprecated `demos.*` to `dataset.*`; one warning names them."""
     if OmegaConf.select(cfg, "demos") is None:
         return
+    moved = []
     for old, new in _DEMOS_ALIAS.items():
         value = OmegaConf.select(cfg, f"demos.{old}")
         if value is None:
             continue
-        log.warning("demos.%s is deprecated; use dataset.%s (set to %r)", old, new, value)
+        moved.append(f"demos.{old} -> dataset.{new}")
         with open_dict(cfg):
             OmegaConf.update(cfg, f"dataset.{new}", value, merge=False)
             OmegaConf.update(cfg, f"demos.{old}", None, merge=False)
+    message = "demos.* is deprecated; read as dataset.*: " + ", ".join(moved)
+    if moved and message not in _DEPRECATIONS_SAID:  # once, though the CLI validates twice
+        _DEPRECATIONS_SAID.add(message)
+        log.warning(message)
 
 
 def validate(cfg: DictConfig) -> None:
@@ -113,7 +120,8 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "bc.epochs", minimum=1)
     require_int(cfg, "bc.batch_size", minimum=1)
     require_choice(cfg, "bc.monitor", MONITORS)
-    require_int(cfg, "bc.patience", minimum=1)
+    if OmegaConf.select(cfg, "bc.patience") is not None:  # null: no early stopping
+        require_int(cfg, "bc.patience", minimum=1)
     require_number(cfg, "bc.min_delta", low=0.0)
     require_int(cfg, "bc.checkpoint_every_epochs", minimum=1)
     require_int(cfg, "bc.keep_checkpoints", minimum=1)
@@ -256,22 +264,26 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ckpt_dir = run_dir / CHECKPOINT_DIR
     gaze_path = gaze.source if gaze is not None else None
 
+    # what rebuilds the policy for evaluation: net config, input shape, gaze net
+    rebuild = {
+        "kind": CHECKPOINT_KIND,
+        "config": config_dict,
+        "run_dir": str(run_dir),
+        "policy": OmegaConf.to_container(cfg.policy, resolve=True),
+        "in_frames": frame_stack,
+        "resolution": resolution,
+        "n_actions": NUM_ALE_ACTIONS,
+        "gaze_checkpoint": gaze_path,
+    }
+
     def checkpoint(s: bc.BCState) -> None:
         payload = {
-            "kind": CHECKPOINT_KIND,
-            "config": config_dict,
-            "run_dir": str(run_dir),
+            **rebuild,
             "model": policy.state_dict(),
             "optimizer": optimizer.state_dict(),
             "generator": generator.get_state(),
             "bc_state": s,
             "rng": rng_state(),
-            # what rebuilds the policy for evaluation: net config, input shape, gaze net
-            "policy": OmegaConf.to_container(cfg.policy, resolve=True),
-            "in_frames": frame_stack,
-            "resolution": resolution,
-            "n_actions": NUM_ALE_ACTIONS,
-            "gaze_checkpoint": gaze_path,
         }
         path = save_checkpoint(ckpt_dir / f"epoch_{s.epoch:05d}.pt", payload)
         point_latest(path)
@@ -296,8 +308,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             generator,
             checkpoint,
         )
-        # the result is the best epoch's policy (early stopping keeps it)
+        # the result is the best epoch's policy (early stopping keeps it): it is rolled out
+        # and saved as policy.pt
         policy.load_state_dict(state.best_model)
+        best_path = save_checkpoint(
+            run_dir / POLICY_FILE,
+            {**rebuild, "model": policy.state_dict(), "epoch": state.best_epoch},
+        )
         if int(cfg.eval.rollouts) > 0:
             scores = bc.rollout_scores(
                 policy,
@@ -333,7 +350,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         stopped_epoch=state.epoch if state.stopped_early else None,
         early_stopping={
             "monitor": f"eval/{cfg.bc.monitor}",
-            "patience": int(cfg.bc.patience),
+            "patience": None if cfg.bc.patience is None else int(cfg.bc.patience),
             "min_delta": float(cfg.bc.min_delta),
         },
         samples=state.samples,
@@ -343,5 +360,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         gaze_checkpoint=gaze_path,
         resumed_from=str(cfg.resume) if cfg.resume else None,
         checkpoint=str(ckpt_dir / LATEST),
+        best_checkpoint=str(best_path),
     )
     return metrics
