@@ -42,3 +42,6 @@ difficulty:               # tgaze's difficulty head (TAGIL)
   weight_decay: 1.0e-4    # L2 on the difficulty head
   smote_increase: 10      # new hard samples per real one (TAGIL code's minority_increase)
   smote_k_neighbors: 5    # SMOTE's neighbours (smote=feature)
+  # A number r: the run fails (exit 2, no gaze.pt) when the head predicts fewer than r times the
+  # true share of validation states hard (it has collapsed to "easy"). The tagil ablation: 0.25.
+  min_predicted_hard_ratio: null

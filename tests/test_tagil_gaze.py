@@ -93,3 +93,92 @@ def test_default_tgaze_run_learns_to_find_hard_states(tmp_path):
     assert metrics["eval/hard_recall"] >= 0.5
     assert metrics["eval/predicted_hard_fraction"] >= 0.25 * metrics["eval/hard_fraction"]
     assert metrics["eval/iou_tagil"] > 0.3 and metrics["eval/kl"] < 1.0  # it learned gaze too
+
+
+def test_the_default_synthetic_set_has_enough_hard_states_to_learn_from(tmp_path):
+    """conf/dataset/atari_head.yaml's synthetic set, split as train-gaze and train-tagil split
+    it: over 100 hard states in train, and more training frames than validation frames."""
+    from conftest import make_cfg
+
+    from gazebench.gaze.data.atari_head import AtariHeadDataset, split_trials
+    from gazebench.gaze.data.atari_synth import synthetic_root
+
+    cfg = make_cfg("train_gaze", ["model=tgaze", "dataset=atari_head"], tmp_path / "run")
+    d = cfg.dataset
+    root = synthetic_root(d.synth, int(d.synth.seed), tmp_path / "cache")
+    with AtariHeadDataset(root, str(d.game)) as ds:
+        train, val = split_trials(ds.trials, float(d.val_fraction), int(d.split_seed))
+        counts = {}
+        for name, trials in (("train", train), ("val", val)):
+            durations = np.concatenate([ds.read_labels(t).duration_ms for t in trials])
+            counts[name] = (len(durations), int((durations > d.hard_threshold_ms).sum()))
+    assert counts["train"][1] >= 100
+    assert counts["train"][0] > counts["val"][0] and counts["val"][1] > 0
+
+
+def test_tgaze_head_finds_hard_states_on_a_small_synthetic_set(tmp_path):
+    """A real T-Gaze run (defaults: temporal SMOTE, focal loss) on a small synthetic Breakout
+    set at 48 px, 4 epochs, one thread: the head finds at least half the hard validation
+    states, more of them than of all states (it is not flagging at random), and passes the
+    tagil ablation's collapse check."""
+    from conftest import make_cfg
+
+    from gazebench.tasks import train_gaze
+
+    overrides = [
+        "model=tgaze",
+        "dataset=atari_head",
+        "dataset.resolution=48",
+        "dataset.synth.trials=4",
+        "dataset.synth.frames=300",
+        "dataset.threads=1",
+        "gaze_train.epochs=4",
+        "gaze_train.threads=1",
+        "gaze_train.tensorboard=false",
+        "gaze_train.images=0",
+        "difficulty.min_predicted_hard_ratio=0.25",
+    ]
+    cfg = make_cfg("train_gaze", overrides, tmp_path / "run")
+    train_gaze.validate(cfg)
+    metrics = train_gaze.run(cfg)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["smote"] != "none" and summary["dataset"]["hard_states"]["val"] >= 10
+    assert metrics["eval/hard_recall"] >= 0.5
+    assert metrics["eval/hard_recall"] > metrics["eval/predicted_hard_fraction"]
+    assert metrics["eval/predicted_hard_fraction"] >= 0.25 * metrics["eval/hard_fraction"]
+
+
+def test_a_collapsed_difficulty_head_fails_the_run_in_one_line(capsys, runs_dir):
+    """difficulty.min_predicted_hard_ratio=r: a head predicting fewer than r x the true share
+    of hard states fails the run, exit 2, one line, no run dir (r = 1000 cannot be met)."""
+    from gazebench import cli
+
+    def exit_code(args: list[str]) -> int:
+        try:
+            return cli.main(args)
+        except SystemExit as e:  # an error found while running, not in the precheck
+            return int(e.code)
+
+    argv = ["train-gaze", "debug=tiny", "model=tgaze", "dataset=atari_head"]
+    argv += ["dataset.synth.frames=120", "gaze_train.epochs=1"]
+    assert exit_code([*argv, "difficulty.min_predicted_hard_ratio=1000"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "difficulty head has collapsed" in err and "min_predicted_hard_ratio=1000" in err
+    assert not any((runs_dir / "train-gaze").rglob("gaze.pt"))
+    assert exit_code([*argv, "difficulty.min_predicted_hard_ratio=-1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "difficulty.min_predicted_hard_ratio=-1: must be in [0, inf]" in err
+
+
+def test_the_collapse_check_compares_predicted_with_true_share():
+    from gazebench.runtime.errors import GazebenchError
+    from gazebench.tasks.train_gaze import _check_difficulty_head
+
+    ok = {"eval/predicted_hard_fraction": 0.02, "eval/hard_fraction": 0.08}
+    _check_difficulty_head(ok, 0.25)  # exactly a quarter passes
+    _check_difficulty_head({**ok, "eval/predicted_hard_fraction": 0.0}, None)  # off
+    for bad in (0.0199, float("nan")):
+        with pytest.raises(GazebenchError, match="collapsed: it calls"):
+            _check_difficulty_head({**ok, "eval/predicted_hard_fraction": bad}, 0.25)

@@ -154,6 +154,8 @@ def validate(cfg: DictConfig) -> None:
             require_number(cfg, "difficulty.focal_alpha", 0.0, 1.0)
         require_number(cfg, "difficulty.smote_increase", low=0.0)
         require_int(cfg, "difficulty.smote_k_neighbors", minimum=1)
+        if OmegaConf.select(cfg, "difficulty.min_predicted_hard_ratio") is not None:
+            require_number(cfg, "difficulty.min_predicted_hard_ratio", low=0.0)
     if cls.kind == IMAGE_KIND:
         _validate_image_dataset(cfg, cls)
     else:
@@ -258,6 +260,23 @@ def _atari_data(cfg: DictConfig) -> tuple[AtariGazeData, dict[str, Any]]:
     return data, info
 
 
+def _check_difficulty_head(metrics: dict[str, float], min_ratio: float | None) -> None:
+    """Fail the run (one line, exit 2) when the difficulty head predicts fewer hard validation
+    states than `min_ratio` times the true share: it has collapsed towards "easy", and TAGIL on
+    it would be AGIL."""
+    if min_ratio is None:
+        return
+    predicted = metrics["eval/predicted_hard_fraction"]
+    true = metrics["eval/hard_fraction"]
+    if not predicted >= float(min_ratio) * true:  # NaN fails too
+        raise GazebenchError(
+            f"the T-Gaze difficulty head has collapsed: it calls {predicted:.3f} of the "
+            f"validation states hard, the labels {true:.3f}, less than "
+            f"difficulty.min_predicted_hard_ratio={float(min_ratio):g} times that; train longer "
+            "(gaze_train.epochs), on more data (dataset.synth.frames) or with smote"
+        )
+
+
 def _build_model(cfg: DictConfig) -> GazeModel:
     from hydra.errors import InstantiationException
 
@@ -351,6 +370,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             metrics["eval/hard_fraction"],
             metrics["eval/hard_recall"],
         )
+    if cls.model_name == "tgaze":
+        _check_difficulty_head(metrics, cfg.difficulty.get("min_predicted_hard_ratio"))
     gaze_path = save_checkpoint(run_dir / GAZE_FILE, payload(settings.epochs, metrics))
     write_summary(
         cfg,
