@@ -253,9 +253,60 @@ def validate(cfg: DictConfig) -> None:
     if cfg.get("resume"):
         _check_resume(cfg)
     ab = cfg.ablation
+    _validate_checkpoint_from(ab)
     with _composer() as compose:
         for name, study in _studies(ab):
             _validate_study(name, study, cfg, compose)
+
+
+def _validate_checkpoint_from(ab: DictConfig) -> None:
+    """`checkpoint_from: {key, study, cell: {...}}` or `{key, study, factor, cells: {value:
+    {...}}}`: the study runs first and each named cell is one of its grid's."""
+    src = ab.get("checkpoint_from")
+    if src is None:
+        return
+    field_ = "ablation.checkpoint_from"
+    studies = dict(_studies(ab)[:-1])
+    if not src.get("key"):
+        raise ConfigError(f"{field_}.key: must name the override to set, e.g. gaze.checkpoint")
+    if str(src.get("study")) not in studies:
+        raise ConfigError(
+            f"{field_}.study={src.get('study')!r}: must be one of the studies that run first "
+            f"({', '.join(studies) or 'none'})"
+        )
+    source = studies[str(src.study)]
+    if src.get("cells") is not None:
+        factor = str(src.get("factor"))
+        values = [_fmt(v) for v in ab.grid.get(factor) or []]
+        if not values:
+            raise ConfigError(
+                f"{field_}.factor={src.get('factor')!r}: must be a factor of the grid "
+                f"({', '.join(map(str, ab.grid))})"
+            )
+        for value, cell in src.cells.items():
+            if _fmt(value) not in values:
+                raise ConfigError(
+                    f"{field_}.cells.{value}: not a value of {factor} ({', '.join(values)})"
+                )
+            _check_source_cell(f"{field_}.cells.{value}", cell, source, str(src.study))
+    elif src.get("cell") is not None:
+        _check_source_cell(f"{field_}.cell", src.cell, source, str(src.study))
+    else:
+        raise ConfigError(f"{field_}: needs cell: {{...}} or factor: and cells: {{value: {{...}}}}")
+
+
+def _check_source_cell(field_: str, cell: Any, source: DictConfig, name: str) -> None:
+    if not OmegaConf.is_dict(cell) or not cell:
+        raise ConfigError(
+            f"{field_}: must map factors of study {name} to values, e.g. {{model: tgaze}}"
+        )
+    for key, value in cell.items():
+        values = [_fmt(v) for v in source.grid.get(str(key)) or []]
+        if _fmt(value) not in values:
+            raise ConfigError(
+                f"{field_}: {key}={_fmt(value)} is not a cell of study {name} "
+                f"(its grid: {', '.join(f'{k}={list(v)}' for k, v in source.grid.items())})"
+            )
 
 
 def _check_resume(cfg: DictConfig) -> None:
@@ -397,11 +448,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         progress = _Progress(len(pending), width, started)
         for name, study, jobs in plan:
             for job in jobs:
-                if study.get("checkpoint_from") is not None:
+                source = _source_cell(study, job.cell)
+                if source is not None:
                     key = str(study.checkpoint_from.key)
                     job.overrides = [
                         *job.overrides,
-                        f"{key}={_source_run(study, done, job.seed)}",
+                        f"{key}={_source_run(study, done, job.seed, source)}",
                     ]
             todo = [j for j in jobs if not _finished(j.dir, j.evaluate)]
             failures = _run_jobs(
@@ -524,10 +576,24 @@ class _Progress:
         )
 
 
-def _source_run(study: DictConfig, done: dict[str, list[dict]], seed: int) -> str:
-    """The run dir of `checkpoint_from.study`'s cell matching `checkpoint_from.cell`, same seed."""
+def _source_cell(study: DictConfig, cell: dict[str, Any]) -> DictConfig | None:
+    """The cell of `checkpoint_from.study` whose run a cell of `study` reads: `checkpoint_from.cell`
+    for every cell, or `checkpoint_from.cells[<the cell's value of checkpoint_from.factor>]`
+    (a value not listed reads none, e.g. TAGIL's bc cells). None without checkpoint_from."""
+    src = study.get("checkpoint_from")
+    if src is None:
+        return None
+    if src.get("cells") is None:
+        return src.cell
+    return src.cells.get(_fmt(cell.get(str(src.factor))))
+
+
+def _source_run(
+    study: DictConfig, done: dict[str, list[dict]], seed: int, source: DictConfig
+) -> str:
+    """The run dir of `checkpoint_from.study`'s cell matching `source`, same seed."""
     src = study.checkpoint_from
-    want = {str(k): _fmt(v) for k, v in src.cell.items()}
+    want = {str(k): _fmt(v) for k, v in source.items()}
     rows = [r for r in done[str(src.study)] if all(_fmt(r.get(k)) == v for k, v in want.items())]
     same_seed = [r for r in rows if r["seed"] == seed] or rows
     if not same_seed:
