@@ -409,3 +409,116 @@ def test_bench_tagil_reports_samples_per_second():
     assert np.isfinite(rate) and rate > 0
     with pytest.raises(ConfigError, match="missing seed"):
         bc.bench_tagil({k: v for k, v in params.items() if k != "seed"})
+
+
+# -- game-score rollouts ----------------------------------------------------------------------
+class ScriptedAtari:
+    """Stands in for make_atari_env's env: episode k lasts lengths[k] decisions, and each
+    decision scores its action id, so the score shows which actions the policy took."""
+
+    def __init__(self, lengths: list[int], frame_stack: int, resolution: int) -> None:
+        self.lengths, self.k, self.t = lengths, -1, 0
+        self.shape = (frame_stack, resolution, resolution)
+        self.rng = np.random.default_rng(0)
+        self.seeds: list[int | None] = []
+        self.seen: list[tuple[np.ndarray, int]] = []  # (observation, action) per decision
+        self.closed = False
+        screen = lambda: self.rng.integers(0, 256, (210, 160, 3), dtype=np.uint8)  # noqa: E731
+        self.unwrapped = SimpleNamespace(ale=SimpleNamespace(getScreenRGB=screen))
+
+    def _obs(self) -> np.ndarray:
+        self.obs = self.rng.integers(0, 256, self.shape, dtype=np.uint8)
+        return self.obs
+
+    def reset(self, seed: int | None = None):
+        self.k, self.t = self.k + 1, 0
+        self.seeds.append(seed)
+        return self._obs(), {}
+
+    def step(self, action: int):
+        self.seen.append((self.obs, int(action)))
+        self.t += 1
+        return self._obs(), float(action), self.t >= self.lengths[self.k], False, {}
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_rollouts_score_what_the_cloned_policy_does():
+    torch.manual_seed(0)
+    policy = ImitationPolicy(4, 36, 18, False, False, 16, 0.0)
+    env = ScriptedAtari([3, 7, 2], frame_stack=4, resolution=36)
+    made = {}
+
+    def make_env(game, **kwargs):
+        made.update(game=game, **kwargs)
+        return env
+
+    node = OmegaConf.create(
+        {"max_steps": 5, "frameskip": 4, "repeat_action_probability": 0.25, "policy_mode": "greedy"}
+    )
+    scores = bc.rollout_scores(
+        policy, None, "Breakout", 3, node, 36, 4, "dxdy", seed=10, make_env=make_env
+    )
+    # every decision is the policy's greedy action on the observation it was shown
+    with torch.no_grad():
+        for obs, action in env.seen:
+            assert action == int(policy(torch.from_numpy(obs)[None]).argmax())
+    # episodes of 3, 7 (cut at max_steps 5) and 2 decisions; score = sum of the actions
+    actions = [a for _, a in env.seen]
+    per_episode = [sum(actions[:3]), sum(actions[3:8]), sum(actions[8:10])]
+    assert len(actions) == 10 and scores["eval/episode_length"] == pytest.approx(10 / 3)
+    assert scores["eval/score_mean"] == pytest.approx(np.mean(per_episode))
+    assert scores["eval/score_std"] == pytest.approx(np.std(per_episode))
+    assert scores["eval/episodes"] == 3 and env.seeds == [10, 11, 12] and env.closed
+    assert made["game"] == "Breakout" and made["full_action_space"] is True
+    assert made["frameskip"] == 4 and made["repeat_action_probability"] == 0.25
+
+
+def test_rollouts_of_a_tgaze_policy_feed_it_flow_and_saliency():
+    calls = []
+
+    class Spy(GazePredictor):
+        def __call__(self, frames, flow=None, saliency=None):
+            calls.append((tuple(flow.shape), tuple(saliency.shape)))
+            return super().__call__(frames, flow, saliency)
+
+    torch.manual_seed(0)
+    gaze = Spy(TGaze(difficulty_grid=7))
+    policy = ImitationPolicy(4, 36, 18, True, True, 16, 0.0)
+    env = ScriptedAtari([4, 4], frame_stack=4, resolution=36)
+    node = OmegaConf.create(
+        {
+            "max_steps": 100,
+            "frameskip": 4,
+            "repeat_action_probability": 0.0,
+            "policy_mode": "sample",
+        }
+    )
+    scores = bc.rollout_scores(
+        policy, gaze, "Breakout", 2, node, 36, 4, "dxdy", seed=0, make_env=lambda g, **k: env
+    )
+    assert scores["eval/episode_length"] == 4 and len(env.seen) == 8
+    assert scores["eval/score_mean"] == pytest.approx(sum(a for _, a in env.seen) / 2)
+    # Farneback (dx, dy) between the stack's last two frames, saliency of the colour screen
+    assert calls == [((1, 2, 36, 36), (1, 1, 36, 36))] * 8
+
+
+def test_rollouts_without_the_rom_stop_before_training_in_one_line(
+    monkeypatch, tmp_path, capsys, runs_dir
+):
+    from gazebench import cli
+
+    empty = tmp_path / "no_roms"
+    empty.mkdir()
+    monkeypatch.setenv("ALE_ROMS_DIR", str(empty))  # where ale-py looks for breakout.bin
+    argv = ["train-tagil", "debug=tiny", "eval.rollouts=2"]
+    try:
+        code = cli.main(argv)
+    except SystemExit as e:
+        code = int(e.code)
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "eval.rollouts=2: ALE cannot load the ROM of Breakout" in err and "breakout.bin" in err
+    assert not runs_dir.exists() or not any(runs_dir.rglob("metrics.jsonl"))

@@ -310,8 +310,13 @@ def rollout_scores(
     frame_stack: int,
     flow_mode: str,
     seed: int,
+    make_env: Callable[..., Any] = make_atari_env,
 ) -> dict[str, float]:
     """Game score of the cloned policy over `episodes` ALE episodes (the paper reports none).
+
+    Episode k starts from `reset(seed=seed + k)` and ends at termination, truncation or
+    `eval_cfg.max_steps` decisions; its score is the sum of the game's rewards. `make_env`
+    takes `make_atari_env`'s arguments (tests pass a scripted env).
 
     Observations are preprocessed as the demonstrations were (`make_atari_env` shares
     `preprocess_frame` with the cache); a gaze net with flow and saliency branches also gets
@@ -319,7 +324,7 @@ def rollout_scores(
     screen, as the cache computes them.
     """
     policy.eval()
-    env = make_atari_env(
+    env = make_env(
         game,
         frameskip=int(eval_cfg.frameskip),
         repeat_action_probability=float(eval_cfg.repeat_action_probability),

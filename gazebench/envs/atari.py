@@ -15,6 +15,8 @@ import cv2
 import gymnasium as gym
 import numpy as np
 
+from gazebench.runtime.errors import ConfigError, one_line
+
 gym.register_envs(ale_py)
 
 # ALE screens are 210 rows x 160 columns (Atari-HEAD frames have the same size).
@@ -122,6 +124,22 @@ def make_raw_atari_env(
         full_action_space=full_action_space,
         render_mode=render_mode,
     )
+
+
+def check_atari_env(game: str, field: str) -> None:
+    """Start and close `game`'s ALE env once, so that a missing ROM stops a command in one
+    line naming `field` before any training (ALE_ROMS_DIR, if set, is where ale-py looks)."""
+    try:
+        env = make_raw_atari_env(game)
+    except ValueError as e:  # not an ALE game
+        raise ConfigError(f"{field}: {e}") from None
+    except Exception as e:  # ale-py's missing-ROM errors vary by version (FileNotFoundError, ...)
+        raise ConfigError(
+            f"{field}: ALE cannot load the ROM of {game} ({one_line(f'{type(e).__name__}: {e}')}); "
+            "ale-py >= 0.9 ships the ROMs (pip install 'ale-py>=0.9', and check ALE_ROMS_DIR), "
+            "or set eval.rollouts=0"
+        ) from None
+    env.close()
 
 
 class AtariGrayResize(gym.ObservationWrapper):

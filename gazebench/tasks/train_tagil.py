@@ -129,11 +129,15 @@ def validate(cfg: DictConfig) -> None:
     require_number(cfg, "policy.hard_weight", low=0.0, low_inclusive=False)
     require_int(cfg, "policy.net.hidden_dim", minimum=1)
     require_number(cfg, "policy.net.dropout", 0.0, 1.0, high_inclusive=False)
-    require_int(cfg, "eval.rollouts", minimum=0)
+    rollouts = require_int(cfg, "eval.rollouts", minimum=0)
     require_int(cfg, "eval.max_steps", minimum=1)
     require_int(cfg, "eval.frameskip", minimum=1)
     require_number(cfg, "eval.repeat_action_probability", 0.0, 1.0)
     require_choice(cfg, "eval.policy_mode", bc.POLICY_MODES)
+    if rollouts > 0:  # a missing ROM fails now, not after training
+        from gazebench.envs.atari import check_atari_env
+
+        check_atari_env(str(cfg.dataset.game), field=f"eval.rollouts={rollouts}")
     load_gaze(cfg)
     if cfg.resume:
         load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND)
