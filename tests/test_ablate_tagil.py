@@ -151,3 +151,17 @@ def test_a_bad_checkpoint_from_is_one_line_naming_the_field(src, needle):
     with pytest.raises(ConfigError, match="ablation.checkpoint_from") as err:
         ablate._validate_checkpoint_from(_checkpoint_from(**src))
     assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_demos_override_names_the_dataset_key(tiny_cfg):
+    cfg = tiny_cfg(
+        ["ablation=tagil", "overrides=['demos.synthetic.frames=30']"],
+        sub="ab",
+        config_name="ablate",
+    )
+    with pytest.raises(ConfigError) as err:
+        ablate.validate(cfg)
+    assert str(err.value) == (
+        "demos.synthetic.frames: demos.* is deprecated and reaches no train-gaze cell; "
+        "use dataset.synth.frames"
+    )

@@ -252,6 +252,13 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(f"ablate.jobs={jobs!r}: must be an integer >= 1 (runs at a time)")
     if cfg.get("resume"):
         _check_resume(cfg)
+    for override in cfg.get("overrides") or []:
+        key = str(override).split("=", 1)[0].lstrip("+~")
+        if key == "demos" or key.startswith("demos."):  # train-tagil's old name of dataset.*
+            new = "dataset" + key[len("demos") :].replace(".synthetic.", ".synth.")
+            raise ConfigError(
+                f"{key}: demos.* is deprecated and reaches no train-gaze cell; use {new}"
+            )
     ab = cfg.ablation
     _validate_checkpoint_from(ab)
     with _composer() as compose:
