@@ -4,9 +4,12 @@ and the ablation statistics."""
 from __future__ import annotations
 
 import json
+import logging
 import math
+import re
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -31,8 +34,8 @@ def shared(tmp_path_factory):
     """One cache dir (synthetic demonstrations + preprocessing) and gaze checkpoints for all."""
     d = tmp_path_factory.mktemp("tagil")
     torch.manual_seed(0)
-    torch.save(to_checkpoint(TGaze()), d / "tgaze.pt")
-    torch.save(to_checkpoint(AGILGazeNet()), d / "agil.pt")
+    torch.save(to_checkpoint(TGaze(difficulty_grid=7)), d / "tgaze.pt")
+    torch.save(to_checkpoint(AGILGazeNet(flow_channels=2, saliency_channels=1)), d / "agil.pt")
     torch.save(to_checkpoint(FastHeatmap()), d / "image.pt")
     return d
 
@@ -41,7 +44,7 @@ def shared(tmp_path_factory):
 def cfg_for(tiny_cfg, shared):
     def _make(overrides: list[str] | None = None, sub: str = "run"):
         return tiny_cfg(
-            [f"demos.cache_dir={shared / 'cache'}", *(overrides or [])],
+            [f"dataset.cache_dir={shared / 'cache'}", "dataset.resolution=48", *(overrides or [])],
             sub=sub,
             config_name="train_tagil",
         )
@@ -91,14 +94,88 @@ def test_tiny_run_of_each_policy(cfg_for, shared, policy, gaze):
         assert metrics["train/mean_weight"] == 1.0
 
 
-def test_early_stopping_keeps_the_best_epoch(cfg_for):
-    # min_delta 1: no epoch can beat the first by more than 1, so patience 1 stops at epoch 2.
-    cfg = cfg_for(["bc.epochs=10", "bc.patience=1", "bc.min_delta=1.0"])
+@pytest.mark.parametrize("monitor", ["accuracy", "loss"])
+def test_early_stopping_keeps_the_best_epoch(cfg_for, monitor):
+    # min_delta 100: no epoch can beat the first by that much, so patience 1 stops at epoch 2.
+    cfg = cfg_for(["bc.epochs=10", "bc.patience=1", "bc.min_delta=100.0", f"bc.monitor={monitor}"])
     metrics = train_tagil.run(cfg)
     assert metrics["train/epochs"] == 2 and metrics["train/best_epoch"] == 1
     assert metrics["train/stopped_early"] == 1.0
     first = read_metrics(Path(cfg.paths.output_dir) / "metrics.jsonl")[0]
     assert metrics["eval/accuracy"] == first["eval/accuracy"]
+    assert metrics["eval/loss"] == first["eval/loss"]
+    summary = _summary(cfg)
+    assert summary["stopped_epoch"] == 2 and summary["best_epoch"] == 1
+    assert summary["early_stopping"]["monitor"] == f"eval/{monitor}"
+    # policy.pt holds the best epoch's weights, not the last epoch's
+    best = torch.load(summary["best_checkpoint"], weights_only=False)
+    last = torch.load(
+        Path(cfg.paths.output_dir) / "checkpoints" / "epoch_00002.pt", weights_only=False
+    )
+    assert best["epoch"] == 1
+    for key, value in best["model"].items():
+        assert torch.equal(value, last["bc_state"].best_model[key])
+    assert any(not torch.equal(v, last["model"][k]) for k, v in best["model"].items())
+
+
+def test_patience_null_trains_every_epoch_and_keeps_the_best(cfg_for):
+    cfg = cfg_for(["bc.epochs=3", "bc.patience=null", "bc.min_delta=100.0"])
+    metrics = train_tagil.run(cfg)
+    summary = _summary(cfg)
+    assert metrics["train/epochs"] == 3 and metrics["train/stopped_early"] == 0.0
+    assert summary["stopped_epoch"] is None and summary["best_epoch"] == 1
+    assert summary["early_stopping"]["patience"] is None
+
+
+@pytest.mark.parametrize(
+    ("override", "needle"),
+    [
+        ("bc.patience=0", "bc.patience=0: must be an integer >= 1"),
+        ("bc.patience=forty", "bc.patience='forty': must be an integer"),
+        ("bc.monitor=f1", "bc.monitor='f1': must be one of loss, accuracy"),
+    ],
+)
+def test_bad_early_stopping_values_name_the_field(cfg_for, override, needle):
+    with pytest.raises(ConfigError, match=re.escape(needle)):
+        train_tagil.validate(cfg_for([override]))
+
+
+def test_early_stopping_on_loss_stops_when_the_loss_stops_falling(monkeypatch, tmp_path):
+    # Keras' rule, as TAGIL's EarlyStopping(monitor="val_loss") applies it: lower is better.
+    # Validation losses 2, 1, 3, 3 with accuracies that keep rising: patience 2 stops at
+    # epoch 4 and keeps epoch 2, where monitoring accuracy would have kept epoch 4.
+    from gazebench.runtime.metrics_log import MetricLogger
+
+    scripted = iter([(2.0, 0.1), (1.0, 0.2), (3.0, 0.3), (3.0, 0.4)])
+
+    def evaluate(*args, **kwargs):
+        loss, accuracy = next(scripted)
+        return {"eval/loss": loss, "eval/accuracy": accuracy}
+
+    monkeypatch.setattr(bc, "evaluate", evaluate)
+    monkeypatch.setattr(
+        bc, "train_epoch", lambda *a, **k: {"train/loss": 0.0, "train/accuracy": 0.0}
+    )
+    node = OmegaConf.create(
+        {
+            "epochs": 10,
+            "batch_size": 4,
+            "checkpoint_every_epochs": 100,
+            "patience": 2,
+            "min_delta": 0.0,
+            "monitor": "loss",
+        }
+    )
+    demos = SimpleNamespace(train_rows=np.arange(4), val_rows=np.arange(2))
+    state = bc.BCState()
+    logger = MetricLogger(tmp_path, tensorboard=False)
+    policy = ImitationPolicy(4, 36, 18, False, False, 8, 0.0)
+    best = bc.train(
+        policy, None, demos, None, node, 1.0, logger, state, torch.Generator(), lambda s: None
+    )
+    logger.close()
+    assert (state.epoch, state.best_epoch, state.stopped_early) == (4, 2, True)
+    assert best["eval/loss"] == 1.0 and best["eval/accuracy"] == 0.2
 
 
 # -- TAGIL's weighted cross-entropy -----------------------------------------------------------
@@ -207,22 +284,29 @@ def test_tagil_refuses_a_gaze_net_without_difficulty_head(cfg_for, shared):
 
 
 def test_game_without_a_demonstrator_is_refused(cfg_for):
-    with pytest.raises(ConfigError, match=r"demos.game='Pong'.*Breakout, MsPacman"):
-        train_tagil.validate(cfg_for(["demos.game=Pong"]))
+    with pytest.raises(ConfigError, match=r"dataset.game='Pong'.*Breakout, MsPacman"):
+        train_tagil.validate(cfg_for(["dataset.game=Pong"]))
 
 
 def test_missing_meta_data_csv_is_one_line(cfg_for, tmp_path):
     with pytest.raises(GazebenchError, match="meta_data.csv: file not found"):
-        train_tagil.validate(cfg_for([f"demos.root={tmp_path}"]))
+        train_tagil.validate(cfg_for([f"dataset.root={tmp_path}"]))
+
+
+def _synthetic_root(cfg) -> Path:
+    from gazebench.gaze.data.atari_synth import synthetic_root
+
+    d = cfg.dataset
+    return synthetic_root(d.synth, int(d.synth.seed), d.cache_dir)
 
 
 def test_wrong_label_header_exits_2_with_one_line(cfg_for, shared, tmp_path, capsys):
     root = tmp_path / "broken"
-    shutil.copytree(train_tagil.synthetic_root(cfg_for()), root)
+    shutil.copytree(_synthetic_root(cfg_for()), root)
     label = sorted((root / "breakout").glob("*.txt"))[0]
     lines = label.read_text().splitlines(keepends=True)
     label.write_text("frame,episode,score\n" + "".join(lines[1:]))
-    cfg = cfg_for([f"demos.root={root}", f"demos.cache_dir={tmp_path / 'cache'}"])
+    cfg = cfg_for([f"dataset.root={root}", f"dataset.cache_dir={tmp_path / 'cache'}"])
     with pytest.raises(GazebenchError, match=label.name):
         train_tagil.run(cfg)
     with pytest.raises(SystemExit) as e:
@@ -230,6 +314,56 @@ def test_wrong_label_header_exits_2_with_one_line(cfg_for, shared, tmp_path, cap
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and label.name in err and "header" in err
+
+
+# -- one way to name the data ------------------------------------------------------------------
+@pytest.mark.parametrize("spelling", ["breakout", "Breakout", "BREAKOUT"])
+def test_the_dataset_group_names_the_data_and_the_game_is_spelled_once(cfg_for, spelling):
+    cfg = cfg_for([f"dataset.game={spelling}"])
+    train_tagil.validate(cfg)
+    assert cfg.dataset.game == "Breakout" and cfg.dataset.synth.game == "Breakout"
+
+
+def test_deprecated_demos_keys_still_work_and_say_so(cfg_for, caplog, monkeypatch):
+    monkeypatch.setattr(train_tagil, "_DEPRECATIONS_SAID", set())
+    cfg = cfg_for(["demos.game=breakout", "demos.synthetic.frames=30", "demos.split_seed=3"])
+    with caplog.at_level(logging.WARNING, logger="gazebench.tasks.train_tagil"):
+        train_tagil.validate(cfg)
+    assert cfg.dataset.game == "Breakout" and cfg.dataset.synth.frames == 30
+    assert cfg.dataset.split_seed == 3
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    deprecations = [w for w in warnings if "deprecated" in w]
+    assert len(deprecations) == 1 and "\n" not in deprecations[0]
+    assert "demos.game -> dataset.game" in deprecations[0]
+    assert "demos.synthetic.frames -> dataset.synth.frames" in deprecations[0]
+    # the CLI validates a config twice (precheck, then run): still one line
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="gazebench.tasks.train_tagil"):
+        train_tagil.validate(
+            cfg_for(["demos.game=breakout", "demos.synthetic.frames=30", "demos.split_seed=3"])
+        )
+    assert not [r for r in caplog.records if "deprecated" in r.getMessage()]
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["train-tagil", "dataset.game=Pongg"], "dataset.game='Pongg': unknown Atari game"),
+        (["train-gaze", "model=agil", "dataset=atari_head", "dataset.game=pongg"], "'pongg'"),
+        (
+            ["train-gaze", "model=tgaze", "dataset=atari_head", "smote=smite"],
+            "smote='smite': must be one of none, feature, temporal",
+        ),
+        (["train-tagil", "bc.monitor=f1"], "bc.monitor='f1': must be one of loss, accuracy"),
+    ],
+)
+def test_bad_data_names_exit_2_with_one_line(argv, needle, capsys, runs_dir):
+    from gazebench import cli
+
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err
+    assert not runs_dir.exists() or not any(runs_dir.rglob(".hydra"))
 
 
 # -- ablation statistics ----------------------------------------------------------------------
@@ -275,3 +409,116 @@ def test_bench_tagil_reports_samples_per_second():
     assert np.isfinite(rate) and rate > 0
     with pytest.raises(ConfigError, match="missing seed"):
         bc.bench_tagil({k: v for k, v in params.items() if k != "seed"})
+
+
+# -- game-score rollouts ----------------------------------------------------------------------
+class ScriptedAtari:
+    """Stands in for make_atari_env's env: episode k lasts lengths[k] decisions, and each
+    decision scores its action id, so the score shows which actions the policy took."""
+
+    def __init__(self, lengths: list[int], frame_stack: int, resolution: int) -> None:
+        self.lengths, self.k, self.t = lengths, -1, 0
+        self.shape = (frame_stack, resolution, resolution)
+        self.rng = np.random.default_rng(0)
+        self.seeds: list[int | None] = []
+        self.seen: list[tuple[np.ndarray, int]] = []  # (observation, action) per decision
+        self.closed = False
+        screen = lambda: self.rng.integers(0, 256, (210, 160, 3), dtype=np.uint8)  # noqa: E731
+        self.unwrapped = SimpleNamespace(ale=SimpleNamespace(getScreenRGB=screen))
+
+    def _obs(self) -> np.ndarray:
+        self.obs = self.rng.integers(0, 256, self.shape, dtype=np.uint8)
+        return self.obs
+
+    def reset(self, seed: int | None = None):
+        self.k, self.t = self.k + 1, 0
+        self.seeds.append(seed)
+        return self._obs(), {}
+
+    def step(self, action: int):
+        self.seen.append((self.obs, int(action)))
+        self.t += 1
+        return self._obs(), float(action), self.t >= self.lengths[self.k], False, {}
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_rollouts_score_what_the_cloned_policy_does():
+    torch.manual_seed(0)
+    policy = ImitationPolicy(4, 36, 18, False, False, 16, 0.0)
+    env = ScriptedAtari([3, 7, 2], frame_stack=4, resolution=36)
+    made = {}
+
+    def make_env(game, **kwargs):
+        made.update(game=game, **kwargs)
+        return env
+
+    node = OmegaConf.create(
+        {"max_steps": 5, "frameskip": 4, "repeat_action_probability": 0.25, "policy_mode": "greedy"}
+    )
+    scores = bc.rollout_scores(
+        policy, None, "Breakout", 3, node, 36, 4, "dxdy", seed=10, make_env=make_env
+    )
+    # every decision is the policy's greedy action on the observation it was shown
+    with torch.no_grad():
+        for obs, action in env.seen:
+            assert action == int(policy(torch.from_numpy(obs)[None]).argmax())
+    # episodes of 3, 7 (cut at max_steps 5) and 2 decisions; score = sum of the actions
+    actions = [a for _, a in env.seen]
+    per_episode = [sum(actions[:3]), sum(actions[3:8]), sum(actions[8:10])]
+    assert len(actions) == 10 and scores["eval/episode_length"] == pytest.approx(10 / 3)
+    assert scores["eval/score_mean"] == pytest.approx(np.mean(per_episode))
+    assert scores["eval/score_std"] == pytest.approx(np.std(per_episode))
+    assert scores["eval/episodes"] == 3 and env.seeds == [10, 11, 12] and env.closed
+    assert made["game"] == "Breakout" and made["full_action_space"] is True
+    assert made["frameskip"] == 4 and made["repeat_action_probability"] == 0.25
+
+
+def test_rollouts_of_a_tgaze_policy_feed_it_flow_and_saliency():
+    calls = []
+
+    class Spy(GazePredictor):
+        def __call__(self, frames, flow=None, saliency=None):
+            calls.append((tuple(flow.shape), tuple(saliency.shape)))
+            return super().__call__(frames, flow, saliency)
+
+    torch.manual_seed(0)
+    gaze = Spy(TGaze(difficulty_grid=7))
+    policy = ImitationPolicy(4, 36, 18, True, True, 16, 0.0)
+    env = ScriptedAtari([4, 4], frame_stack=4, resolution=36)
+    node = OmegaConf.create(
+        {
+            "max_steps": 100,
+            "frameskip": 4,
+            "repeat_action_probability": 0.0,
+            "policy_mode": "sample",
+        }
+    )
+    scores = bc.rollout_scores(
+        policy, gaze, "Breakout", 2, node, 36, 4, "dxdy", seed=0, make_env=lambda g, **k: env
+    )
+    assert scores["eval/episode_length"] == 4 and len(env.seen) == 8
+    assert scores["eval/score_mean"] == pytest.approx(sum(a for _, a in env.seen) / 2)
+    # Farneback (dx, dy) between the stack's last two frames, saliency of the colour screen
+    assert calls == [((1, 2, 36, 36), (1, 1, 36, 36))] * 8
+
+
+def test_rollouts_without_the_rom_stop_before_training_in_one_line(
+    monkeypatch, tmp_path, capsys, runs_dir
+):
+    from gazebench import cli
+
+    empty = tmp_path / "no_roms"
+    empty.mkdir()
+    monkeypatch.setenv("ALE_ROMS_DIR", str(empty))  # where ale-py looks for breakout.bin
+    argv = ["train-tagil", "debug=tiny", "eval.rollouts=2"]
+    try:
+        code = cli.main(argv)
+    except SystemExit as e:
+        code = int(e.code)
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "eval.rollouts=2: ALE cannot load the ROM of Breakout" in err and "breakout.bin" in err
+    assert not runs_dir.exists() or not any(runs_dir.rglob("metrics.jsonl"))

@@ -56,11 +56,18 @@ class Batch:
 class Demos:
     """Cached demonstration arrays and the train / validation rows (whole trial chains)."""
 
-    def __init__(self, arrays: AtariHeadArrays, train_rows: np.ndarray, val_rows: np.ndarray):
+    def __init__(
+        self,
+        arrays: AtariHeadArrays,
+        train_rows: np.ndarray,
+        val_rows: np.ndarray,
+        hard_threshold_ms: float | None = None,
+    ):
         self.arrays = arrays
         self.train_rows = np.asarray(train_rows, dtype=np.int64)
         self.val_rows = np.asarray(val_rows, dtype=np.int64)
-        self.hard = arrays.hard()
+        # None: Atari-HEAD's 60 ms (the arrays' default)
+        self.hard = arrays.hard() if hard_threshold_ms is None else arrays.hard(hard_threshold_ms)
 
     def batch(self, rows: np.ndarray, motion: bool) -> Batch:
         # Sorted rows read the memory-mapped arrays front to back; the loss is a mean, so the
@@ -168,7 +175,8 @@ class BCState:
     epoch: int = 0
     samples: int = 0
     wall_s: float = 0.0
-    best_accuracy: float = -math.inf
+    best_accuracy: float = -math.inf  # of the best epoch by the monitored metric
+    best_score: float = -math.inf  # the monitored metric, signed so that higher is better
     best_epoch: int = 0
     best_metrics: dict[str, float] = field(default_factory=dict)
     best_model: dict[str, torch.Tensor] | None = None
@@ -229,17 +237,17 @@ def train(
 ) -> dict[str, float]:
     """Epochs until `bc.epochs` or early stopping; returns the best epoch's metrics.
 
-    Early stopping: training ends after `bc.patience` epochs without a validation accuracy
-    above the best one by more than `bc.min_delta`; the best epoch's weights are kept in
-    `state.best_model`. A checkpoint is written every `bc.checkpoint_every_epochs` epochs and
-    at the end.
+    Early stopping (Keras' EarlyStopping with restore_best_weights, as the TAGIL code uses it):
+    unless `bc.patience` is None, training ends after `bc.patience` epochs in which the validation `bc.monitor` ("loss", the
+    cross-entropy, or "accuracy") has not improved on the best by more than `bc.min_delta`;
+    the best epoch's weights are kept in `state.best_model`. A checkpoint is written every
+    `bc.checkpoint_every_epochs` epochs and at the end.
     """
     epochs, batch_size = int(bc.epochs), int(bc.batch_size)
-    every, patience, min_delta = (
-        int(bc.checkpoint_every_epochs),
-        int(bc.patience),
-        float(bc.min_delta),
-    )
+    every, min_delta = int(bc.checkpoint_every_epochs), float(bc.min_delta)
+    patience = None if bc.patience is None else int(bc.patience)  # None: no early stopping
+    monitor = str(bc.monitor)
+    sign = -1.0 if monitor == "loss" else 1.0  # higher score is better
     while state.epoch < epochs and not state.stopped_early:
         t0 = time.perf_counter()
         metrics = train_epoch(policy, gaze, demos, optimizer, batch_size, hard_weight, generator)
@@ -248,15 +256,17 @@ def train(
         state.epoch += 1
         state.samples += len(demos.train_rows)
         state.wall_s += time.perf_counter() - t0
-        # early stopping on validation accuracy
-        if metrics["eval/accuracy"] > state.best_accuracy + min_delta:
-            state.best_accuracy, state.best_epoch = metrics["eval/accuracy"], state.epoch
+        # early stopping on the monitored validation metric
+        score = sign * metrics[f"eval/{monitor}"]
+        if score > state.best_score + min_delta:
+            state.best_score, state.best_epoch = score, state.epoch
+            state.best_accuracy = metrics["eval/accuracy"]
             state.best_metrics = dict(metrics)
             state.best_model = copy.deepcopy(policy.state_dict())
             state.epochs_since_best = 0
         else:
             state.epochs_since_best += 1
-            state.stopped_early = state.epochs_since_best >= patience
+            state.stopped_early = patience is not None and state.epochs_since_best >= patience
         metrics.update(
             {
                 "train/epoch": state.epoch,
@@ -279,9 +289,11 @@ def train(
             checkpoint(state)
     if state.stopped_early and state.epoch < epochs:
         log.info(
-            "early stop at epoch %d: no better validation accuracy for %d epochs",
+            "early stop at epoch %d: no better validation %s for %d epochs; best epoch %d",
             state.epoch,
+            monitor,
             patience,
+            state.best_epoch,
         )
     return dict(state.best_metrics)
 
@@ -298,15 +310,21 @@ def rollout_scores(
     frame_stack: int,
     flow_mode: str,
     seed: int,
+    make_env: Callable[..., Any] = make_atari_env,
 ) -> dict[str, float]:
     """Game score of the cloned policy over `episodes` ALE episodes (the paper reports none).
 
+    Episode k starts from `reset(seed=seed + k)` and ends at termination, truncation or
+    `eval_cfg.max_steps` decisions; its score is the sum of the game's rewards. `make_env`
+    takes `make_atari_env`'s arguments (tests pass a scripted env).
+
     Observations are preprocessed as the demonstrations were (`make_atari_env` shares
-    `preprocess_frame` with the cache); a T-Gaze also gets the flow between the stack's last
-    two frames and the Itti-Koch saliency of the colour screen, as the cache computes them.
+    `preprocess_frame` with the cache); a gaze net with flow and saliency branches also gets
+    the flow between the stack's last two frames and the Itti-Koch saliency of the colour
+    screen, as the cache computes them.
     """
     policy.eval()
-    env = make_atari_env(
+    env = make_env(
         game,
         frameskip=int(eval_cfg.frameskip),
         repeat_action_probability=float(eval_cfg.repeat_action_probability),

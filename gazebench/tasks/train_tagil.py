@@ -1,17 +1,17 @@
 """`gazebench train-tagil`: behavioural cloning (BC, AGIL, TAGIL) from Atari-HEAD-format data.
 
-`run(cfg)` is callable in-process by tests. Data: `demos.root` in the Atari-HEAD format, or,
-with `demos.root=null`, a synthetic set written once under `demos.cache_dir` (the same
-arguments write the same bytes, so runs and resumptions share it and its preprocessing cache).
+`run(cfg)` is callable in-process by tests. Data: the `dataset:` group train-gaze reads
+(conf/dataset/atari_head.yaml): `dataset.root` in the Atari-HEAD format, or, with
+`dataset.root=null`, a synthetic set written once under `dataset.cache_dir` (the same
+arguments write the same bytes, so runs, resumptions and train-gaze runs share it and its
+preprocessing cache). `demos.*` is a deprecated spelling of `dataset.*`.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import shutil
 import time
-import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -20,12 +20,11 @@ from typing import Any
 import numpy as np
 import torch
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.algos import bc
 from gazebench.envs.atari import NUM_ALE_ACTIONS
-from gazebench.gaze.data import ON_ERROR_CHOICES, DatasetError
-from gazebench.gaze.flow import FLOW_MODES
+from gazebench.gaze.data import DatasetError
 from gazebench.gaze.models import ATARI_KIND, from_checkpoint
 from gazebench.models.bc_policy import MIN_RESOLUTION, GazePredictor
 from gazebench.runtime.checkpoint import (
@@ -46,6 +45,7 @@ from gazebench.runtime.validate import require_choice, require_int, require_numb
 
 log = logging.getLogger(__name__)
 CHECKPOINT_KIND = "bc_policy"
+POLICY_FILE = "policy.pt"  # the best epoch's weights, the run's result
 # conf/policy is shared with train-ppo and eval; behavioural cloning takes these.
 GROUP_CHOICES = {"policy": ("bc", "agil", "tagil")}
 # Keys a resumption may change: the run's length, checkpointing, logging, speed, evaluation.
@@ -57,44 +57,71 @@ _RESUME_FREE_KEYS = (
     "bc.keep_checkpoints",
     "bc.threads",
     "bc.tensorboard",
-    "demos.cache_dir",
-    "demos.threads",
+    "dataset.cache_dir",
+    "dataset.threads",
+    "demos",
     "eval",
 )
+# demos.<key> (deprecated) -> dataset.<key>
+_DEMOS_ALIAS = {
+    **{
+        k: k
+        for k in (
+            "root",
+            "game",
+            "on_error",
+            "val_fraction",
+            "split_seed",
+            "resolution",
+            "frame_stack",
+            "flow_mode",
+            "cache_dir",
+            "threads",
+        )
+    },
+    **{f"synthetic.{k}": f"synth.{k}" for k in ("trials", "frames", "frameskip", "seed")},
+}
+MONITORS = ("loss", "accuracy")
+_DEPRECATIONS_SAID: set[str] = set()
 _MAKE_GAZE = {
     "tgaze": "gazebench train-gaze model=tgaze dataset=atari_head",
     "agil": "gazebench train-gaze model=agil dataset=atari_head",
 }
 
 
-def validate(cfg: DictConfig) -> None:
-    d = cfg.demos
-    require_int(cfg, "demos.resolution", minimum=MIN_RESOLUTION)
-    require_int(cfg, "demos.frame_stack", minimum=1)
-    require_choice(cfg, "demos.flow_mode", FLOW_MODES)
-    require_choice(cfg, "demos.on_error", ON_ERROR_CHOICES)
-    require_number(cfg, "demos.val_fraction", 0.0, 1.0, low_inclusive=False, high_inclusive=False)
-    require_int(cfg, "demos.threads", minimum=1)
-    if d.root is None:
-        from gazebench.gaze.data.atari_head import normalise_game_name
-        from gazebench.gaze.data.atari_synth import synth_games
+def apply_deprecated_demos(cfg: DictConfig) -> None:
+    """Copy values set under the deprecated `demos.*` to `dataset.*`; one warning names them."""
+    if OmegaConf.select(cfg, "demos") is None:
+        return
+    moved = []
+    for old, new in _DEMOS_ALIAS.items():
+        value = OmegaConf.select(cfg, f"demos.{old}")
+        if value is None:
+            continue
+        moved.append(f"demos.{old} -> dataset.{new}")
+        with open_dict(cfg):
+            OmegaConf.update(cfg, f"dataset.{new}", value, merge=False)
+            OmegaConf.update(cfg, f"demos.{old}", None, merge=False)
+    message = "demos.* is deprecated; read as dataset.*: " + ", ".join(moved)
+    if moved and message not in _DEPRECATIONS_SAID:  # once, though the CLI validates twice
+        _DEPRECATIONS_SAID.add(message)
+        log.warning(message)
 
-        games = synth_games()
-        if normalise_game_name(str(d.game)) not in {normalise_game_name(g) for g in games}:
-            raise ConfigError(
-                f"demos.game={d.game!r}: no synthetic demonstrator for this game (demos.root=null "
-                f"writes synthetic demonstrations); games with one: {', '.join(games)}; or set "
-                "demos.root=<Atari-HEAD root>"
-            )
-        require_int(cfg, "demos.synthetic.trials", minimum=3)
-        require_int(cfg, "demos.synthetic.frames", minimum=1)
-        require_int(cfg, "demos.synthetic.frameskip", minimum=1)
-    else:
-        with _dataset_errors():
-            _open_dataset(cfg).close()
+
+def validate(cfg: DictConfig) -> None:
+    from gazebench.gaze.data.atari_cache import validate_atari_head_config
+
+    apply_deprecated_demos(cfg)
+    with _dataset_errors():
+        game = validate_atari_head_config(cfg, MIN_RESOLUTION)
+    with open_dict(cfg):
+        cfg.dataset.game = game  # ALE's spelling from here on
+    require_number(cfg, "dataset.hard_threshold_ms", low=0.0)
     require_int(cfg, "bc.epochs", minimum=1)
     require_int(cfg, "bc.batch_size", minimum=1)
-    require_int(cfg, "bc.patience", minimum=1)
+    require_choice(cfg, "bc.monitor", MONITORS)
+    if OmegaConf.select(cfg, "bc.patience") is not None:  # null: no early stopping
+        require_int(cfg, "bc.patience", minimum=1)
     require_number(cfg, "bc.min_delta", low=0.0)
     require_int(cfg, "bc.checkpoint_every_epochs", minimum=1)
     require_int(cfg, "bc.keep_checkpoints", minimum=1)
@@ -102,11 +129,15 @@ def validate(cfg: DictConfig) -> None:
     require_number(cfg, "policy.hard_weight", low=0.0, low_inclusive=False)
     require_int(cfg, "policy.net.hidden_dim", minimum=1)
     require_number(cfg, "policy.net.dropout", 0.0, 1.0, high_inclusive=False)
-    require_int(cfg, "eval.rollouts", minimum=0)
+    rollouts = require_int(cfg, "eval.rollouts", minimum=0)
     require_int(cfg, "eval.max_steps", minimum=1)
     require_int(cfg, "eval.frameskip", minimum=1)
     require_number(cfg, "eval.repeat_action_probability", 0.0, 1.0)
     require_choice(cfg, "eval.policy_mode", bc.POLICY_MODES)
+    if rollouts > 0:  # a missing ROM fails now, not after training
+        from gazebench.envs.atari import check_atari_env
+
+        check_atari_env(str(cfg.dataset.game), field=f"eval.rollouts={rollouts}")
     load_gaze(cfg)
     if cfg.resume:
         load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND)
@@ -150,119 +181,54 @@ def load_gaze(cfg: DictConfig) -> GazePredictor | None:
             f"gaze.checkpoint={path}: holds a gaze net without a difficulty head, but "
             f"policy={policy} needs a T-Gaze one; make one with: {_MAKE_GAZE['tgaze']}"
         )
-    if gaze.in_frames != int(cfg.demos.frame_stack):
+    if gaze.in_frames != int(cfg.dataset.frame_stack):
         raise ConfigError(
             f"gaze.checkpoint={path}: the gaze net reads {gaze.in_frames} frames but "
-            f"demos.frame_stack={cfg.demos.frame_stack}"
+            f"dataset.frame_stack={cfg.dataset.frame_stack}"
         )
-    flow_channels = 2 if cfg.demos.flow_mode == "dxdy" else 1
+    flow_channels = 2 if cfg.dataset.flow_mode == "dxdy" else 1
     if gaze.needs_motion and gaze.flow_channels not in (0, flow_channels):
         raise ConfigError(
-            f"gaze.checkpoint={path}: the T-Gaze net reads {gaze.flow_channels} flow channel(s) "
-            f"but demos.flow_mode={cfg.demos.flow_mode} gives {flow_channels}; set "
-            f"demos.flow_mode={'dxdy' if gaze.flow_channels == 2 else 'magnitude'}"
+            f"gaze.checkpoint={path}: the gaze net reads {gaze.flow_channels} flow channel(s) "
+            f"but dataset.flow_mode={cfg.dataset.flow_mode} gives {flow_channels}; set "
+            f"dataset.flow_mode={'dxdy' if gaze.flow_channels == 2 else 'magnitude'}"
         )
     log.info("gaze net: %s from %s", type(gaze.model).__name__, path)
     return gaze
 
 
 # -- demonstrations --------------------------------------------------------------------------
-def synthetic_root(cfg: DictConfig) -> Path:
-    """The synthetic Atari-HEAD set of these settings under demos.cache_dir, written once.
-
-    It is written into a temporary folder and renamed into place, so a concurrent or
-    interrupted run never sees a partial set.
-    """
-    from gazebench.gaze.data.atari_head import META_FILE, normalise_game_name
-    from gazebench.gaze.data.atari_synth import write_atari_head_synth
-
-    s = cfg.demos.synthetic
-    key = f"{normalise_game_name(cfg.demos.game)}-trials{s.trials}-frames{s.frames}"
-    key += f"-frameskip{s.frameskip}-seed{s.seed}"
-    root = Path(cfg.demos.cache_dir) / "atari_head_synth" / key
-    if (root / META_FILE).is_file():
-        return root
-    root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = root.parent / f".{key}-{uuid.uuid4().hex[:8]}"
-    try:
-        log.info("writing synthetic Atari-HEAD demonstrations to %s", root)
-        write_atari_head_synth(
-            tmp,
-            game=str(cfg.demos.game),
-            trials=int(s.trials),
-            frames=int(s.frames),
-            seed=int(s.seed),
-            frameskip=int(s.frameskip),
-        )
-        try:
-            os.rename(tmp, root)
-        except OSError:
-            if not (root / META_FILE).is_file():  # not a concurrent run that finished first
-                raise
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return root
-
-
-def _open_dataset(cfg: DictConfig, root: Path | None = None):
-    from gazebench.gaze.data.atari_head import AtariHeadDataset
-
-    root = Path(str(cfg.demos.root)).expanduser() if root is None else root
-    return AtariHeadDataset(root, str(cfg.demos.game), on_error=str(cfg.demos.on_error))
-
-
 def load_demos(cfg: DictConfig) -> tuple[bc.Demos, dict[str, Any]]:
     """Split the trials by chain, preprocess (or open the cache), and pick the valid rows."""
-    from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
-    from gazebench.gaze.data.atari_head import split_trials
+    from gazebench.gaze.data.atari_cache import load_atari_head_split
 
-    d = cfg.demos
-    synthetic = d.root is None
-    root = synthetic_root(cfg) if synthetic else Path(str(d.root)).expanduser()
-    settings = AtariPreprocessSettings(
-        resolution=int(d.resolution),
-        frame_stack=int(d.frame_stack),
-        flow_mode=str(d.flow_mode),
-        threads=int(d.threads),
-    )
-    with _dataset_errors(), _open_dataset(cfg, root) as dataset:
-        train_trials, val_trials = split_trials(
-            dataset.trials, float(d.val_fraction), int(d.split_seed)
-        )
-        if not val_trials:
-            raise ConfigError(
-                f"demos: the {len(dataset.trials)} trial(s) of {dataset.game} form one load_trial "
-                "chain; validation needs a chain of its own (add trials)"
-            )
-        t0 = time.perf_counter()
-        arrays = load_or_build_cache(dataset, d.cache_dir, settings)
-        log.info(
-            "demonstrations: %d frames, cache %s (%s, %.1f s)",
-            len(arrays),
-            arrays.path,
-            "hit" if arrays.cache_hit else "built",
-            time.perf_counter() - t0,
-        )
+    d = cfg.dataset
+    with _dataset_errors():
+        split = load_atari_head_split(d)
+    arrays = split.arrays
     valid = np.asarray(arrays.valid)
-    train_rows = arrays.rows_of_trials([t.trial_id for t in train_trials])
-    val_rows = arrays.rows_of_trials([t.trial_id for t in val_trials])
+    train_rows = split.rows(split.train_trials)
+    val_rows = split.rows(split.val_trials)
     train_rows, val_rows = train_rows[valid[train_rows]], val_rows[valid[val_rows]]
     for name, rows in (("train", train_rows), ("validation", val_rows)):
         if len(rows) == 0:
-            raise ConfigError(f"demos: the {name} trials have no row with an action")
+            raise ConfigError(f"dataset: the {name} trials have no row with an action")
+    threshold = float(d.hard_threshold_ms)
+    hard = arrays.hard(threshold)
     info = {
-        "root": str(root),
-        "game": arrays.meta["game"],
-        "synthetic": synthetic,
-        "train_trials": [t.trial_id for t in train_trials],
-        "val_trials": [t.trial_id for t in val_trials],
+        "root": str(split.root),
+        "game": split.game,
+        "synthetic": split.synthetic,
+        "absent_trials": split.absent_trials,
+        "train_trials": [t.trial_id for t in split.train_trials],
+        "val_trials": [t.trial_id for t in split.val_trials],
         "train_rows": len(train_rows),
         "val_rows": len(val_rows),
-        "hard_fraction": float(arrays.hard()[np.concatenate([train_rows, val_rows])].mean()),
+        "hard_fraction": float(hard[np.concatenate([train_rows, val_rows])].mean()),
         "cache": str(arrays.path),
         "skipped": int(arrays.meta.get("skipped", 0)),
     }
-    return bc.Demos(arrays, train_rows, val_rows), info
+    return bc.Demos(arrays, train_rows, val_rows, threshold), info
 
 
 # -- the command -----------------------------------------------------------------------------
@@ -281,7 +247,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
     gaze = load_gaze(cfg)
     demos, data_info = load_demos(cfg)
-    resolution, frame_stack = int(cfg.demos.resolution), int(cfg.demos.frame_stack)
+    resolution, frame_stack = int(cfg.dataset.resolution), int(cfg.dataset.frame_stack)
     policy = instantiate(cfg.policy.net)(
         in_frames=frame_stack, resolution=resolution, n_actions=NUM_ALE_ACTIONS
     )
@@ -302,22 +268,26 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ckpt_dir = run_dir / CHECKPOINT_DIR
     gaze_path = gaze.source if gaze is not None else None
 
+    # what rebuilds the policy for evaluation: net config, input shape, gaze net
+    rebuild = {
+        "kind": CHECKPOINT_KIND,
+        "config": config_dict,
+        "run_dir": str(run_dir),
+        "policy": OmegaConf.to_container(cfg.policy, resolve=True),
+        "in_frames": frame_stack,
+        "resolution": resolution,
+        "n_actions": NUM_ALE_ACTIONS,
+        "gaze_checkpoint": gaze_path,
+    }
+
     def checkpoint(s: bc.BCState) -> None:
         payload = {
-            "kind": CHECKPOINT_KIND,
-            "config": config_dict,
-            "run_dir": str(run_dir),
+            **rebuild,
             "model": policy.state_dict(),
             "optimizer": optimizer.state_dict(),
             "generator": generator.get_state(),
             "bc_state": s,
             "rng": rng_state(),
-            # what rebuilds the policy for evaluation: net config, input shape, gaze net
-            "policy": OmegaConf.to_container(cfg.policy, resolve=True),
-            "in_frames": frame_stack,
-            "resolution": resolution,
-            "n_actions": NUM_ALE_ACTIONS,
-            "gaze_checkpoint": gaze_path,
         }
         path = save_checkpoint(ckpt_dir / f"epoch_{s.epoch:05d}.pt", payload)
         point_latest(path)
@@ -342,18 +312,23 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             generator,
             checkpoint,
         )
-        # the result is the best epoch's policy (early stopping keeps it)
+        # the result is the best epoch's policy (early stopping keeps it): it is rolled out
+        # and saved as policy.pt
         policy.load_state_dict(state.best_model)
+        best_path = save_checkpoint(
+            run_dir / POLICY_FILE,
+            {**rebuild, "model": policy.state_dict(), "epoch": state.best_epoch},
+        )
         if int(cfg.eval.rollouts) > 0:
             scores = bc.rollout_scores(
                 policy,
                 gaze,
-                str(cfg.demos.game),
+                str(cfg.dataset.game),
                 int(cfg.eval.rollouts),
                 cfg.eval,
                 resolution,
                 frame_stack,
-                str(cfg.demos.flow_mode),
+                str(cfg.dataset.flow_mode),
                 seed=int(cfg.seed),
             )
             logger.log(state.epoch, scores)
@@ -375,6 +350,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         epochs=state.epoch,
         best_epoch=state.best_epoch,
         stopped_early=state.stopped_early,
+        # the epoch early stopping ended the run at (None: it ran all bc.epochs)
+        stopped_epoch=state.epoch if state.stopped_early else None,
+        early_stopping={
+            "monitor": f"eval/{cfg.bc.monitor}",
+            "patience": None if cfg.bc.patience is None else int(cfg.bc.patience),
+            "min_delta": float(cfg.bc.min_delta),
+        },
         samples=state.samples,
         wall_s=state.wall_s,
         session_wall_s=time.perf_counter() - started,
@@ -382,5 +364,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         gaze_checkpoint=gaze_path,
         resumed_from=str(cfg.resume) if cfg.resume else None,
         checkpoint=str(ckpt_dir / LATEST),
+        best_checkpoint=str(best_path),
     )
     return metrics
