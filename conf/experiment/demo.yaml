@@ -3,14 +3,15 @@
 # weighted fusion of that gaze model, then eval beside random and the oracle). Shared by both
 # commands: each reads its keys. The search task is made easier so that a few minutes of
 # training can show learning: starts within 2 m (geodesic) of a success cell, 50-step
-# episodes; eval prints that it is the easier task.
+# episodes; eval prints that it is the easier task. The curriculum widens training starts
+# from 1 m to those 2 m over the whole run (at 64 px with a 0.5 m / 8k-frame curriculum the
+# demo scored 0.20 against random's 0.14; this setting 0.42: docs/results/learning).
 name: demo
 env:
-  resolution: 64
   max_steps: 50
   start_max_geodesic_m: 2.0
-  curriculum_start_m: 0.5
-  curriculum_frames: 8000
+  curriculum_start_m: 1.0
+  curriculum_frames: 20480
 algo:
   rollout_steps: 32
 dataset:
