@@ -112,6 +112,8 @@ def _write_corrupt(path: Path) -> Path:
         (["train-ppo", "env.fov_deg=0"], "env.fov_deg"),
         (["train-ppo", "env.resolution=-1"], "env.resolution"),
         (["train-ppo", "env.complexity=huge"], "simple, cluttered, complex"),
+        (["train-ppo", "algo.advantage_norm=global"], "algo.advantage_norm='global'"),
+        (["train-ppo", "algo.value_loss=huber"], "algo.value_loss='huber'"),
         (["eval", "checkpoint=/no/such/run"], "no such file"),
         (["eval"], "checkpoint is required"),
         (["train-ppo", "no_such_key=1"], "no_such_key"),

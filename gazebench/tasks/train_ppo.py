@@ -70,6 +70,7 @@ def validate(cfg: DictConfig) -> None:
     require_number(cfg, "algo.gae_lambda", 0.0, 1.0)
     require_number(cfg, "algo.clip_epsilon", low=0.0, low_inclusive=False)
     require_choice(cfg, "algo.value_loss", ppo.VALUE_LOSSES)
+    require_choice(cfg, "algo.advantage_norm", ppo.ADVANTAGE_NORMS)
     frames_per_batch = cfg.env.num_envs * cfg.algo.rollout_steps
     if cfg.algo.minibatch_size > frames_per_batch:
         raise ConfigError(
