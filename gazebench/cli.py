@@ -59,8 +59,7 @@ def usage() -> str:
         "commands:",
     ]
     for name, task in TASKS.items():
-        note = "" if task.module else f"  (not available yet: lands with {task.available_with})"
-        lines.append(f"  {name:<{width}}  {task.description}{note}")
+        lines.append(f"  {name:<{width}}  {task.description}")
     lines += [
         "",
         "aliases: `train ppo` = train-ppo, `train gaze` = train-gaze, `train tagil` = train-tagil",
@@ -108,7 +107,7 @@ def _complete(argv: list[str]) -> int | None:
         print(" ".join(n for n in TASKS if n.startswith(prefix)))
         return 0
     command, rest = _split_command(words[1:])
-    if command not in TASKS or TASKS[command].module is None:
+    if command not in TASKS:
         return 0
     os.environ["COMP_LINE"] = " ".join([words[0], *rest]) + (" " if line.endswith(" ") else "")
     return _run_hydra(command, argv)
@@ -126,10 +125,6 @@ def main(argv: list[str] | None = None) -> int:
     if command not in TASKS:
         return _fail(f"unknown command {command!r}; valid commands: {', '.join(TASKS)}")
     task = TASKS[command]
-    if task.module is None:
-        return _fail(
-            f"`gazebench {command}` is not available yet; it lands with {task.available_with}"
-        )
     if command == "sweep":
         swept = _sweep_args(rest)
         if isinstance(swept, int):
@@ -171,8 +166,8 @@ def _sweep_args(rest: list[str]) -> tuple[str, list[str]] | int:
     target = "train-ppo"
     if rest and rest[0] in TASKS:
         target, rest = rest[0], rest[1:]
-    if not TASKS[target].config_name.startswith("train") or TASKS[target].module is None:
-        trainable = [n for n, t in TASKS.items() if n.startswith("train") and t.module]
+    if not TASKS[target].config_name.startswith("train"):
+        trainable = [n for n in TASKS if n.startswith("train")]
         return _fail(
             f"sweep target {target!r} is not a trainable command; choose one of {', '.join(trainable)}"
         )

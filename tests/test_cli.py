@@ -42,16 +42,6 @@ def test_unknown_command_exits_2_and_lists_valid_ones(capsys):
     assert "trian-ppo" in err and "train-ppo" in err and "bench" in err
 
 
-def test_unlanded_command_says_not_available(capsys, monkeypatch):
-    planned = cli.Task("report", None, "a planned command", None, "a later issue")
-    monkeypatch.setitem(cli.TASKS, "planned", planned)
-    assert cli.main(["planned", "x=1"]) == 2
-    err = capsys.readouterr().err
-    assert (
-        "not available yet" in err and "a later issue" in err and len(err.strip().splitlines()) == 1
-    )
-
-
 def test_report_tables_finished_runs(tiny_cfg, capsys):
     from gazebench.tasks import report, train_ppo
 

@@ -1,5 +1,4 @@
 # KitchenSearch: find a target object in procedural MuJoCo kitchens (gazebench/KitchenSearch-v0).
-id: gazebench/KitchenSearch-v0
 # envs per update, and worker processes they are split over (1 = all in this process).
 # 16 (the seed used 4): more layouts per update; docs/results/learning.
 num_envs: 16

@@ -16,6 +16,7 @@ from gazebench.envs.vector import InProcessVectorEnv
 from gazebench.runtime.errors import ConfigError
 
 # Keys of `env:` that configure the batch, not a single env.
+# "id": a key of configs saved before it was removed (never read); old checkpoints still load
 _BATCH_KEYS = ("id", "num_envs", "workers")
 # Keys of `reward:` that the main process applies (gaze reward), not the env's reward object.
 _MAIN_PROCESS_REWARD_KEYS = ("gaze_scale", "gaze_threshold")

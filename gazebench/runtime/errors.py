@@ -17,10 +17,6 @@ class CheckpointError(GazebenchError):
     """A checkpoint is missing, corrupt or of the wrong kind."""
 
 
-class NotAvailableError(GazebenchError):
-    """A command exists in the plan but has not landed yet."""
-
-
 def one_line(message: str) -> str:
     """Collapse a message to one line so an error never spans the terminal."""
     return " ".join(str(message).split())

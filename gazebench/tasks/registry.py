@@ -13,13 +13,12 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class Task:
     config_name: str
-    # defines run(cfg) -> dict, validate(cfg) and optionally GROUP_CHOICES; None until it lands
-    module: str | None
+    # defines run(cfg) -> dict, validate(cfg) and optionally GROUP_CHOICES
+    module: str
     description: str
     positional: str | None = (
         None  # `gazebench data preview-env` == `gazebench data action=preview-env`
     )
-    available_with: str = ""
 
 
 TASKS: dict[str, Task] = {

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
 
 
 @dataclass(frozen=True)
@@ -28,12 +27,6 @@ class StepState:
     success_visible_fraction: float = 0.05
     stopped: bool = False  # the agent chose STOP
     geodesic_m: float = 0.0  # privileged: grid distance to the nearest success cell
-
-
-class KitchenReward(Protocol):
-    def __call__(self, prev: StepState, cur: StepState) -> float: ...
-
-    def reset(self) -> None: ...
 
 
 def visibility_score(state: StepState) -> float:
