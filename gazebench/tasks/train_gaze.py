@@ -24,7 +24,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf, open_dict
@@ -225,10 +224,7 @@ def _atari_data(cfg: DictConfig) -> tuple[AtariGazeData, dict[str, Any]]:
     ds = cfg.dataset
     split = load_atari_head_split(ds, val_labels=True)
     arrays = split.arrays
-    has_gaze = np.asarray(arrays.has_gaze)
-    train_rows = split.rows(split.train_trials)
-    val_rows = split.rows(split.val_trials)
-    train_rows, val_rows = train_rows[has_gaze[train_rows]], val_rows[has_gaze[val_rows]]
+    train_rows, val_rows = split.train_val_rows(arrays.has_gaze)
     for name, rows in (("train", train_rows), ("val", val_rows)):
         if not len(rows):
             raise DatasetError(

@@ -206,10 +206,7 @@ def load_demos(cfg: DictConfig) -> tuple[bc.Demos, dict[str, Any]]:
     with _dataset_errors():
         split = load_atari_head_split(d)
     arrays = split.arrays
-    valid = np.asarray(arrays.valid)
-    train_rows = split.rows(split.train_trials)
-    val_rows = split.rows(split.val_trials)
-    train_rows, val_rows = train_rows[valid[train_rows]], val_rows[valid[val_rows]]
+    train_rows, val_rows = split.train_val_rows(arrays.valid)
     for name, rows in (("train", train_rows), ("validation", val_rows)):
         if len(rows) == 0:
             raise ConfigError(f"dataset: the {name} trials have no row with an action")

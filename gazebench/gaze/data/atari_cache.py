@@ -243,6 +243,12 @@ class AtariHeadSplit:
     def rows(self, trials: Sequence[AtariHeadTrial]) -> np.ndarray:
         return self.arrays.rows_of_trials([t.trial_id for t in trials])
 
+    def train_val_rows(self, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Row indices of the train and of the validation trials where the mask `keep` holds."""
+        keep = np.asarray(keep)
+        train, val = self.rows(self.train_trials), self.rows(self.val_trials)
+        return train[keep[train]], val[keep[val]]
+
 
 def load_atari_head_split(node: Any, val_labels: bool = False) -> AtariHeadSplit:
     """Open the data a conf/dataset/atari_head node names, split it and preprocess it once.
