@@ -15,7 +15,7 @@ help: ## list the targets
 
 setup: $(STAMP) ## create .venv and install gazebench (editable) with the dev and bench extras
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q $(TORCH_SPEC)

@@ -5,11 +5,17 @@ from __future__ import annotations
 import subprocess
 from pathlib import Path
 
-_REPO = Path(__file__).resolve().parents[2]
+from gazebench.runtime.paths import SOURCE_ROOT
 
 
-def git_commit(repo: str | Path = _REPO) -> str | None:
-    """HEAD's commit hash, with `-dirty` when tracked files differ from it; None outside git."""
+def git_commit(repo: str | Path | None = SOURCE_ROOT) -> str | None:
+    """HEAD's commit hash, with `-dirty` when tracked files differ from it; None outside git.
+
+    An installed wheel (no source checkout) has no commit of its own: None, rather than the
+    commit of whatever repository the venv happens to sit in.
+    """
+    if repo is None:
+        return None
 
     def git(*args: str) -> str:
         return subprocess.run(
