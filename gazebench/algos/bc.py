@@ -36,6 +36,7 @@ from gazebench.gaze.saliency import itti_koch_saliency
 from gazebench.models.bc_policy import GazePredictor, ImitationPolicy
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.metrics_log import MetricLogger
+from gazebench.runtime.numerics import optimizer_step
 
 log = logging.getLogger(__name__)
 POLICY_MODES = ("sample", "greedy")
@@ -192,8 +193,10 @@ def train_epoch(
     batch_size: int,
     hard_weight: float,
     generator: torch.Generator,
+    epoch: int | None = None,
 ) -> dict[str, float]:
-    """One pass over the training rows in a random order drawn from `generator`."""
+    """One pass over the training rows in a random order drawn from `generator`; `epoch`
+    (1-based) names the step in a non-finite-loss error."""
     policy.train()
     rows = demos.train_rows
     order = rows[torch.randperm(len(rows), generator=generator).numpy()]
@@ -204,10 +207,9 @@ def train_epoch(
         batch = demos.batch(order[start : start + batch_size], motion)
         logits, p_hard = forward(policy, gaze, batch.frames, batch.flow, batch.saliency)
         loss, weights = bc_loss(logits, batch.action, p_hard, hard_weight)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        loss_sum += float(loss.detach()) * len(weights)
+        step = f"epoch {epoch}, batch {start // batch_size + 1}" if epoch else f"batch {start // batch_size + 1}"
+        params = [p for group in optimizer.param_groups for p in group["params"]]
+        loss_sum += optimizer_step(optimizer, loss, params, step) * len(weights)
         weight_sum += float(weights.sum())
         correct += int((logits.detach().argmax(dim=1) == batch.action).sum())
         if p_hard is not None:
@@ -250,7 +252,9 @@ def train(
     sign = -1.0 if monitor == "loss" else 1.0  # higher score is better
     while state.epoch < epochs and not state.stopped_early:
         t0 = time.perf_counter()
-        metrics = train_epoch(policy, gaze, demos, optimizer, batch_size, hard_weight, generator)
+        metrics = train_epoch(
+            policy, gaze, demos, optimizer, batch_size, hard_weight, generator, state.epoch + 1
+        )
         train_s = time.perf_counter() - t0
         metrics.update(evaluate(policy, gaze, demos, demos.val_rows, batch_size))
         state.epoch += 1

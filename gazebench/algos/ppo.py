@@ -26,6 +26,7 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 from gazebench.models.policy import ActorCritic
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.metrics_log import MetricLogger
+from gazebench.runtime.numerics import optimizer_step
 from gazebench.runtime.seeding import set_rng_state
 
 log = logging.getLogger(__name__)
@@ -269,15 +270,19 @@ def train(
                 "kl": [],
                 "clip": [],
             }
-            for _ in range(algo.epochs):
-                for idx in torch.randperm(flat.shape[0]).split(algo.minibatch_size):
+            for epoch in range(algo.epochs):
+                for i, idx in enumerate(torch.randperm(flat.shape[0]).split(algo.minibatch_size)):
                     loss, terms = minibatch_loss(
                         loss_module, ac, flat[idx], algo.advantage_norm == "minibatch"
                     )
-                    optimizer.zero_grad(set_to_none=True)
-                    loss.backward()
-                    torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
-                    optimizer.step()
+                    optimizer_step(
+                        optimizer,
+                        loss,
+                        params,
+                        f"update {state.update + 1}, epoch {epoch + 1}, minibatch {i + 1}",
+                        {k: terms[k] for k in ("policy", "value", "entropy")},
+                        algo.max_grad_norm,
+                    )
                     for key, value in terms.items():
                         stats[key].append(value.item())
 

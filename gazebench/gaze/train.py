@@ -45,6 +45,7 @@ from gazebench.gaze.losses import focal_loss, kl_loss, mse_heatmap_loss
 from gazebench.gaze.metrics import IOU_THRESHOLD, all_metrics
 from gazebench.gaze.models import GazeModel, TGaze
 from gazebench.runtime.metrics_log import MetricLogger
+from gazebench.runtime.numerics import optimizer_step
 
 IMAGE_LOSSES = ("mse", "kl")
 SMOTE_MODES = ("none", "feature", "temporal")
@@ -219,10 +220,8 @@ def train_image_model(
             image = image.to(settings.device, non_blocking=True)
             heatmap = heatmap.to(settings.device, non_blocking=True)
             loss = loss_fn(model(image), heatmap)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            total += loss.item() * len(image)
+            step = f"epoch {epoch}, batch {seen // settings.batch_size + 1}"
+            total += optimizer_step(optimizer, loss, model.parameters(), step) * len(image)
             seen += len(image)
         train_s = time.perf_counter() - t0
         # validate
@@ -581,10 +580,9 @@ def train_atari_model(
                     [hard, torch.ones(len(extra), dtype=torch.bool, device=hard.device)]
                 )
             loss, parts = _atari_loss(log_probs, x["gaze"], logits, hard, diff)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            totals.add({"loss": loss.item(), **parts}, len(batch))
+            step = f"epoch {epoch}, batch {b + 1}"
+            value = optimizer_step(optimizer, loss, model.parameters(), step, parts)
+            totals.add({"loss": value, **parts}, len(batch))
             labels_seen += len(hard)
             hard_seen += int(hard.sum())
         train_s = time.perf_counter() - t0

@@ -14,31 +14,43 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from gazebench.runtime.errors import CheckpointError, ConfigError
+from gazebench.runtime.errors import CheckpointError, CheckpointWriteError, ConfigError
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST = "latest.pt"
 
 
 def save_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
-    """Write `state` to `path` so that a crash at any moment leaves the old file or the new one."""
+    """Write `state` to `path` so that a crash at any moment leaves the old file or the new one.
+
+    A write that fails (a full disk: ENOSPC, a read-only or vanished dir) removes its temp file,
+    leaves whatever `path` held before, and raises CheckpointWriteError, which stops the run
+    cleanly with the run dir and its previous checkpoints kept.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         with os.fdopen(fd, "wb") as f:
             torch.save(state, f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
+        tmp = None
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+    except OSError as e:
+        raise CheckpointWriteError(
+            f"writing the checkpoint {path} failed: {e.strerror or e}; "
+            "the checkpoints written before it are unchanged"
+        ) from e
     finally:
-        os.close(dir_fd)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
     return path
 
 
@@ -76,10 +88,17 @@ def point_latest(path: Path) -> None:
     tmp = path.parent / f".{LATEST}.tmp"
     tmp.unlink(missing_ok=True)
     try:
-        os.link(path, tmp)
-    except OSError:
-        shutil.copy2(path, tmp)
-    os.replace(tmp, path.parent / LATEST)
+        try:
+            os.link(path, tmp)
+        except OSError:
+            shutil.copy2(path, tmp)
+        os.replace(tmp, path.parent / LATEST)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise CheckpointWriteError(
+            f"pointing {path.parent / LATEST} at {path.name} failed: {e.strerror or e}; "
+            f"{path} itself is complete"
+        ) from e
 
 
 def prune_checkpoints(ckpt_dir: Path, pattern: str, keep: int) -> None:

@@ -17,7 +17,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from gazebench.runtime.errors import ConfigError, GazebenchError, one_line
+from gazebench.runtime.errors import ConfigError, GazebenchError, TrainingStopped, one_line
 from gazebench.runtime.machine import machine_info
 from gazebench.runtime.rundir import forget_reservations, register_resolvers, remove_failed_run_dir
 
@@ -111,6 +111,15 @@ def execute(cfg: DictConfig, run: RunFn, validate: ValidateFn = None) -> dict:
     except GazebenchError as e:
         remove_failed_run_dir(run_dir)
         print(f"gazebench: error: {one_line(str(e))}", file=sys.stderr)
+        raise SystemExit(e.exit_code) from None
+    except TrainingStopped as e:
+        from gazebench.runtime.checkpoint import CHECKPOINT_DIR, LATEST  # torch: only when needed
+
+        ckpts = Path(run_dir) / CHECKPOINT_DIR
+        last = ckpts / LATEST if (ckpts / LATEST).is_file() else max(ckpts.glob("*.pt"), default=None)
+        kept = f"its last good checkpoint: {last}" if last else "no checkpoint was written yet"
+        print(f"gazebench: stopped: {one_line(str(e))}", file=sys.stderr)
+        print(f"run_dir={run_dir} is kept, {kept}", file=sys.stderr)
         raise SystemExit(e.exit_code) from None
     except KeyboardInterrupt:
         print(f"interrupted; run_dir={run_dir}", file=sys.stderr)

@@ -1,0 +1,130 @@
+"""Faults a long run meets (issue 11 §3): a NaN or Inf loss or gradient, and a checkpoint write
+that fails (a full disk). Each stops the run with one clear line and exit 1, keeps the run dir,
+and leaves the last good checkpoint loadable."""
+
+from __future__ import annotations
+
+import errno
+
+import pytest
+import torch
+
+from gazebench.runtime import checkpoint as ckpt_mod
+from gazebench.runtime.checkpoint import load_checkpoint, save_checkpoint
+from gazebench.runtime.errors import CheckpointWriteError, NonFiniteError
+from gazebench.runtime.hydra_entry import execute
+from gazebench.runtime.numerics import optimizer_step
+from gazebench.tasks import train_ppo
+
+
+def _net():
+    torch.manual_seed(0)
+    net = torch.nn.Linear(3, 1)
+    return net, torch.optim.SGD(net.parameters(), lr=0.1)
+
+
+def test_a_finite_step_changes_the_weights_and_returns_the_loss():
+    net, opt = _net()
+    before = net.weight.detach().clone()
+    loss = net(torch.ones(4, 3)).pow(2).mean()
+    assert optimizer_step(opt, loss, net.parameters(), "batch 1") == pytest.approx(loss.item())
+    assert not torch.equal(before, net.weight)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_a_non_finite_loss_stops_before_the_weights_change_and_names_the_term(bad):
+    net, opt = _net()
+    before = net.weight.detach().clone()
+    value = net(torch.ones(4, 3)).mean() * 0 + bad
+    loss = net(torch.ones(4, 3)).mean() + value
+    with pytest.raises(NonFiniteError, match=r"update 3, epoch 1: the loss is .*value="):
+        optimizer_step(
+            opt, loss, net.parameters(), "update 3, epoch 1", {"policy": 0.1, "value": value}
+        )
+    assert torch.equal(before, net.weight)
+
+
+def test_a_non_finite_gradient_stops_before_the_weights_change():
+    net, opt = _net()
+    before = net.weight.detach().clone()
+    x = net(torch.ones(4, 3)).mean() * 0  # finite loss 0, but d sqrt(x)/dx at 0 is inf
+    with pytest.raises(NonFiniteError, match="gradient norm is"):
+        optimizer_step(opt, x.sqrt(), net.parameters(), "epoch 2, batch 1", max_grad_norm=0.5)
+    assert torch.equal(before, net.weight)
+
+
+def _tiny_ppo(tiny_cfg):
+    return tiny_cfg(["train.total_frames=256", "train.checkpoint_every_updates=1"])
+
+
+def _stops(cfg, capsys):
+    with pytest.raises(SystemExit) as e:
+        execute(cfg, train_ppo.run, train_ppo.validate)
+    assert e.value.code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "Traceback" not in "\n".join(err)
+    return err
+
+
+def test_a_nan_in_ppo_keeps_the_last_good_checkpoint(tiny_cfg, monkeypatch, capsys):
+    from gazebench.algos import ppo
+
+    cfg = _tiny_ppo(tiny_cfg)
+    real, calls = ppo.minibatch_loss, {"n": 0}
+    per_update = int(cfg.algo.epochs) * -(
+        -int(cfg.env.num_envs) * int(cfg.algo.rollout_steps) // int(cfg.algo.minibatch_size)
+    )
+
+    def poisoned(*args, **kwargs):  # the second update's first minibatch: value loss NaN
+        loss, terms = real(*args, **kwargs)
+        calls["n"] += 1
+        if calls["n"] == per_update + 1:
+            terms = {**terms, "value": torch.tensor(float("nan"))}
+            loss = loss + terms["value"]
+        return loss, terms
+
+    monkeypatch.setattr(ppo, "minibatch_loss", poisoned)
+    err = _stops(cfg, capsys)
+    assert err[0].startswith("gazebench: stopped: update 2, epoch 1, minibatch 1: the loss is nan")
+    assert "value=nan" in err[0]
+    run_dir = cfg.paths.output_dir
+    assert f"run_dir={run_dir} is kept" in err[1]
+    state = load_checkpoint(run_dir)  # latest.pt: update 1, the last good one
+    assert state["ppo_state"].update == 1
+    for t in state["model"].values():
+        assert torch.isfinite(t).all()
+
+
+def test_a_full_disk_stops_cleanly_and_leaves_the_previous_checkpoint(
+    tiny_cfg, monkeypatch, capsys
+):
+    cfg = _tiny_ppo(tiny_cfg)
+    real, calls = torch.save, {"n": 0}
+
+    def full_disk(obj, f, *args, **kwargs):  # the second checkpoint hits ENOSPC mid-write
+        calls["n"] += 1
+        if calls["n"] == 2:
+            f.write(b"partial")
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(obj, f, *args, **kwargs)
+
+    monkeypatch.setattr(ckpt_mod.torch, "save", full_disk)
+    err = _stops(cfg, capsys)
+    assert "No space left on device" in err[0] and "update_000002.pt" in err[0]
+    run_dir = cfg.paths.output_dir
+    ckpts = sorted(p.name for p in (ckpt_mod.Path(run_dir) / "checkpoints").iterdir())
+    assert ckpts == ["latest.pt", "update_000001.pt"], ckpts  # no temp file left behind
+    monkeypatch.setattr(ckpt_mod.torch, "save", real)
+    assert load_checkpoint(run_dir)["kind"] == "ppo"
+
+
+def test_a_failed_write_leaves_the_old_file_as_it_was(tmp_path, monkeypatch):
+    path = save_checkpoint(tmp_path / "c.pt", {"kind": "x", "v": 1})
+    monkeypatch.setattr(
+        ckpt_mod.torch, "save", lambda *a, **k: (_ for _ in ()).throw(OSError(errno.ENOSPC, "full"))
+    )
+    with pytest.raises(CheckpointWriteError, match="c.pt failed: full"):
+        save_checkpoint(path, {"kind": "x", "v": 2})
+    monkeypatch.undo()
+    assert load_checkpoint(path)["v"] == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]
