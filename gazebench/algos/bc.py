@@ -207,7 +207,11 @@ def train_epoch(
         batch = demos.batch(order[start : start + batch_size], motion)
         logits, p_hard = forward(policy, gaze, batch.frames, batch.flow, batch.saliency)
         loss, weights = bc_loss(logits, batch.action, p_hard, hard_weight)
-        step = f"epoch {epoch}, batch {start // batch_size + 1}" if epoch else f"batch {start // batch_size + 1}"
+        step = (
+            f"epoch {epoch}, batch {start // batch_size + 1}"
+            if epoch
+            else f"batch {start // batch_size + 1}"
+        )
         params = [p for group in optimizer.param_groups for p in group["params"]]
         loss_sum += optimizer_step(optimizer, loss, params, step) * len(weights)
         weight_sum += float(weights.sum())
