@@ -5,6 +5,7 @@ and leaves the last good checkpoint loadable."""
 from __future__ import annotations
 
 import errno
+import os
 
 import pytest
 import torch
@@ -128,3 +129,32 @@ def test_a_failed_write_leaves_the_old_file_as_it_was(tmp_path, monkeypatch):
     monkeypatch.undo()
     assert load_checkpoint(path)["v"] == 1
     assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]
+
+
+class _Payload:
+    """What a malicious checkpoint carries: unpickling it would run a command."""
+
+    def __reduce__(self):
+        return (os.system, ("touch " + str(_Payload.marker),))
+
+
+def test_a_pickled_object_is_refused_without_running_it(tmp_path, capsys, runs_dir):
+    from gazebench import cli
+
+    _Payload.marker = tmp_path / "pwned"
+    bad = tmp_path / "evil.pt"
+    torch.save({"kind": "ppo", "model": {}, "x": _Payload()}, bad)
+    assert cli.main(["eval", f"checkpoint={bad}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert "holds pickled objects that gazebench does not load (posix.system)" in err
+    assert not _Payload.marker.exists()
+
+
+def test_every_state_a_trainer_saves_loads_weights_only(tiny_cfg):
+    """A fresh PPO run's checkpoint (counters, env state, RNG) loads with weights_only=True."""
+    cfg = tiny_cfg(["train.total_frames=128"])
+    train_ppo.run(cfg)
+    state = load_checkpoint(cfg.paths.output_dir, kind="ppo")
+    assert state["ppo_state"].frames == 128 and len(state["ppo_state"].episodes) >= 0
+    assert type(state["ppo_state"].episodes).__name__ == "deque"

@@ -37,6 +37,7 @@ from gazebench.models.bc_policy import GazePredictor, ImitationPolicy
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.numerics import optimizer_step
+from gazebench.runtime.safe_types import checkpoint_type
 
 log = logging.getLogger(__name__)
 POLICY_MODES = ("sample", "greedy")
@@ -169,6 +170,7 @@ def evaluate(
 
 
 # -- training --------------------------------------------------------------------------------
+@checkpoint_type
 @dataclass
 class BCState:
     """Where training stands; saved in every checkpoint so that a resumed run continues exactly."""

@@ -27,6 +27,7 @@ from gazebench.models.policy import ActorCritic
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.numerics import optimizer_step
+from gazebench.runtime.safe_types import checkpoint_type
 from gazebench.runtime.seeding import set_rng_state
 
 log = logging.getLogger(__name__)
@@ -46,6 +47,10 @@ _MINIBATCH_KEYS = (
 )
 
 
+EPISODE_WINDOW = 100  # train metrics average over the last this many episodes
+
+
+@checkpoint_type
 @dataclass
 class PPOState:
     """Counters that, with the weights, optimiser and RNG states, define where a run is."""
@@ -55,7 +60,15 @@ class PPOState:
     wall_s: float = 0.0
     collect_s: float = 0.0  # rollout: env steps, policy forward, the gaze transform
     update_s: float = 0.0  # advantages and the PPO epochs
-    episodes: deque = field(default_factory=lambda: deque(maxlen=100))
+    episodes: deque = field(default_factory=lambda: deque(maxlen=EPISODE_WINDOW))
+
+    # A checkpoint holds the episode window as a list: weights_only loading builds no deque.
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "episodes": list(self.episodes)}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.episodes = deque(state["episodes"], maxlen=EPISODE_WINDOW)
 
 
 def make_loss(ac: ActorCritic, algo: DictConfig) -> ClipPPOLoss:

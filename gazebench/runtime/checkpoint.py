@@ -15,6 +15,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from gazebench.runtime.errors import CheckpointError, CheckpointWriteError, ConfigError
+from gazebench.runtime.safe_types import CHECKPOINT_TYPES
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST = "latest.pt"
@@ -71,8 +72,21 @@ def load_checkpoint(path: str | Path, field: str = "checkpoint", kind: str | Non
     """Load a checkpoint written by save_checkpoint; a torn or foreign file is a CheckpointError."""
     p = resolve_checkpoint(path, field)
     try:
-        state = torch.load(p, map_location="cpu", weights_only=False)
-    except (pickle.UnpicklingError, zipfile.BadZipFile, EOFError, RuntimeError, OSError) as e:
+        with torch.serialization.safe_globals(_safe_globals()):
+            state = torch.load(p, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        if "Weights only load failed" not in str(e):
+            raise CheckpointError(
+                f"{field}={p}: not a readable checkpoint (UnpicklingError)"
+            ) from e
+        found = _unsafe_globals(p)
+        raise CheckpointError(
+            f"{field}={p}: holds pickled objects that gazebench does not load"
+            + (f" ({', '.join(found[:3])})" if found else "")
+            + "; checkpoints are read with torch.load(weights_only=True), which builds only "
+            "tensors, plain data and gazebench's own state classes"
+        ) from e
+    except (zipfile.BadZipFile, EOFError, RuntimeError, OSError) as e:
         raise CheckpointError(f"{field}={p}: not a readable checkpoint ({type(e).__name__})") from e
     if not isinstance(state, dict) or "kind" not in state:
         raise CheckpointError(f"{field}={p}: not a gazebench checkpoint")
@@ -81,6 +95,28 @@ def load_checkpoint(path: str | Path, field: str = "checkpoint", kind: str | Non
             f"{field}={p}: is a {state['kind']!r} checkpoint, but a {kind!r} one is needed"
         )
     return state
+
+
+def _safe_globals() -> list:
+    """What weights_only loading may build beyond torch's own: numpy arrays (RNG states, env
+    state) and the classes decorated with `@checkpoint_type`."""
+    import numpy as np
+
+    try:
+        from numpy._core.multiarray import _reconstruct
+    except ImportError:  # numpy < 2
+        from numpy.core.multiarray import _reconstruct
+    dtypes = {type(np.dtype(t)) for t in set(np.sctypeDict.values())}
+    return [np.ndarray, np.dtype, _reconstruct, *dtypes, *CHECKPOINT_TYPES]
+
+
+def _unsafe_globals(path: Path) -> list[str]:
+    allowed = {f"{g.__module__}.{g.__qualname__}" for g in _safe_globals()}
+    try:
+        names = torch.serialization.get_unsafe_globals_in_checkpoint(path)
+    except Exception:  # the names are a courtesy; the refusal stands without them
+        return []
+    return [g for g in names if g not in allowed]
 
 
 def point_latest(path: Path) -> None:
