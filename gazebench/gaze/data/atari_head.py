@@ -388,8 +388,8 @@ class AtariHeadDataset:
         want = normalise_game_name(self.game_query)
         names = self.storage.names()
         rows: list[tuple[int, dict[str, str]]] = []
-        with open(meta_path, newline="", encoding="utf-8-sig") as fh:
-            reader = csv.reader(fh)
+        with open(meta_path, "rb") as raw:
+            reader = csv.reader(Utf8Lines(raw, META_FILE, newline=""))
             header = next(reader, None)
             got = tuple(h.strip() for h in header) if header else ()
             if got != META_HEADER:
@@ -524,7 +524,7 @@ class AtariHeadDataset:
         offscreen = 0
         null_rows = 0
         with self.storage.open(trial.stem + _LABEL_SUFFIX) as raw:
-            text = io.TextIOWrapper(raw, encoding="utf-8-sig", newline=None)
+            text = Utf8Lines(raw, where)
             header = text.readline()
             got = tuple(h.strip() for h in header.strip().split(",")) if header.strip() else ()
             if got != LABEL_HEADER:
@@ -674,6 +674,35 @@ class AtariHeadDataset:
             else np.zeros((0, ATARI_FRAME_HEIGHT, ATARI_FRAME_WIDTH, 3), np.uint8)
         )
         return AtariHeadTrialData(trial=trial, labels=labels.take(rows), frames=stacked)
+
+
+class Utf8Lines:
+    """The lines of a binary stream read as UTF-8 text (a BOM is dropped); bytes that are not
+    UTF-8 raise DatasetError naming the file and line, not UnicodeDecodeError."""
+
+    def __init__(self, raw: IO[bytes], where: str, newline: str | None = None) -> None:
+        self._text = io.TextIOWrapper(raw, encoding="utf-8-sig", newline=newline)
+        self._where = where
+        self._line = 0
+
+    def readline(self) -> str:
+        try:
+            line = self._text.readline()
+        except UnicodeDecodeError as e:
+            raise DatasetError(
+                f"{self._where}: not UTF-8 text at or after line {self._line + 1} ({e.reason})"
+            ) from None
+        self._line += 1
+        return line
+
+    def __iter__(self) -> Utf8Lines:
+        return self
+
+    def __next__(self) -> str:
+        line = self.readline()
+        if not line:
+            raise StopIteration
+        return line
 
 
 def _parse_label_row(
