@@ -8,7 +8,7 @@ TORCH_SPEC ?= torch==2.14.1 torchvision==0.29.1
 export MUJOCO_GL ?= egl
 
 .DEFAULT_GOAL := help
-.PHONY: help setup setup-browser test test-all demo bench device-check lint format clean-runs
+.PHONY: help setup setup-browser test test-slow test-all demo bench device-check lint format clean-runs
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-11s %s\n", $$1, $$2}'
@@ -27,8 +27,11 @@ setup-browser: setup ## Debian's chromium + chromedriver and selenium, for the r
 		{ apt-get update && apt-get install -y chromium chromium-driver; }
 	$(BIN)/pip install -q 'selenium>=4.20'
 
-test: setup ## run the fast test suite (tiny configs, in-process)
+test: setup ## run the fast test suite (tiny configs, in-process; a few minutes on 2 cores)
 	$(BIN)/pytest -q
+
+test-slow: setup ## run the slow end-to-end tests (subprocesses, ablations, the wheel); CI runs it after `make test`
+	$(BIN)/pytest -q -m slow
 
 test-all: setup ## run every test, the slow end-to-end ones too
 	$(BIN)/pytest -q -m ""

@@ -100,6 +100,7 @@ def resumed(tmp_path_factory):
     }
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_resume_skips_finished_runs_and_counts_each_run_once(resumed):
     run_dir = resumed["run_dir"]
     with (run_dir / "runs.csv").open() as f:
@@ -182,6 +183,7 @@ def _report(resumed, tiny_cfg) -> Path:
     return Path(out["html"])
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_report_html_has_tables_figures_and_provenance(resumed, tiny_cfg):
     from gazebench.runtime.machine import cpu_model
 
@@ -201,6 +203,7 @@ def _chromium() -> tuple[str, str] | None:
     return (browser, driver) if browser and driver else None
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 @pytest.mark.skipif(_chromium() is None, reason="chromium/chromedriver absent: make setup-browser")
 def test_report_html_renders_in_headless_chromium(resumed, tiny_cfg, tmp_path):
     webdriver = pytest.importorskip("selenium.webdriver")

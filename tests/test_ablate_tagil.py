@@ -26,6 +26,7 @@ def _download(tmp_path: Path) -> Path:
     return root
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_tiny_tagil_ablation_on_a_download_writes_both_tables(tiny_cfg, tmp_path):
     root = _download(tmp_path)
     overrides = ["debug=tiny", f"dataset.root={root}", "dataset.game=breakout"]
@@ -81,6 +82,7 @@ def test_the_preset_trains_as_the_paper_and_rolls_out_10_episodes(tiny_cfg):
     assert cell.eval.rollouts == 10 and cell.policy.hard_weight == 2.0
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_a_collapsed_difficulty_head_fails_its_cell(tiny_cfg, tmp_path, capsys):
     """The preset's gaze base sets difficulty.min_predicted_hard_ratio; a T-Gaze run under it
     fails, the ablation says so in one line and stops before the policy cells."""

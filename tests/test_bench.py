@@ -6,9 +6,12 @@ import json
 import re
 from pathlib import Path
 
+import pytest
+
 from gazebench.tasks import bench
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
     cfg = tiny_cfg(
         [

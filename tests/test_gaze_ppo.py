@@ -144,6 +144,7 @@ def test_auto_checkpoint_without_a_gaze_run_names_the_command(tiny_cfg, tmp_path
         train_ppo.validate(cfg)
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_tiny_ablation_writes_its_table(tiny_cfg):
     cfg = tiny_cfg(
         [

@@ -62,6 +62,7 @@ def test_passes_gymnasium_env_checker():
     e.close()
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_import_gazebench_alone_registers_the_env():
     """A Gymnasium user needs only `import gazebench`; the env passes the env checker."""
     import subprocess

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -28,6 +29,7 @@ EASY = [
 ]
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_ppo_beats_random_on_an_easy_layout(tiny_cfg):
     cfg = tiny_cfg(EASY)
     train_ppo.run(cfg)

@@ -104,6 +104,7 @@ def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["ck.pt"]  # no temp file left behind
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_sigkill_then_resume_matches_uninterrupted(tmp_path):
     """A real process killed with SIGKILL mid-run, resumed from its last checkpoint."""
     exe = str(Path(sys.executable).parent / "gazebench")

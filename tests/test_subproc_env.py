@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from gazebench.envs.factory import make_vector_env
@@ -17,6 +18,7 @@ def _rollout(env, actions):
     return out
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_workers_match_in_process_envs_and_resume_state(tiny_cfg):
     cfg = tiny_cfg(["env.num_envs=4", "env.max_steps=6"])
     torch.manual_seed(0)

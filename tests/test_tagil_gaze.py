@@ -95,6 +95,7 @@ def test_default_tgaze_run_learns_to_find_hard_states(tmp_path):
     assert metrics["eval/iou_tagil"] > 0.3 and metrics["eval/kl"] < 1.0  # it learned gaze too
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_the_default_synthetic_set_has_enough_hard_states_to_learn_from(tmp_path):
     """conf/dataset/atari_head.yaml's synthetic set, split as train-gaze and train-tagil split
     it: over 100 hard states in train, and more training frames than validation frames."""
@@ -116,6 +117,7 @@ def test_the_default_synthetic_set_has_enough_hard_states_to_learn_from(tmp_path
     assert counts["train"][0] > counts["val"][0] and counts["val"][1] > 0
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_tgaze_head_finds_hard_states_on_a_small_synthetic_set(tmp_path):
     """A real T-Gaze run (defaults: temporal SMOTE, focal loss) on a small synthetic Breakout
     set at 48 px, 4 epochs, one thread: the head finds at least half the hard validation
@@ -148,6 +150,7 @@ def test_tgaze_head_finds_hard_states_on_a_small_synthetic_set(tmp_path):
     assert metrics["eval/predicted_hard_fraction"] >= 0.25 * metrics["eval/hard_fraction"]
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_a_collapsed_difficulty_head_fails_the_run_in_one_line(capsys, runs_dir):
     """difficulty.min_predicted_hard_ratio=r: a head predicting fewer than r x the true share
     of hard states fails the run, exit 2, one line, no run dir (r = 1000 cannot be met)."""

@@ -187,6 +187,7 @@ def test_kl_loss_for_image_models(gaze_cfg, capsys):
 
 
 # -- Atari models -----------------------------------------------------------------------------
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_tiny_tgaze_run_loss_falls(tgaze_run):
     run_dir, summary, rows = tgaze_run
     train = [r for r in rows if "train/loss" in r]
@@ -220,6 +221,7 @@ def test_temporal_smote_is_the_tgaze_default_and_raises_the_hard_fraction(tgaze_
         assert r["train/hard_fraction"] > 3 * natural
 
 
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_feature_smote_none_and_agil_runs(tmp_path_factory, atari):
     _, summary, rows = _run(
         _atari_cfg(
