@@ -57,6 +57,11 @@ class GazeModel(nn.Module):
     model_name: str
     kind: str
     init_kwargs: dict[str, Any]
+    # What a config is checked against (tasks/train_gaze.validate), so that a new model says
+    # it here, once: the smallest input it takes, and whether it has a difficulty head
+    # (T-Gaze's hard-state classifier, which smote= and the difficulty.* keys train).
+    min_resolution: int = 8
+    has_difficulty: bool = False
 
 
 # --- image heatmap models -------------------------------------------------------------------
@@ -73,6 +78,7 @@ class ResNetHeatmap(GazeModel):
     """
 
     model_name, kind = "resnet_heatmap", IMAGE_KIND
+    min_resolution = 32
 
     def __init__(
         self,
@@ -126,6 +132,7 @@ class FastHeatmap(GazeModel):
     """
 
     model_name, kind = "fast_heatmap", IMAGE_KIND
+    min_resolution = 8
 
     def __init__(self, resolution: int = 84, width: int = 16):
         super().__init__()
@@ -211,7 +218,7 @@ class AGILGazeNet(GazeModel):
     """
 
     model_name, kind = "agil", ATARI_KIND
-    has_difficulty = False
+    min_resolution = 36
 
     def __init__(
         self,
@@ -283,6 +290,7 @@ class TGaze(GazeModel):
     """
 
     model_name, kind = "tgaze", ATARI_KIND
+    min_resolution = 36
     has_difficulty = True
 
     def __init__(

@@ -5,40 +5,27 @@ from __future__ import annotations
 from typing import Any
 
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from gazebench.models.policy import ActorCritic, build_actor_critic
 from gazebench.runtime.errors import ConfigError
-from gazebench.runtime.validate import require_choice, require_int, select
 
 
 def validate_fusion(cfg: DictConfig) -> None:
-    """One-line errors for bad `fusion.*` values, before anything is built."""
+    """One-line errors for bad `fusion.*` values, before anything is built: the fusion class
+    named by `fusion._target_` checks its own keys (`Fusion.validate_config`)."""
     from hydra.utils import get_class
 
-    from gazebench.models.fusion import UPSAMPLE_MODES, BottleneckFusion, WeightedFusion
+    from gazebench.models.fusion import Fusion
 
-    cls = get_class(cfg.fusion._target_)
-    if issubclass(cls, WeightedFusion):
-        require_int(cfg, "fusion.processor_stride", minimum=1)
-        require_choice(cfg, "fusion.upsample", UPSAMPLE_MODES)
-        channels = select(cfg, "fusion.processor_channels")
-        if (
-            not OmegaConf.is_list(channels)
-            or len(channels) != 2
-            or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 1 for c in channels)
-        ):
-            raise ConfigError(
-                f"fusion.processor_channels={channels}: must be two integers >= 1, e.g. [16, 32]"
-            )
-    elif issubclass(cls, BottleneckFusion):
-        for key in ("gaze_channels", "attn_dim", "num_heads", "out_dim"):
-            require_int(cfg, f"fusion.{key}", minimum=1)
-        if cfg.fusion.attn_dim % cfg.fusion.num_heads:
-            raise ConfigError(
-                f"fusion.attn_dim={cfg.fusion.attn_dim}: must be divisible by "
-                f"fusion.num_heads={cfg.fusion.num_heads}"
-            )
+    target = cfg.fusion._target_
+    try:
+        cls = get_class(str(target))
+    except Exception as e:  # hydra raises ImportError or ValueError wrapped variously
+        raise ConfigError(f"fusion._target_={target!r}: cannot be imported") from e
+    if not (isinstance(cls, type) and issubclass(cls, Fusion)):
+        raise ConfigError(f"fusion._target_={target!r}: not a gazebench.models.fusion.Fusion")
+    cls.validate_config(cfg)
 
 
 def make_actor_critic(cfg: DictConfig, n_actions: int, device: Any = None) -> ActorCritic:

@@ -11,16 +11,26 @@ from collections.abc import Callable, Sequence
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+from omegaconf import DictConfig, OmegaConf
 
 from gazebench.models.backbones import Backbone
 from gazebench.models.blockconv import block_weighted_conv, block_weighting_fits
+from gazebench.runtime.errors import ConfigError
+from gazebench.runtime.validate import require_choice, require_int, select
 
 BackboneFactory = Callable[..., Backbone]
 
 
 class Fusion(nn.Module):
+    """Base of the fusions. A new fusion is a subclass here and a `conf/fusion/<name>.yaml`
+    whose `_target_` names it; it checks its own config keys in `validate_config`."""
+
     uses_gaze: bool = False
     out_dim: int
+
+    @classmethod
+    def validate_config(cls, cfg: DictConfig) -> None:
+        """Raise ConfigError (one line, naming the `fusion.*` key) for a bad value in `cfg`."""
 
 
 class NoFusion(Fusion):
@@ -113,6 +123,16 @@ class BottleneckFusion(Fusion):
 
     uses_gaze = True
 
+    @classmethod
+    def validate_config(cls, cfg: DictConfig) -> None:
+        for key in ("gaze_channels", "attn_dim", "num_heads", "out_dim"):
+            require_int(cfg, f"fusion.{key}", minimum=1)
+        if cfg.fusion.attn_dim % cfg.fusion.num_heads:
+            raise ConfigError(
+                f"fusion.attn_dim={cfg.fusion.attn_dim}: must be divisible by "
+                f"fusion.num_heads={cfg.fusion.num_heads}"
+            )
+
     def __init__(
         self,
         backbone: BackboneFactory,
@@ -185,6 +205,20 @@ class WeightedFusion(Fusion):
     """
 
     uses_gaze = True
+
+    @classmethod
+    def validate_config(cls, cfg: DictConfig) -> None:
+        require_int(cfg, "fusion.processor_stride", minimum=1)
+        require_choice(cfg, "fusion.upsample", UPSAMPLE_MODES)
+        channels = select(cfg, "fusion.processor_channels")
+        if (
+            not OmegaConf.is_list(channels)
+            or len(channels) != 2
+            or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 1 for c in channels)
+        ):
+            raise ConfigError(
+                f"fusion.processor_channels={channels}: must be two integers >= 1, e.g. [16, 32]"
+            )
 
     def __init__(
         self,

@@ -55,7 +55,6 @@ DATASET_KINDS = {"salicon": IMAGE_KIND, "atari_head": ATARI_KIND}
 _MODEL_META_KEYS = ("name", "default_loss", "default_smote")
 # The smallest input each model's convolutions accept: AGIL's encoder (8/4, 4/2, 3/1) needs 36
 # px; ResNet18 downsamples 32 times; FastHeatmap 8 times.
-_MIN_RESOLUTION = {"fast_heatmap": 8, "resnet_heatmap": 32, "agil": 36, "tgaze": 36}
 _FLOW_CHANNELS = {"dxdy": 2, "magnitude": 1}
 
 
@@ -73,7 +72,7 @@ def _model_class(cfg: DictConfig) -> type[GazeModel]:
 
 
 def _validate_image_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
-    require_int(cfg, "dataset.resolution", minimum=_MIN_RESOLUTION[cls.model_name])
+    require_int(cfg, "dataset.resolution", minimum=cls.min_resolution)
     require_number(cfg, "dataset.sigma_px", low=0.0)
     require_bool(cfg, "dataset.use_maps")
     root = OmegaConf.select(cfg, "dataset.root")
@@ -92,7 +91,7 @@ def _validate_atari_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
     from gazebench.gaze.data.atari_cache import validate_atari_head_config
 
     with _dataset_errors():
-        validate_atari_head_config(cfg, _MIN_RESOLUTION[cls.model_name])
+        validate_atari_head_config(cfg, cls.min_resolution)
     flow_mode = str(cfg.dataset.flow_mode)
     if "flow_channels" in cfg.model:  # both Atari nets have flow and saliency branches
         flow = require_int(cfg, "model.flow_channels", minimum=0)
@@ -133,9 +132,11 @@ def validate(cfg: DictConfig) -> None:
             f"loss={loss}: model={name} predicts a spatial log-softmax and trains with loss=kl"
         )
     smote = require_choice(cfg, "smote", SMOTE_MODES)
-    if smote != "none" and name != "tgaze":
+    if smote != "none" and not cls.has_difficulty:
+        with_head = [m for m, c in GAZE_MODELS.items() if c.has_difficulty]
         raise ConfigError(
-            f"smote={smote}: only model=tgaze has a difficulty head to oversample hard states for"
+            f"smote={smote}: only model={'|'.join(with_head)} has a difficulty head to "
+            "oversample hard states for"
         )
     require_int(cfg, "gaze_train.epochs", minimum=1)
     require_int(cfg, "gaze_train.batch_size", minimum=1)
@@ -146,7 +147,7 @@ def validate(cfg: DictConfig) -> None:
     require_bool(cfg, "gaze_train.tensorboard")
     if OmegaConf.select(cfg, "gaze_train.threads") is not None:
         require_int(cfg, "gaze_train.threads", minimum=1)
-    if name == "tgaze":
+    if cls.has_difficulty:
         for key in ("kl_weight", "focal_weight", "focal_gamma", "weight_decay"):
             require_number(cfg, f"difficulty.{key}", low=0.0)
         if cfg.difficulty.focal_alpha is not None:
@@ -343,7 +344,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 )
             else:
                 diff = None
-                if cls.model_name == "tgaze":
+                if cls.has_difficulty:
                     d = cfg.difficulty
                     diff = DifficultySettings(
                         hard_threshold_ms=float(cfg.dataset.hard_threshold_ms),
@@ -366,7 +367,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             metrics["eval/hard_fraction"],
             metrics["eval/hard_recall"],
         )
-    if cls.model_name == "tgaze":
+    if cls.has_difficulty:
         _check_difficulty_head(metrics, cfg.difficulty.get("min_predicted_hard_ratio"))
     gaze_path = save_checkpoint(run_dir / GAZE_FILE, payload(settings.epochs, metrics))
     write_summary(
