@@ -6,7 +6,7 @@ defaults:
   - _self_
   - hydra: default
   - paths: default
-  - ablation: seed000
+  - ablation: fusion
   - debug: null
   - optional local: default
 

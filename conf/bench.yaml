@@ -4,7 +4,7 @@ defaults:
   - hydra: default
   - paths: default
   - env: kitchen
-  - reward: seed000
+  - reward: gaze_search
   - backbone: nature_cnn
   - fusion: none
   - gaze: none

@@ -21,6 +21,31 @@ ALIASES = {
     ("train", "tagil"): "train-tagil",
 }
 
+# Config options renamed after what they are ({group: {old: new}}). The old spelling still
+# runs: the CLI rewrites it and prints one deprecation line; conf/ keeps the old file as an
+# alias of the new one, for configs that name it.
+RENAMED_OPTIONS = {
+    "reward": {"seed000": "gaze_search"},
+    "ablation": {"seed000": "fusion"},
+}
+
+
+def _renamed(args: list[str]) -> list[str]:
+    out = []
+    for arg in args:
+        key, sep, value = arg.partition("=")
+        renames = RENAMED_OPTIONS.get(key.lstrip("+~")) if sep else None
+        if renames and any(v in renames for v in value.split(",")):
+            new = ",".join(renames.get(v, v) for v in value.split(","))
+            print(
+                f"gazebench: note: {key}={value} is deprecated; it is now {key}={new}",
+                file=sys.stderr,
+            )
+            arg = f"{key}={new}"
+        out.append(arg)
+    return out
+
+
 # Hydra flags that print something instead of running; no pre-validation for them.
 _INFO_FLAGS = {
     "-h",
@@ -178,6 +203,7 @@ def _run_hydra(command: str, args: list[str]) -> int:
     task = TASKS[command]
     if not CONF_DIR.is_dir():
         return _fail(f"config dir {CONF_DIR} not found; set GAZEBENCH_CONF_DIR to the repo's conf/")
+    args = _renamed(args)
     overrides, flags = _overrides_and_flags(args)
     from gazebench.runtime.hydra_entry import hydra_main, precheck
 

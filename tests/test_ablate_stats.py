@@ -171,8 +171,8 @@ def test_resume_args_bring_back_the_stored_overrides(tmp_path):
     ]
     assert f"hydra.run.dir='{run.resolve()}'" in args and "ablate.jobs=2" in args
     # an override given again replaces the stored one (and validate() then compares them)
-    again = ablate.resume_args([f"resume={run}", "ablation=seed000"])
-    assert "ablation=fov" not in again and "ablation=seed000" in again
+    again = ablate.resume_args([f"resume={run}", "ablation=fusion"])
+    assert "ablation=fov" not in again and "ablation=fusion" in again
     assert not any(a.startswith("ablation.") for a in again)  # the old preset's settings
     assert ablate.resume_args(["ablation=fov"]) == ["ablation=fov"]
 

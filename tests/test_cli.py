@@ -168,3 +168,33 @@ def test_ablate_passes_other_overrides_to_every_cell():
     )
     assert args[:3] == ["ablation=fov", "seed=3", "debug=tiny"]
     assert args[3] == "overrides=['debug=tiny','env.complexity=complex','gaze=saliency']"
+
+
+@pytest.mark.parametrize(
+    "old,new,shown",
+    [
+        ("reward=seed000", "reward=gaze_search", "GazeSearchReward"),
+        ("reward=seed000,peekabot", "reward=gaze_search,peekabot", None),
+    ],
+)
+def test_a_renamed_option_still_runs_and_says_its_new_name(old, new, shown, capsys):
+    """The seed-000 names read as "RNG seed 0": renamed, the old spelling kept as an alias."""
+    args = ["train-ppo", old, "--cfg", "job"] if shown else ["train-ppo", old]
+    assert cli._renamed(args[1:2]) == [new]
+    if shown:
+        cli.main(args)
+        out = capsys.readouterr()
+        assert f"gazebench: note: {old} is deprecated; it is now {new}" in out.err
+        assert shown in out.out
+
+
+def test_the_old_option_files_compose_to_the_new_ones(tmp_path):
+    from conftest import make_cfg
+
+    old = make_cfg("train_ppo", ["reward=seed000"], tmp_path / "a")
+    assert old.reward == make_cfg("train_ppo", ["reward=gaze_search"], tmp_path / "b").reward
+    preset = make_cfg("ablate", ["ablation=seed000"], tmp_path / "c").ablation
+    assert preset == make_cfg("ablate", ["ablation=fusion"], tmp_path / "d").ablation
+    from gazebench.envs.kitchen.rewards import GazeSearchReward, Seed000Reward
+
+    assert Seed000Reward is GazeSearchReward  # old run configs name the old class

@@ -6,6 +6,8 @@ import functools
 
 import pytest
 import torch
+from hydra.utils import get_class, instantiate
+from omegaconf import OmegaConf
 
 from gazebench.models.backbones import NatureCNN, ResNetBackbone
 from gazebench.models.fusion import (
@@ -14,17 +16,42 @@ from gazebench.models.fusion import (
     NoFusion,
     WeightedFusion,
 )
+from gazebench.runtime.errors import ConfigError
+from gazebench.runtime.paths import CONF_DIR
 
 nature_cnn = functools.partial(NatureCNN, out_dim=64)
 resnet18 = functools.partial(ResNetBackbone, arch="resnet18", weights=None)
 
-# (backbone factory, resolution, feature size it gives)
+# Every fusion and backbone that conf/ offers, so that a new YAML file is tested as it lands.
+FUSION_CONFS = {p.stem: OmegaConf.load(p) for p in sorted((CONF_DIR / "fusion").glob("*.yaml"))}
+BACKBONE_CONFS = {p.stem: OmegaConf.load(p) for p in sorted((CONF_DIR / "backbone").glob("*.yaml"))}
+FUSION_CLASSES = {name: get_class(c._target_) for name, c in FUSION_CONFS.items()}
+GAZE_FUSIONS = [cls for cls in FUSION_CLASSES.values() if cls.uses_gaze]
+# (backbone factory from conf/, resolution), each backbone at a small and the default size
 BACKBONES = [
-    pytest.param(nature_cnn, 32, 64, id="nature_cnn-32"),
-    pytest.param(nature_cnn, 84, 64, id="nature_cnn-84"),
-    pytest.param(resnet18, 64, 512, id="resnet18-64"),
+    pytest.param(instantiate(c), r, id=f"{name}-{r}")
+    for name, c in BACKBONE_CONFS.items()
+    for r in (32, 84)
 ]
-GAZE_FUSIONS = [ChannelFusion, BottleneckFusion, WeightedFusion]
+
+
+def test_conf_offers_the_fusions_and_backbones_of_the_papers():
+    assert {"none", "channel", "bottleneck", "weighted"} <= set(FUSION_CONFS)
+    assert {"nature_cnn", "resnet18"} <= set(BACKBONE_CONFS)
+
+
+def _fusion_or_refusal(fusion, backbone, resolution):
+    """The fusion built; a bottleneck whose backbone maps the input to one cell must refuse
+    (its attention could not use the gaze), and the test ends there."""
+    build = instantiate(fusion) if OmegaConf.is_config(fusion) else fusion
+    probe = backbone(in_channels=3, resolution=resolution).eval()
+    cells = probe.features(torch.zeros(1, 3, resolution, resolution)).shape[-2:].numel()
+    is_bottleneck = getattr(build, "func", build) is BottleneckFusion
+    if is_bottleneck and cells == 1:
+        with pytest.raises(ConfigError, match="1x1 at resolution"):
+            build(backbone=backbone, resolution=resolution)
+        pytest.skip("refused, as it should be: one feature cell")
+    return build(backbone=backbone, resolution=resolution)
 
 
 def _batch(resolution: int, n: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
@@ -34,22 +61,24 @@ def _batch(resolution: int, n: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
     return rgb, gaze
 
 
-@pytest.mark.parametrize("backbone,resolution,feat_dim", BACKBONES)
-@pytest.mark.parametrize("fusion_cls", [NoFusion, *GAZE_FUSIONS])
-def test_output_shape(fusion_cls, backbone, resolution, feat_dim):
+@pytest.mark.parametrize("backbone,resolution", BACKBONES)
+@pytest.mark.parametrize("fusion_name", sorted(FUSION_CONFS))
+def test_output_shape(fusion_name, backbone, resolution):
+    """Each fusion of conf/ with its YAML defaults on each backbone: the feature size is the
+    fusion's own `out_dim` where it has one (bottleneck), else the backbone's."""
     torch.manual_seed(0)
-    fusion = fusion_cls(backbone=backbone, resolution=resolution)
+    fusion = _fusion_or_refusal(FUSION_CONFS[fusion_name], backbone, resolution)
     rgb, gaze = _batch(resolution)
     out = fusion(rgb, gaze)
-    expected = 256 if fusion_cls is BottleneckFusion else feat_dim
+    expected = FUSION_CONFS[fusion_name].get("out_dim", fusion.backbone.out_dim)
     assert fusion.out_dim == expected
     assert out.shape == (2, expected)
     assert torch.isfinite(out).all()
 
 
 def test_uses_gaze_flags():
-    assert NoFusion.uses_gaze is False
-    assert all(cls.uses_gaze is True for cls in GAZE_FUSIONS)
+    assert FUSION_CLASSES["none"] is NoFusion and NoFusion.uses_gaze is False
+    assert set(GAZE_FUSIONS) == {ChannelFusion, BottleneckFusion, WeightedFusion}
 
 
 def _gaze_side_grad(fusion) -> torch.Tensor:
@@ -60,11 +89,11 @@ def _gaze_side_grad(fusion) -> torch.Tensor:
     return torch.cat([p.grad.flatten() for p in fusion.gaze_processor.parameters()])
 
 
-@pytest.mark.parametrize("backbone,resolution,feat_dim", BACKBONES)
+@pytest.mark.parametrize("backbone,resolution", BACKBONES)
 @pytest.mark.parametrize("fusion_cls", GAZE_FUSIONS)
-def test_gradient_reaches_gaze_side(fusion_cls, backbone, resolution, feat_dim):
+def test_gradient_reaches_gaze_side(fusion_cls, backbone, resolution):
     torch.manual_seed(0)
-    fusion = fusion_cls(backbone=backbone, resolution=resolution)
+    fusion = _fusion_or_refusal(fusion_cls, backbone, resolution)
     rgb, gaze = _batch(resolution)
     fusion(rgb, gaze).sum().backward()
     grad = _gaze_side_grad(fusion)

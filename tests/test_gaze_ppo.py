@@ -148,7 +148,7 @@ def test_auto_checkpoint_without_a_gaze_run_names_the_command(tiny_cfg, tmp_path
 def test_tiny_ablation_writes_its_table(tiny_cfg):
     cfg = tiny_cfg(
         [
-            "ablation=seed000",
+            "ablation=fusion",
             "ablation.seeds=2",
             "ablation.eval_episodes=0",
             "ablation.grid.fusion=[none,weighted]",

@@ -12,9 +12,9 @@ import pytest
 import gazebench.envs.kitchen as kitchen
 from gazebench.envs.kitchen import (
     ENV_ID,
+    GazeSearchReward,
     KitchenSearchEnv,
     PeekabotReward,
-    Seed000Reward,
     StepState,
     make_kitchen_env,
 )
@@ -347,7 +347,7 @@ def S(**kw) -> StepState:
 
 
 def test_seed000_reward_terms_and_no_farming():
-    r = Seed000Reward()
+    r = GazeSearchReward()
     r.reset()
     assert r(S(), S()) == pytest.approx(-0.01)
     assert r(S(), S(collided=True)) == pytest.approx(-0.06)
@@ -365,14 +365,14 @@ def test_seed000_reward_terms_and_no_farming():
     assert r(S(), seen) == pytest.approx(-0.01 + 0.4)  # a new episode pays again
     r.reset()
     assert r(seen, seen) == pytest.approx(-0.01)  # visible from the start is not paid
-    custom = Seed000Reward(step_penalty=0.0, visibility_scale=2.0, success_bonus=1.0)
+    custom = GazeSearchReward(step_penalty=0.0, visibility_scale=2.0, success_bonus=1.0)
     assert custom(S(), seen) == pytest.approx(0.8)
 
 
 def test_seed000_reward_scale_and_geodesic_shaping():
-    plain, scaled = Seed000Reward(), Seed000Reward(scale=0.1)
+    plain, scaled = GazeSearchReward(), GazeSearchReward(scale=0.1)
     assert scaled(S(), S(collided=True)) == pytest.approx(0.1 * plain(S(), S(collided=True)))
-    shaped = Seed000Reward(step_penalty=0.0, geodesic_shaping=1.0, shaping_gamma=0.9)
+    shaped = GazeSearchReward(step_penalty=0.0, geodesic_shaping=1.0, shaping_gamma=0.9)
     # gamma * Phi(s') - Phi(s), Phi = -geodesic: a step from 2.0 m to 1.75 m gains 2 - 0.9*1.75.
     assert shaped(S(geodesic_m=2.0), S(geodesic_m=1.75)) == pytest.approx(2.0 - 0.9 * 1.75)
     assert shaped(S(geodesic_m=1.75), S(geodesic_m=2.0)) == pytest.approx(1.75 - 0.9 * 2.0)
@@ -384,7 +384,7 @@ def test_seed000_reward_scale_and_geodesic_shaping():
     # exactly nothing, and standing still earns nothing: no farming.
     loop = [2.0, 1.75, 2.0, 2.0]
     total = sum(
-        Seed000Reward(step_penalty=0.0, visibility_scale=0.0, geodesic_shaping=1.0)(
+        GazeSearchReward(step_penalty=0.0, visibility_scale=0.0, geodesic_shaping=1.0)(
             S(geodesic_m=a), S(geodesic_m=b)
         )
         for a, b in zip(loop, loop[1:], strict=False)

@@ -4,6 +4,6 @@ goal: 1.0
 collision: 0.1
 haste: 0.001
 proximity: 0.001
-# Gaze reward (see seed000.yaml); 0 turns it off.
+# Gaze reward (see gaze_search.yaml); 0 turns it off.
 gaze_scale: 0.0
 gaze_threshold: 0.3

@@ -148,6 +148,12 @@ class BottleneckFusion(Fusion):
             raise ValueError(f"attn_dim={attn_dim} must be divisible by num_heads={num_heads}")
         self.backbone = backbone(in_channels=3, resolution=resolution)
         rgb_channels, h, w = _feature_shape(self.backbone, resolution)
+        if h * w == 1:  # softmax over one key is 1 whatever the query: the gaze would be ignored
+            raise ConfigError(
+                f"fusion=bottleneck: the backbone's last feature map is 1x1 at resolution "
+                f"{resolution}, so attention has one cell to attend to and ignores the gaze; "
+                "use a larger env.resolution"
+            )
         self.num_heads = num_heads
         self.gaze_encoder = nn.Sequential(
             nn.Conv2d(1, 16, 5, stride=2, padding=2),

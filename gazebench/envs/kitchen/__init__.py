@@ -17,7 +17,7 @@ import gymnasium as gym  # noqa: E402
 from .env import ACTION_SETS as _ACTION_SET_NAMES  # noqa: E402
 from .env import KitchenSearchEnv, validate_kitchen_args  # noqa: E402
 from .layout import BACKGROUNDS, COMPLEXITIES, SPLITS, TARGETS, seed_range  # noqa: E402
-from .rewards import PeekabotReward, Seed000Reward, StepState  # noqa: E402
+from .rewards import GazeSearchReward, PeekabotReward, StepState  # noqa: E402
 from .speed import env_step_rate, raw_render_rate, speed_report  # noqa: E402
 
 ENV_ID = "gazebench/KitchenSearch-v0"
@@ -42,7 +42,7 @@ __all__ = [
     "TARGETS",
     "KitchenSearchEnv",
     "PeekabotReward",
-    "Seed000Reward",
+    "GazeSearchReward",
     "StepState",
     "env_step_rate",
     "make_kitchen_env",

@@ -39,7 +39,7 @@ from .layout import (
     generate_layout,
     seed_range,
 )
-from .rewards import Seed000Reward, StepState
+from .rewards import GazeSearchReward, StepState
 
 if TYPE_CHECKING:
     from .render import KitchenRenderer
@@ -254,7 +254,7 @@ class KitchenSearchEnv(gym.Env):
         self.curriculum_start_m = None if cs is None else float(cs)
         self.curriculum_steps = int(a["curriculum_steps"])
         self._total_steps = 0  # steps over this env's life: the curriculum's clock
-        self.reward_fn = a["reward"] if a["reward"] is not None else Seed000Reward()
+        self.reward_fn = a["reward"] if a["reward"] is not None else GazeSearchReward()
         self.layout_config = LayoutConfig(
             complexity=a["complexity"],
             target=a["target"],

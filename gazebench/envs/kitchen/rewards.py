@@ -3,7 +3,7 @@
 A reward is a callable ``reward(prev, cur) -> float`` on two consecutive
 :class:`StepState` s, with ``reset()`` called by the env at every episode start.
 Every weight is a constructor argument so Hydra can instantiate a preset from config
-(``_target_: gazebench.envs.kitchen.rewards.Seed000Reward``).
+(``_target_: gazebench.envs.kitchen.rewards.GazeSearchReward``).
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def geodesic_potential_gain(prev: StepState, cur: StepState, gamma: float) -> fl
     return gamma * phi_cur + prev.geodesic_m
 
 
-class Seed000Reward:
+class GazeSearchReward:
     """The seed's shaping: step penalty, collision penalties, visibility progress, success bonus.
 
     The visibility term pays ``visibility_scale * (score - best score so far)`` only when the
@@ -111,6 +111,11 @@ class Seed000Reward:
         if self.geodesic_shaping:
             r += self.geodesic_shaping * geodesic_potential_gain(prev, cur, self.shaping_gamma)
         return float(self.scale * r)
+
+
+# The old name, kept so that run configs written before the rename (which name it in
+# `reward._target_`) still build.
+Seed000Reward = GazeSearchReward
 
 
 class PeekabotReward:
