@@ -165,3 +165,40 @@ def test_precision_and_minibatch_errors(tiny_cfg):
         cfg.train.precision = "fp8"
     with pytest.raises(ConfigError, match="train.precision"):
         train_ppo.validate(cfg)
+
+
+def test_batchnorm_policy_starts_each_update_at_ratio_one():
+    """Rollouts run in eval mode, updates in train mode with frozen normalisation statistics:
+    a BatchNorm backbone gives the update the rollout's log-probs, so PPO's ratio starts at 1.
+    In plain train mode a minibatch's own statistics would move it before any weight changed."""
+    import functools
+
+    from tensordict import TensorDict
+
+    from gazebench.models.backbones import ResNetBackbone
+    from gazebench.models.fusion import NoFusion
+    from gazebench.models.policy import build_actor_critic
+
+    torch.manual_seed(0)
+    fusion = NoFusion(functools.partial(ResNetBackbone, arch="resnet18", weights=None), 64)
+    ac = build_actor_critic(fusion, n_actions=5, hidden_sizes=[32])
+    for m in ac.modules().modules():  # non-trivial running statistics, as after pretraining
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.5, 2.0)
+    pixels = torch.randint(0, 256, (16, 64, 64, 3), dtype=torch.uint8)
+    ac.rollout_mode()
+    with torch.no_grad():
+        action, old_logp, _ = ac.rollout.module(pixels)
+
+    def ratio(mode):
+        mode()
+        mb = TensorDict({"pixels": pixels[:8], "action": action[:8]}, batch_size=[8])
+        logits = ac.actor.module[0](ac.encoder(mb)["hidden"])
+        logp = torch.distributions.Categorical(logits=logits).log_prob(action[:8])
+        return (logp - old_logp[:8]).exp()
+
+    assert (ratio(ac.update_mode) - 1).abs().max() < 1e-5
+    # plain train mode: off by ~0.5% even with the near-uniform first policy (actor gain 0.01)
+    assert (ratio(ac.modules().train) - 1).abs().max() > 1e-3
+    assert ac.modules().training  # update mode is train mode but for the norm layers

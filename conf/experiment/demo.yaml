@@ -6,8 +6,11 @@
 # episodes; eval prints that it is the easier task. The curriculum widens training starts
 # from 1 m to those 2 m over the whole run (at 64 px with a 0.5 m / 8k-frame curriculum the
 # demo scored 0.20 against random's 0.14; this setting 0.42: docs/results/learning).
+# 64 px, not the default 84: the same 0.42 as at 84 px on the same episodes, in 3.8 min
+# instead of about 8 on 2 cores (rendering and the CNN cost ~(84/64)^2 = 1.7x less).
 name: demo
 env:
+  resolution: 64
   max_steps: 50
   start_max_geodesic_m: 2.0
   curriculum_start_m: 1.0

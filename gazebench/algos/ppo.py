@@ -250,6 +250,7 @@ def train(
     )
     if rng is not None:
         set_rng_state(rng)
+    ac.rollout_mode()
     last: dict[str, float] = {}
     t_collect = time.perf_counter()
     with _DeferredInterrupt() as interrupt:
@@ -270,6 +271,7 @@ def train(
             add_advantages(batch, ac, algo.gamma, algo.gae_lambda)
 
             # update
+            ac.update_mode()
             lr = learning_rate(algo, state.update / max(n_updates_total, 1))
             for group in optimizer.param_groups:
                 group["lr"] = lr
@@ -298,6 +300,8 @@ def train(
                     )
                     for key, value in terms.items():
                         stats[key].append(value.item())
+
+            ac.rollout_mode()
 
             # bookkeeping
             now = time.perf_counter()

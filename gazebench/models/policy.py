@@ -105,6 +105,24 @@ class ActorCritic:
     def modules(self) -> nn.ModuleDict:
         return nn.ModuleDict({"encoder": self.encoder, "actor": self.actor, "critic": self.critic})
 
+    def rollout_mode(self) -> None:
+        """Eval mode for collecting (and for GAE's extra values): BatchNorm reads its running
+        statistics and dropout is off, so an action's log-prob does not depend on which
+        other envs share its batch (SB3's `set_training_mode(False)`)."""
+        self.modules().eval()
+
+    def update_mode(self) -> None:
+        """Train mode for PPO's epochs, but with normalisation statistics frozen: a BatchNorm
+        in train mode would normalise each minibatch by its own statistics, so the update's
+        log-probs would differ from the rollout's before any weight changed, and PPO's ratio
+        would start away from 1. Frozen statistics (running means, as in the rollout) keep the
+        first ratio at 1; the norm layers' affine weights still learn. Dropout, where a
+        backbone has it, is on."""
+        self.modules().train()
+        for m in self.modules().modules():
+            if isinstance(m, nn.modules.batchnorm._NormBase):
+                m.eval()
+
 
 def build_actor_critic(
     fusion: Fusion,

@@ -188,7 +188,7 @@ def _trained_policy(
     device = resolve_device(cfg.get("device"), "device")
     ac = make_actor_critic(trained, int(state["n_actions"]), device=device)
     ac.modules().load_state_dict(state["model"])
-    ac.modules().eval()
+    ac.rollout_mode()
     mode = ExplorationType.DETERMINISTIC if cfg.policy_mode == "greedy" else ExplorationType.RANDOM
     source = eval_gaze_source(trained, state, int(cfg.seed), device)
 
