@@ -6,6 +6,9 @@ STAMP  := $(VENV)/.installed
 # The torch/torchvision builds this machine keeps on disk (MACHINE-NOTES: installing torch).
 TORCH_SPEC ?= torch==2.14.1 torchvision==0.29.1
 export MUJOCO_GL ?= egl
+# bash for `set -o pipefail`: a failing stage of `make demo` must fail the target, not be
+# hidden behind its `| tee`.
+SHELL := /bin/bash
 
 .DEFAULT_GOAL := help
 .PHONY: help setup setup-browser test test-slow test-all demo bench device-check lint format clean-runs
@@ -37,7 +40,7 @@ test-all: setup ## run every test, the slow end-to-end ones too
 	$(BIN)/pytest -q -m ""
 
 demo: setup ## the main job: a gaze model, then PPO with weighted gaze fusion, then eval beside random and the oracle
-	@set -e; \
+	@set -eo pipefail; \
 	gaze=$$($(BIN)/gazebench train-gaze experiment=demo | tee /dev/stderr | tail -n 1); \
 	ppo=$$($(BIN)/gazebench train-ppo experiment=demo fusion=weighted gaze=learned gaze.checkpoint=$${gaze#run_dir=} | tee /dev/stderr | tail -n 1); \
 	ev=$$($(BIN)/gazebench eval checkpoint=$${ppo#run_dir=} episodes=50 split=test baselines=true video=true | tee /dev/stderr | tail -n 1); \

@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from gazebench.runtime import checkpoint as ckpt_mod
-from gazebench.runtime.checkpoint import load_checkpoint, save_checkpoint
-from gazebench.runtime.errors import CheckpointWriteError, NonFiniteError
+from gazebench.runtime.checkpoint import load_checkpoint
+from gazebench.runtime.errors import NonFiniteError
 from gazebench.runtime.hydra_entry import execute
 from gazebench.runtime.numerics import optimizer_step
 from gazebench.tasks import train_ppo
@@ -91,7 +91,7 @@ def test_a_nan_in_ppo_keeps_the_last_good_checkpoint(tiny_cfg, monkeypatch, caps
     run_dir = cfg.paths.output_dir
     assert f"run_dir={run_dir} is kept" in err[1]
     state = load_checkpoint(run_dir)  # latest.pt: update 1, the last good one
-    assert state["ppo_state"].update == 1
+    assert state["ppo_state"]["update"] == 1
     for t in state["model"].values():
         assert torch.isfinite(t).all()
 
@@ -119,18 +119,6 @@ def test_a_full_disk_stops_cleanly_and_leaves_the_previous_checkpoint(
     assert load_checkpoint(run_dir)["kind"] == "ppo"
 
 
-def test_a_failed_write_leaves_the_old_file_as_it_was(tmp_path, monkeypatch):
-    path = save_checkpoint(tmp_path / "c.pt", {"kind": "x", "v": 1})
-    monkeypatch.setattr(
-        ckpt_mod.torch, "save", lambda *a, **k: (_ for _ in ()).throw(OSError(errno.ENOSPC, "full"))
-    )
-    with pytest.raises(CheckpointWriteError, match="c.pt failed: full"):
-        save_checkpoint(path, {"kind": "x", "v": 2})
-    monkeypatch.undo()
-    assert load_checkpoint(path)["v"] == 1
-    assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]
-
-
 class _Payload:
     """What a malicious checkpoint carries: unpickling it would run a command."""
 
@@ -156,5 +144,32 @@ def test_every_state_a_trainer_saves_loads_weights_only(tiny_cfg):
     cfg = tiny_cfg(["train.total_frames=128"])
     train_ppo.run(cfg)
     state = load_checkpoint(cfg.paths.output_dir, kind="ppo")
-    assert state["ppo_state"].frames == 128 and len(state["ppo_state"].episodes) >= 0
-    assert type(state["ppo_state"].episodes).__name__ == "deque"
+    assert state["ppo_state"]["frames"] == 128 and isinstance(state["ppo_state"]["episodes"], list)
+    from gazebench.algos.ppo import PPOState
+
+    restored = PPOState.from_checkpoint(state["ppo_state"])
+    assert (
+        restored.episodes.maxlen == 100
+        and list(restored.episodes) == state["ppo_state"]["episodes"]
+    )
+
+
+def test_a_fresh_process_evaluates_a_checkpoint(tiny_cfg, tmp_path):
+    """Weights-only loading must not depend on what a process happens to have imported: eval
+    in a new process loads a train-ppo checkpoint (env state, counters) before building any
+    env. `make demo` caught this once; this keeps it caught."""
+    import subprocess
+    import sys
+
+    from gazebench.runtime.checkpoint import CHECKPOINT_DIR, LATEST
+
+    cfg = tiny_cfg(["train.total_frames=128"])
+    train_ppo.run(cfg)
+    code = (
+        "import sys\n"
+        "from gazebench.runtime.checkpoint import load_checkpoint\n"
+        "s = load_checkpoint(sys.argv[1], kind='ppo'); print(s['ppo_state']['frames'])\n"
+    )
+    path = f"{cfg.paths.output_dir}/{CHECKPOINT_DIR}/{LATEST}"
+    out = subprocess.run([sys.executable, "-c", code, path], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "128", out.stderr[-2000:]

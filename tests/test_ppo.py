@@ -16,7 +16,7 @@ from omegaconf import open_dict
 
 from gazebench.runtime import checkpoint as ckpt_mod
 from gazebench.runtime.checkpoint import load_checkpoint, save_checkpoint
-from gazebench.runtime.errors import ConfigError
+from gazebench.runtime.errors import CheckpointWriteError, ConfigError
 from gazebench.runtime.metrics_log import read_metrics
 from gazebench.tasks import train_ppo
 
@@ -97,7 +97,7 @@ def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(ckpt_mod.torch, "save", torn_save)
-    with pytest.raises(OSError):
+    with pytest.raises(CheckpointWriteError, match="ck.pt failed: disk full"):
         save_checkpoint(path, {"kind": "ppo", "x": torch.zeros(3)})
     monkeypatch.undo()
     assert torch.equal(load_checkpoint(path)["x"], torch.ones(3))

@@ -83,7 +83,7 @@ def test_tiny_run_of_each_policy(cfg_for, shared, policy, gaze):
     rows = read_metrics(run_dir / "metrics.jsonl")
     assert [r["step"] for r in rows if "eval/accuracy" in r] == [1, 2]
     ckpt = load_checkpoint(run_dir, kind=train_tagil.CHECKPOINT_KIND)
-    assert ckpt["bc_state"].epoch == 2 and ckpt["policy"]["name"] == policy
+    assert ckpt["bc_state"]["epoch"] == 2 and ckpt["policy"]["name"] == policy
     if policy == "tagil":
         assert metrics["eval/episode_length"] == 8 and "eval/score_mean" in metrics
         # the untrained T-Gaze's difficulty head decides every weight: all alpha or all 1
@@ -114,7 +114,7 @@ def test_early_stopping_keeps_the_best_epoch(cfg_for, monitor):
     )
     assert best["epoch"] == 1
     for key, value in best["model"].items():
-        assert torch.equal(value, last["bc_state"].best_model[key])
+        assert torch.equal(value, last["bc_state"]["best_model"][key])
     assert any(not torch.equal(v, last["model"][k]) for k, v in best["model"].items())
 
 

@@ -18,7 +18,7 @@ import math
 import tempfile
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +37,6 @@ from gazebench.models.bc_policy import GazePredictor, ImitationPolicy
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.numerics import optimizer_step
-from gazebench.runtime.safe_types import checkpoint_type
 
 log = logging.getLogger(__name__)
 POLICY_MODES = ("sample", "greedy")
@@ -170,7 +169,6 @@ def evaluate(
 
 
 # -- training --------------------------------------------------------------------------------
-@checkpoint_type
 @dataclass
 class BCState:
     """Where training stands; saved in every checkpoint so that a resumed run continues exactly."""
@@ -185,6 +183,14 @@ class BCState:
     best_model: dict[str, torch.Tensor] | None = None
     epochs_since_best: int = 0
     stopped_early: bool = False
+
+    # Plain data in a checkpoint (weights_only loading reads it in any process).
+    def to_checkpoint(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_checkpoint(cls, data: dict[str, Any]) -> BCState:
+        return cls(**data)
 
 
 def train_epoch(

@@ -12,7 +12,7 @@ import signal
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import torch
@@ -27,7 +27,6 @@ from gazebench.models.policy import ActorCritic
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.numerics import optimizer_step
-from gazebench.runtime.safe_types import checkpoint_type
 from gazebench.runtime.seeding import set_rng_state
 
 log = logging.getLogger(__name__)
@@ -50,7 +49,6 @@ _MINIBATCH_KEYS = (
 EPISODE_WINDOW = 100  # train metrics average over the last this many episodes
 
 
-@checkpoint_type
 @dataclass
 class PPOState:
     """Counters that, with the weights, optimiser and RNG states, define where a run is."""
@@ -62,13 +60,18 @@ class PPOState:
     update_s: float = 0.0  # advantages and the PPO epochs
     episodes: deque = field(default_factory=lambda: deque(maxlen=EPISODE_WINDOW))
 
-    # A checkpoint holds the episode window as a list: weights_only loading builds no deque.
-    def __getstate__(self) -> dict:
-        return {**self.__dict__, "episodes": list(self.episodes)}
+    # A checkpoint holds plain data (numbers, a list of dicts), which weights_only loading
+    # reads in any process, whatever it has imported.
+    def to_checkpoint(self) -> dict[str, Any]:
+        return {
+            **{f.name: getattr(self, f.name) for f in fields(self)},
+            "episodes": list(self.episodes),
+        }
 
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self.episodes = deque(state["episodes"], maxlen=EPISODE_WINDOW)
+    @classmethod
+    def from_checkpoint(cls, data: dict[str, Any]) -> PPOState:
+        episodes = deque(data.get("episodes", ()), maxlen=EPISODE_WINDOW)
+        return cls(**{**data, "episodes": episodes})
 
 
 def make_loss(ac: ActorCritic, algo: DictConfig) -> ClipPPOLoss:

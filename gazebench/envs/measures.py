@@ -6,8 +6,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gazebench.runtime.safe_types import checkpoint_type
-
 
 def spl(success: bool, shortest_path_m: float, path_length_m: float) -> float:
     """Success weighted by path length, S * l / max(p, l) (Anderson et al. 2018, Eq. 1)."""
@@ -36,7 +34,6 @@ def coverage(visited_cells: int, reachable_cells: int) -> float:
     return float(visited_cells) / float(max(reachable_cells, 1))
 
 
-@checkpoint_type
 @dataclass
 class EpisodeTracker:
     """Accumulates one episode's measures from the env's per-step info."""

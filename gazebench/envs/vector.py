@@ -12,6 +12,7 @@ from the env's info and written as `episode_*` entries, valid where `done` is se
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -152,7 +153,7 @@ class InProcessVectorEnv(EnvBase):
             raise TypeError("exact resume needs envs with get_state()/set_state()")
         return {
             "envs": [e.unwrapped.get_state() for e in self.envs],
-            "trackers": copy.deepcopy(self._trackers),
+            "trackers": [dataclasses.asdict(t) for t in self._trackers],
             "seeds": list(self._seeds),
             "last_obs": self._last_obs.copy(),
             "last_info": copy.deepcopy(self._last_info),
@@ -165,7 +166,10 @@ class InProcessVectorEnv(EnvBase):
     def _restore(self, state: dict) -> None:
         for env, s in zip(self.envs, state["envs"], strict=True):
             env.unwrapped.set_state(s)
-        self._trackers = copy.deepcopy(state["trackers"])
+        self._trackers = [
+            EpisodeTracker(**t) if isinstance(t, dict) else copy.deepcopy(t)
+            for t in state["trackers"]
+        ]
         self._seeds = list(state["seeds"])
         self._last_obs[:] = state["last_obs"]
         self._last_info = copy.deepcopy(state["last_info"])

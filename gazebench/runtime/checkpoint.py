@@ -15,7 +15,6 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from gazebench.runtime.errors import CheckpointError, CheckpointWriteError, ConfigError
-from gazebench.runtime.safe_types import CHECKPOINT_TYPES
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST = "latest.pt"
@@ -84,7 +83,8 @@ def load_checkpoint(path: str | Path, field: str = "checkpoint", kind: str | Non
             f"{field}={p}: holds pickled objects that gazebench does not load"
             + (f" ({', '.join(found[:3])})" if found else "")
             + "; checkpoints are read with torch.load(weights_only=True), which builds only "
-            "tensors, plain data and gazebench's own state classes"
+            "tensors, numpy arrays and plain data (a checkpoint from an older gazebench holds "
+            "its state as objects: rerun it)"
         ) from e
     except (zipfile.BadZipFile, EOFError, RuntimeError, OSError) as e:
         raise CheckpointError(f"{field}={p}: not a readable checkpoint ({type(e).__name__})") from e
@@ -99,7 +99,7 @@ def load_checkpoint(path: str | Path, field: str = "checkpoint", kind: str | Non
 
 def _safe_globals() -> list:
     """What weights_only loading may build beyond torch's own: numpy arrays (RNG states, env
-    state) and the classes decorated with `@checkpoint_type`."""
+    state). Everything else a gazebench checkpoint holds is tensors and plain data."""
     import numpy as np
 
     try:
@@ -107,7 +107,7 @@ def _safe_globals() -> list:
     except ImportError:  # numpy < 2
         from numpy.core.multiarray import _reconstruct
     dtypes = {type(np.dtype(t)) for t in set(np.sctypeDict.values())}
-    return [np.ndarray, np.dtype, _reconstruct, *dtypes, *CHECKPOINT_TYPES]
+    return [np.ndarray, np.dtype, _reconstruct, *dtypes]
 
 
 def _unsafe_globals(path: Path) -> list[str]:

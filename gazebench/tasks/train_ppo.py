@@ -138,7 +138,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if resume is not None:
         ac.modules().load_state_dict(resume["model"])
         optimizer.load_state_dict(resume["optimizer"])
-        state = resume["ppo_state"]
+        state = ppo.PPOState.from_checkpoint(resume["ppo_state"])
         rng = resume["rng"]
         if resume.get("env_state") is not None and hasattr(env, "load_state"):
             env.load_state(resume["env_state"])
@@ -156,7 +156,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "run_dir": str(run_dir),
             "model": ac.modules().state_dict(),
             "optimizer": optimizer.state_dict(),
-            "ppo_state": s,
+            "ppo_state": s.to_checkpoint(),
             "rng": rng_state(),
             "env_state": env.get_state() if hasattr(env, "get_state") else None,
             "n_actions": n_actions,

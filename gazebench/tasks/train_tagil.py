@@ -255,7 +255,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         policy.load_state_dict(resume["model"])
         optimizer.load_state_dict(resume["optimizer"])
         generator.set_state(resume["generator"])
-        state = resume["bc_state"]
+        state = bc.BCState.from_checkpoint(resume["bc_state"])
         set_rng_state(resume["rng"])
         copy_metrics_until(
             Path(resume["run_dir"]) / "metrics.jsonl", run_dir / "metrics.jsonl", state.epoch
@@ -283,7 +283,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "model": policy.state_dict(),
             "optimizer": optimizer.state_dict(),
             "generator": generator.get_state(),
-            "bc_state": s,
+            "bc_state": s.to_checkpoint(),
             "rng": rng_state(),
         }
         path = save_checkpoint(ckpt_dir / f"epoch_{s.epoch:05d}.pt", payload)

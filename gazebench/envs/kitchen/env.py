@@ -17,6 +17,7 @@ always ends the episode (ObjectNav protocol).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections import OrderedDict
 from collections.abc import Callable
@@ -464,7 +465,7 @@ class KitchenSearchEnv(gym.Env):
             "steps": self._steps,
             "total_steps": self._total_steps,
             "last_blocked": self._last_blocked,
-            "prev": self._prev,
+            "prev": None if self._prev is None else dataclasses.asdict(self._prev),
             "np_random": copy.deepcopy(self.np_random.bit_generator.state),
             "reward": copy.deepcopy(getattr(self.reward_fn, "__dict__", None)),
             "last_obs": self._last_obs.copy(),
@@ -478,7 +479,8 @@ class KitchenSearchEnv(gym.Env):
         self._heading, self._pitch = int(state["heading"]), float(state["pitch"])
         self._steps, self._last_blocked = int(state["steps"]), state["last_blocked"]
         self._total_steps = int(state.get("total_steps", 0))
-        self._prev = state["prev"]
+        prev = state["prev"]
+        self._prev = StepState(**prev) if isinstance(prev, dict) else prev
         self.np_random.bit_generator.state = copy.deepcopy(state["np_random"])
         if state["reward"] is not None:
             self.reward_fn.__dict__.update(copy.deepcopy(state["reward"]))

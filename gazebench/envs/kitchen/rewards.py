@@ -11,10 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from gazebench.runtime.safe_types import checkpoint_type
 
-
-@checkpoint_type
 @dataclass(frozen=True)
 class StepState:
     """What a reward may look at after one step (or at reset, with steps=0)."""
