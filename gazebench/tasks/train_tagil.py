@@ -112,6 +112,11 @@ def validate(cfg: DictConfig) -> None:
     from gazebench.gaze.data.atari_cache import validate_atari_head_config
 
     apply_deprecated_demos(cfg)
+    dataset = OmegaConf.select(cfg, "dataset.name")
+    if dataset != "atari_head":
+        raise ConfigError(
+            f"dataset={dataset}: train-tagil clones Atari demonstrations; use dataset=atari_head"
+        )
     with _dataset_errors():
         game = validate_atari_head_config(cfg, MIN_RESOLUTION)
     with open_dict(cfg):
