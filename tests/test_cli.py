@@ -198,3 +198,20 @@ def test_the_old_option_files_compose_to_the_new_ones(tmp_path):
     from gazebench.envs.kitchen.rewards import GazeSearchReward, Seed000Reward
 
     assert Seed000Reward is GazeSearchReward  # old run configs name the old class
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["bench", "ppo", "algo.minibatch_size=99999"], "algo.minibatch_size=99999"),
+        (["bench", "ppo", "algo.value_loss=huber"], "algo.value_loss='huber'"),
+        (["train-ppo", "algo.max_grad_norm=0"], "algo.max_grad_norm"),
+        (["train-ppo", "algo.entropy_coef=-1"], "algo.entropy_coef"),
+    ],
+)
+def test_algo_values_are_checked_once_before_anything_runs(argv, needle, capsys, runs_dir):
+    """algo.* is checked by one function (algos.ppo.validate_algo) for every command using it."""
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err, err
+    assert run_dirs(runs_dir) == []

@@ -28,6 +28,7 @@ from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.numerics import optimizer_step
 from gazebench.runtime.seeding import set_rng_state
+from gazebench.runtime.validate import require_choice, require_int, require_number
 
 log = logging.getLogger(__name__)
 
@@ -74,19 +75,36 @@ class PPOState:
         return cls(**{**data, "episodes": episodes})
 
 
+def validate_algo(cfg: DictConfig) -> None:
+    """Every `algo.*` value, once, with one-line errors (train-ppo's and bench's validate)."""
+    require_int(cfg, "algo.rollout_steps", minimum=1)
+    require_int(cfg, "algo.minibatch_size", minimum=1)
+    require_int(cfg, "algo.epochs", minimum=1)
+    require_number(cfg, "algo.lr.start", low=0.0, low_inclusive=False)
+    require_choice(cfg, "algo.lr.kind", LR_SCHEDULES)
+    require_number(cfg, "algo.gamma", 0.0, 1.0)
+    require_number(cfg, "algo.gae_lambda", 0.0, 1.0)
+    require_number(cfg, "algo.clip_epsilon", low=0.0, low_inclusive=False)
+    require_number(cfg, "algo.entropy_coef", low=0.0)
+    require_number(cfg, "algo.value_coef", low=0.0)
+    require_number(cfg, "algo.max_grad_norm", low=0.0, low_inclusive=False)
+    require_number(cfg, "algo.adam_eps", low=0.0, low_inclusive=False)
+    require_choice(cfg, "algo.value_loss", VALUE_LOSSES)
+    require_choice(cfg, "algo.advantage_norm", ADVANTAGE_NORMS)
+    frames_per_batch = cfg.env.num_envs * cfg.algo.rollout_steps
+    if cfg.algo.minibatch_size > frames_per_batch:
+        raise ConfigError(
+            f"algo.minibatch_size={cfg.algo.minibatch_size}: must be <= "
+            f"env.num_envs*algo.rollout_steps={frames_per_batch}"
+        )
+
+
 def make_loss(ac: ActorCritic, algo: DictConfig) -> ClipPPOLoss:
     """ClipPPOLoss with SB3's terms: l2 is value_coef * MSE, entropy is -entropy_coef * H.
 
-    It leaves the advantage as given: `minibatch_loss` normalises it as SB3 does.
+    It leaves the advantage as given: `minibatch_loss` normalises it as SB3 does. `algo` is
+    checked by `validate_algo`, at compose time.
     """
-    if algo.value_loss not in VALUE_LOSSES:
-        raise ConfigError(
-            f"algo.value_loss={algo.value_loss!r}: must be one of {', '.join(VALUE_LOSSES)}"
-        )
-    if algo.advantage_norm not in ADVANTAGE_NORMS:
-        raise ConfigError(
-            f"algo.advantage_norm={algo.advantage_norm!r}: must be one of {', '.join(ADVANTAGE_NORMS)}"
-        )
     return ClipPPOLoss(
         ac.actor,
         ac.critic,
@@ -222,10 +240,6 @@ def train(
     keeps the rollout there for the update; the envs stay on the CPU.
     """
     frames_per_batch = env.batch_size.numel() * algo.rollout_steps
-    if algo.minibatch_size > frames_per_batch:
-        raise ConfigError(
-            f"algo.minibatch_size={algo.minibatch_size}: must be <= num_envs*rollout_steps={frames_per_batch}"
-        )
     remaining = total_frames - state.frames
     if remaining <= 0:
         return summarise(state, {})

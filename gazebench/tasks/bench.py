@@ -44,6 +44,9 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "bench.frames", minimum=1)
     require_int(cfg, "bench.train_frames", minimum=1)
     require_int(cfg, "bench.workers", minimum=1)
+    from gazebench.algos.ppo import validate_algo
+
+    validate_algo(cfg)
     if cfg.suite in ("ppo", "all") and int(cfg.env.resolution) < 36:
         raise ConfigError(
             f"env.resolution={cfg.env.resolution}: bench ppo needs >= 36 (Stable-Baselines3's NatureCNN has no padding)"

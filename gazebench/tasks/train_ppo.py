@@ -61,22 +61,7 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "train.keep_checkpoints", minimum=1)
     require_choice(cfg, "train.precision", PRECISIONS)
     resolve_device(cfg.train.get("device"), "train.device")
-    require_int(cfg, "algo.rollout_steps", minimum=1)
-    require_int(cfg, "algo.minibatch_size", minimum=1)
-    require_int(cfg, "algo.epochs", minimum=1)
-    require_number(cfg, "algo.lr.start", low=0.0, low_inclusive=False)
-    require_choice(cfg, "algo.lr.kind", ppo.LR_SCHEDULES)
-    require_number(cfg, "algo.gamma", 0.0, 1.0)
-    require_number(cfg, "algo.gae_lambda", 0.0, 1.0)
-    require_number(cfg, "algo.clip_epsilon", low=0.0, low_inclusive=False)
-    require_choice(cfg, "algo.value_loss", ppo.VALUE_LOSSES)
-    require_choice(cfg, "algo.advantage_norm", ppo.ADVANTAGE_NORMS)
-    frames_per_batch = cfg.env.num_envs * cfg.algo.rollout_steps
-    if cfg.algo.minibatch_size > frames_per_batch:
-        raise ConfigError(
-            f"algo.minibatch_size={cfg.algo.minibatch_size}: must be <= env.num_envs*algo.rollout_steps"
-            f"={frames_per_batch}"
-        )
+    ppo.validate_algo(cfg)
     validate_gaze(cfg)
     if cfg.resume:
         load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND)
