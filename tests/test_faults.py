@@ -173,3 +173,56 @@ def test_a_fresh_process_evaluates_a_checkpoint(tiny_cfg, tmp_path):
     path = f"{cfg.paths.output_dir}/{CHECKPOINT_DIR}/{LATEST}"
     out = subprocess.run([sys.executable, "-c", code, path], capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == "128", out.stderr[-2000:]
+
+
+@pytest.mark.slow  # env worker processes (spawn), two short runs
+def test_a_killed_env_worker_is_restarted_and_the_run_equals_an_uninterrupted_one(
+    tiny_cfg, monkeypatch, caplog
+):
+    """R4: SIGKILL one env worker in the middle of update 2's rollout. The pool restarts, the
+    envs and RNG go back to the rollout's start, the rollout is redone, the restart is logged
+    and counted in metrics.jsonl, and the run ends bitwise equal to an uninterrupted one."""
+    import json
+    import signal
+
+    overrides = ["env.workers=2", "train.total_frames=256", "train.checkpoint_every_updates=4"]
+    ref_cfg = tiny_cfg(overrides, sub="reference")
+    train_ppo.run(ref_cfg)
+
+    real = train_ppo.make_ppo_env
+    killed = {}
+
+    def make_env_with_a_killer(*args, **kwargs):
+        env = real(*args, **kwargs)
+        pool = getattr(env, "base_env", env)
+        inner, calls = pool._step, {"n": 0}
+
+        def step(td):
+            calls["n"] += 1
+            if calls["n"] == 40:  # rollouts are 32 steps: this is update 2's 8th step
+                pid = pool.worker_pids()[1]
+                os.kill(pid, signal.SIGKILL)
+                pool._procs[1].join(timeout=10)
+                killed["pid"] = pid
+            return inner(td)
+
+        pool._step = step
+        return env
+
+    monkeypatch.setattr(train_ppo, "make_ppo_env", make_env_with_a_killer)
+    cfg = tiny_cfg(overrides, sub="killed")
+    with caplog.at_level("WARNING"):
+        train_ppo.run(cfg)
+    assert killed, "the worker was never killed"
+    assert (
+        f"pid {killed['pid']}" in caplog.text and "redoing the rollout of update 2" in caplog.text
+    )
+    rows = [json.loads(x) for x in open(f"{cfg.paths.output_dir}/metrics.jsonl")]
+    assert [r["train/worker_restarts"] for r in rows] == [0.0, 1.0, 1.0, 1.0]
+    got, ref = load_checkpoint(cfg.paths.output_dir), load_checkpoint(ref_cfg.paths.output_dir)
+    for key, value in ref["model"].items():
+        assert torch.equal(value, got["model"][key]), key
+    assert got["ppo_state"]["frames"] == ref["ppo_state"]["frames"] == 256
+    ref_rows = [json.loads(x) for x in open(f"{ref_cfg.paths.output_dir}/metrics.jsonl")]
+    for a, b in zip(ref_rows, rows, strict=True):
+        assert a["train/loss_policy"] == b["train/loss_policy"]

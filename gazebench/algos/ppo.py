@@ -23,11 +23,12 @@ from torchrl.envs import EnvBase
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
+from gazebench.envs.subproc import WorkerDied
 from gazebench.models.policy import ActorCritic
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.numerics import optimizer_step
-from gazebench.runtime.seeding import set_rng_state
+from gazebench.runtime.seeding import rng_state, set_rng_state
 from gazebench.runtime.validate import require_choice, require_int, require_number
 
 log = logging.getLogger(__name__)
@@ -59,6 +60,7 @@ class PPOState:
     wall_s: float = 0.0
     collect_s: float = 0.0  # rollout: env steps, policy forward, the gaze transform
     update_s: float = 0.0  # advantages and the PPO epochs
+    worker_restarts: int = 0  # env worker processes that died and were replaced
     episodes: deque = field(default_factory=lambda: deque(maxlen=EPISODE_WINDOW))
 
     # A checkpoint holds plain data (numbers, a list of dicts), which weights_only loading
@@ -246,32 +248,64 @@ def train(
     n_updates_total = math.ceil(total_frames / frames_per_batch)
     loss_module = make_loss(ac, algo)
     params = [p for p in ac.parameters() if p.requires_grad]
+
     # total_frames=-1: the loop stops itself, because the collector closes the env before
     # yielding its last batch, and the final checkpoint needs the envs' state.
     # The fused rollout module, trust_policy, no trajectory ids and no preallocated buffers:
     # each cut measurable per-step overhead on 2 cores (bench ppo).
-    collector = Collector(
-        env,
-        ac.rollout,
-        frames_per_batch=frames_per_batch,
-        total_frames=-1,
-        auto_register_policy_transforms=False,
-        trust_policy=True,
-        track_traj_ids=False,
-        use_buffers=False,
-        **(
-            {"env_device": env.device, "policy_device": device, "storing_device": device}
-            if device is not None and device.type != "cpu"
-            else {}
-        ),
-    )
+    def make_collector() -> Collector:
+        return Collector(
+            env,
+            ac.rollout,
+            frames_per_batch=frames_per_batch,
+            total_frames=-1,
+            auto_register_policy_transforms=False,
+            trust_policy=True,
+            track_traj_ids=False,
+            use_buffers=False,
+            **(
+                {"env_device": env.device, "policy_device": device, "storing_device": device}
+                if device is not None and device.type != "cpu"
+                else {}
+            ),
+        )
+
+    collector = make_collector()
     if rng is not None:
         set_rng_state(rng)
     ac.rollout_mode()
+    # With env worker processes, the state at the start of each rollout is kept, so that a
+    # worker that dies (SIGKILL, the OOM killer) costs one redone rollout, not the run: the
+    # pool restarts, the envs and RNG go back to that state, and the same rollout is
+    # collected again (the run stays equal to an uninterrupted one).
+    pool = getattr(env, "base_env", env)
+    restartable = hasattr(pool, "restart")
+    snapshot = (env.get_state(), rng_state()) if restartable else None
     last: dict[str, float] = {}
     t_collect = time.perf_counter()
     with _DeferredInterrupt() as interrupt:
-        for batch in collector:
+        batches = iter(collector)
+        while True:
+            try:
+                batch = next(batches)
+            except WorkerDied as e:
+                if snapshot is None:
+                    raise
+                state.worker_restarts += 1
+                log.warning(
+                    "%s; restarting the env workers and redoing the rollout of update %d "
+                    "(restart %d of this run)",
+                    e,
+                    state.update + 1,
+                    state.worker_restarts,
+                )
+                collector.shutdown(close_env=False, raise_on_error=False)  # keeps the env
+                pool.restart()
+                env.load_state(snapshot[0])
+                collector = make_collector()
+                set_rng_state(snapshot[1])
+                batches = iter(collector)
+                continue
             # rollout
             t_update = time.perf_counter()
             collect_s = t_update - t_collect
@@ -328,6 +362,8 @@ def train(
             state.collect_s += collect_s
             state.update_s += now - t_update
             last = summarise(state, stats)
+            if restartable:
+                last["train/worker_restarts"] = float(state.worker_restarts)
             last.update(
                 {
                     "train/lr": lr,
@@ -345,6 +381,8 @@ def train(
                 or interrupt.requested
             ):
                 checkpoint(state)
+            if restartable:
+                snapshot = (env.get_state(), rng_state())
             if interrupt.requested:
                 collector.shutdown()
                 raise KeyboardInterrupt

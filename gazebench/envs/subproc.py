@@ -23,6 +23,14 @@ from torchrl.envs import EnvBase
 
 from gazebench.envs.vector import EnvFactory, InProcessVectorEnv
 
+# What a dead worker's pipe raises on the parent's side.
+_DEAD_PIPE = (EOFError, BrokenPipeError, ConnectionResetError, OSError)
+
+
+class WorkerDied(RuntimeError):
+    """An env worker process died (e.g. SIGKILL, the OOM killer). `restart()` replaces the
+    pool; the caller restores a state it saved (`get_state`) and redoes the rollout."""
+
 
 def _worker(
     conn: multiprocessing.connection.Connection,
@@ -78,20 +86,41 @@ class SubprocVectorEnv(EnvBase):
         self._slices = [slice(i * per, (i + 1) * per) for i in range(workers)]
         self._step_buf = self._step_template(proto, n).share_memory_()
         self._reset_buf = self._reset_template(proto, n).share_memory_()
-        ctx = mp.get_context("spawn")
+        self._env_fns, self._kwargs = list(env_fns), kwargs
         self._conns: list[multiprocessing.connection.Connection] = []
-        self._procs = []
+        self._procs: list[Any] = []
+        self.restarts = 0
+        self._start()
+
+    def _start(self) -> None:
+        ctx = mp.get_context("spawn")
         for s in self._slices:
             parent, child = ctx.Pipe()
             p = ctx.Process(
                 target=_worker,
-                args=(child, list(env_fns[s]), kwargs, self._step_buf[s], self._reset_buf[s]),
+                args=(child, self._env_fns[s], self._kwargs, self._step_buf[s], self._reset_buf[s]),
                 daemon=True,
             )
             p.start()
             child.close()
             self._conns.append(parent)
             self._procs.append(p)
+
+    def restart(self) -> None:
+        """Replace every worker with a fresh one (their envs start unseeded and unreset): what
+        follows a WorkerDied, before `load_state` of a state saved earlier."""
+        for p in self._procs:
+            if p.is_alive():
+                p.kill()
+            p.join(timeout=5)
+        for conn in self._conns:
+            conn.close()
+        self._conns, self._procs = [], []
+        self._start()
+        self.restarts += 1
+
+    def worker_pids(self) -> list[int]:
+        return [p.pid for p in self._procs]
 
     @staticmethod
     def _step_template(proto: InProcessVectorEnv, n: int) -> TensorDictBase:
@@ -107,9 +136,19 @@ class SubprocVectorEnv(EnvBase):
         return td
 
     def _call(self, make: Callable[[int, slice], tuple[str, Any]]) -> list[Any]:
-        for i, (conn, s) in enumerate(zip(self._conns, self._slices, strict=True)):
-            conn.send(make(i, s))
-        return [conn.recv() for conn in self._conns]
+        i = 0
+        try:
+            for i, (conn, s) in enumerate(zip(self._conns, self._slices, strict=True)):
+                conn.send(make(i, s))
+            out = []
+            for i in range(len(self._conns)):
+                out.append(self._conns[i].recv())
+            return out
+        except _DEAD_PIPE as e:
+            code = self._procs[i].exitcode if i < len(self._procs) else None
+            raise WorkerDied(
+                f"env worker {i} (pid {self._procs[i].pid}) died (exit code {code})"
+            ) from e
 
     def _set_seed(self, seed: int | None) -> None:
         base = 0 if seed is None else int(seed)
