@@ -194,3 +194,18 @@ def test_rliable_leaves_a_borrowed_stderr_open():
         interval_estimates(np.ones((2, 3)))
     handler.close()  # what logging.config.dictConfig does to every handler
     assert not borrowed.closed
+
+
+def test_the_ci_is_over_seeds_not_over_episodes():
+    """A run's episodes share its seed's luck: two seeds, one all successes and one all
+    failures, leave the mean anywhere in [0, 1]. Resampling seeds independently per episode
+    (rliable's task columns) would claim about [0.4, 0.6] from 50 episodes."""
+    scores = np.vstack([np.ones(50), np.zeros(50)])
+    est = stats.interval_estimates(scores, reps=2000)
+    assert est["mean"] == pytest.approx(0.5)
+    assert est["mean_lo"] == 0.0 and est["mean_hi"] == 1.0
+    assert est["iqm_lo"] == 0.0 and est["iqm_hi"] == 1.0
+    # equal seeds: no seed variance, a CI of zero width
+    same = np.vstack([np.linspace(0, 1, 50)] * 3)
+    tight = stats.interval_estimates(same, reps=500)
+    assert tight["mean_lo"] == pytest.approx(tight["mean_hi"])

@@ -5,7 +5,7 @@ episode (eval episode k gets the same layout in every run, so a column is a stra
 per-episode scores (BC accuracy, a gaze net's IoU, PPO's train window) the matrix has one
 column. The interval estimates follow rliable (Agarwal et al. 2021, "Deep RL at the Edge of
 the Statistical Precipice"): the interquartile mean (IQM) over all runs × episodes, and
-percentile CIs from the stratified bootstrap (runs resampled within each column).
+percentile-bootstrap CIs that resample whole runs (a run's episodes share its seed).
 
 TAGIL's Table 2 compares BC, AGIL and TAGIL by accuracy over repeated runs (mean ± std) and
 tests TAGIL against AGIL; Welch's test does not assume the two groups share a variance. A table
@@ -92,41 +92,34 @@ def _rliable():
 def interval_estimates(
     scores: np.ndarray, ci: float = 0.95, reps: int = 2000, seed: int = 0
 ) -> dict[str, float]:
-    """Mean and IQM of a (runs × episodes) matrix with stratified-bootstrap percentile CIs.
+    """Mean and IQM of a (runs × episodes) matrix with percentile-bootstrap CIs over runs.
 
-    Uses rliable's `get_interval_estimates` (stratified bootstrap over runs, per column). With
-    fewer than two runs the CIs are NaN: resampling one run says nothing about seed variance.
+    The point estimates are rliable's (`aggregate_mean`, and `aggregate_iqm` over all seeds ×
+    episodes). The bootstrap resamples whole runs (rows) with replacement, as rliable's
+    stratified bootstrap resamples runs within a task: the episodes of one run share its
+    seed's luck, so they are resampled together. (Handing rliable the episodes as its task
+    columns would resample seeds independently per episode, and give CIs as narrow as if every
+    episode came from its own seed.) With fewer than two runs the CIs are NaN: resampling one
+    run says nothing about seed variance.
     """
-    rly, rm = _rliable()
+    _, rm = _rliable()
 
     scores = np.asarray(scores, dtype=np.float64)
     nan = {k: math.nan for k in ("mean", "mean_lo", "mean_hi", "iqm", "iqm_lo", "iqm_hi")}
     if scores.ndim != 2 or scores.shape[0] == 0:
         return nan
     out = {"mean": float(rm.aggregate_mean(scores)), "iqm": float(rm.aggregate_iqm(scores))}
-    if scores.shape[0] < 2:
+    n = scores.shape[0]
+    if n < 2:
         return {**nan, **out}
-
-    def both(x: np.ndarray) -> np.ndarray:
-        return np.array([rm.aggregate_mean(x), rm.aggregate_iqm(x)])
-
-    # rliable's StratifiedBootstrap draws its indices from numpy's global RNG (not from
-    # random_state), so that RNG is seeded here and restored after
-    saved = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-            _, intervals = rly.get_interval_estimates(
-                {"cell": scores},
-                both,
-                reps=int(reps),
-                confidence_interval_size=float(ci),
-                random_state=np.random.RandomState(seed),
-            )
-    finally:
-        np.random.set_state(saved)
-    (mean_lo, iqm_lo), (mean_hi, iqm_hi) = intervals["cell"]
+    rows = np.random.default_rng(seed).integers(0, n, size=(int(reps), n))
+    samples = scores[rows]  # (reps, runs, episodes)
+    means = samples.reshape(len(rows), -1).mean(axis=1)
+    iqms = np.array([rm.aggregate_iqm(x) for x in samples])
+    alpha = (1.0 - float(ci)) / 2.0
+    (mean_lo, mean_hi), (iqm_lo, iqm_hi) = (
+        np.quantile(v, [alpha, 1.0 - alpha]) for v in (means, iqms)
+    )
     return {
         **out,
         "mean_lo": float(mean_lo),
