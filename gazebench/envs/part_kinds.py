@@ -45,7 +45,7 @@ def part_kind_map(env: Any) -> np.ndarray:
     geom = renderer.segmentation()
     # The renderer's slot map (geom id of each layout part) is the one record of which
     # pooled geom shows which part; it is rebuilt on every layout load.
-    geom_ids = np.asarray(renderer._geom_ids)
+    geom_ids = renderer.part_geom_ids
     try:
         codes = [KIND_CODE[part.kind] for part in layout.parts]
     except KeyError as e:

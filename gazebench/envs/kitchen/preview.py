@@ -8,6 +8,7 @@ width, so it works on any map made by ``top_down_map`` for the same env.
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -93,15 +94,20 @@ def _static_map(env: Any, px_per_m: float) -> np.ndarray:
     return img
 
 
+# Each env's static map (floor, furniture) for its current layout, kept here rather than on
+# the env; weak keys, so a closed env's map goes with it.
+_STATIC_MAPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def top_down_map(env: Any, px_per_m: float = 40.0) -> np.ndarray:
     """uint8 H x W x 3 (RGB) map of the env's current layout: floor, blocked and success
     cells, furniture footprints, the target (red), the start (blue) and the agent (orange
     arrow along its heading)."""
     env = env.unwrapped
-    cache = getattr(env, "_top_down_cache", None)
+    cache = _STATIC_MAPS.get(env)
     if cache is None or cache[0] is not env.layout or cache[1] != px_per_m:
         cache = (env.layout, px_per_m, _static_map(env, px_per_m))
-        env._top_down_cache = cache
+        _STATIC_MAPS[env] = cache
     img = cache[2].copy()
     start = getattr(env, "start_cell", None)
     if start is not None:

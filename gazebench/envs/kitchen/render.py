@@ -222,6 +222,13 @@ class KitchenRenderer:
         self._layout = None
 
     # ---- layout and camera
+
+    @property
+    def part_geom_ids(self) -> np.ndarray:
+        """The pooled geom id that shows each part of the loaded layout (layout.parts order);
+        rebuilt on every `load`."""
+        return np.asarray(self._geom_ids)
+
     def load(self, layout: Layout) -> None:
         """Show ``layout``: fill the pool's slots with its parts, hide the rest."""
         if layout is self._layout:
