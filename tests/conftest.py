@@ -51,3 +51,23 @@ def restore_argv():
     saved = list(sys.argv)
     yield
     sys.argv[:] = saved
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging_handlers():
+    """An in-process CLI run configures logging (Hydra's job logging), and its console handler
+    holds the stream pytest's capture gave that test; a later test's log line would then hit a
+    closed stream ("--- Logging error ---"). Each test leaves the root logger as it found it."""
+    import logging
+
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level
+    yield
+    for h in root.handlers[:]:
+        if h not in handlers:
+            root.removeHandler(h)
+            h.close()
+    for h in handlers:
+        if h not in root.handlers:
+            root.addHandler(h)
+    root.setLevel(level)
