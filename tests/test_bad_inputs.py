@@ -1,0 +1,134 @@
+"""R2 (issue 11 §3): bad inputs across the commands, as files and values, each a row. Every one
+exits 2 with one line naming the field or file, leaves no run dir, prints no traceback, and
+loses nothing already written (a finished run beside it is untouched).
+
+`tests/test_cli.py::test_bad_input_exits_2_with_one_line_and_no_run_dir` holds the config-value
+rows; this table holds the rest, mostly files: checkpoints, datasets, archives and weights,
+which the fixture below writes.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import tarfile
+from pathlib import Path
+
+import pytest
+import torch
+from test_cli import run_dirs
+
+from gazebench import cli
+
+
+@pytest.fixture
+def bad(tmp_path):
+    """Bad files of every kind a command reads, by name."""
+    d = tmp_path / "bad"
+    d.mkdir()
+    (d / "torn.pt").write_bytes(b"PK\x03\x04 half a checkpoint")
+    torch.save({"weights": 1}, d / "foreign.pt")
+    torch.save({"kind": "image", "model": {}}, d / "gaze_kind.pt")  # a gaze.pt, not a policy
+    torch.save({"kind": "ppo", "x": Path("/")}, d / "pickled.pt")  # an object, not data
+    (d / "empty_dir").mkdir()
+    (d / "not_json.json").write_text("{ not json")
+    (d / "no_lists.json").write_text(json.dumps({"images": {}, "annotations": []}))
+    (d / "weights.pt").write_bytes(b"not a state dict")
+    # an Atari-HEAD root whose meta_data.csv is not the released header
+    (d / "atari_bad_meta").mkdir()
+    (d / "atari_bad_meta" / "meta_data.csv").write_text("GameName,trial\nbreakout,1\n")
+    (d / "atari_bad_meta" / "breakout").mkdir()
+    (d / "atari_no_meta").mkdir()
+    # a SALICON-layout root with no images
+    (d / "salicon_empty" / "images" / "train").mkdir(parents=True)
+    (d / "salicon_empty" / "fixations" / "train").mkdir(parents=True)
+    # a tar with a path that climbs out of the archive
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w:bz2") as tf:
+        info = tarfile.TarInfo("../../evil.png")
+        info.size = 3
+        tf.addfile(info, io.BytesIO(b"abc"))
+    (d / "traversal.tar.bz2").write_bytes(buf.getvalue())
+    return d
+
+
+ROWS = [
+    # checkpoints
+    (["eval", "checkpoint={bad}/torn.pt"], "not a readable checkpoint"),
+    (["eval", "checkpoint={bad}/foreign.pt"], "not a gazebench checkpoint"),
+    (["eval", "checkpoint={bad}/gaze_kind.pt"], "not a PPO policy"),
+    (["eval", "checkpoint={bad}/pickled.pt"], "holds pickled objects that gazebench does not load"),
+    (["eval", "checkpoint={bad}/empty_dir"], "run dir has no checkpoints/latest.pt"),
+    (["eval", "checkpoint={bad}/nope"], "no such file or directory"),
+    (["eval", "policy=random", "checkpoint={bad}/torn.pt"], "policy=random"),
+    (["train-ppo", "resume={bad}/torn.pt"], "resume="),
+    (["train-ppo", "resume={bad}/gaze_kind.pt"], "resume="),
+    (
+        ["train-ppo", "gaze=learned", "fusion=weighted", "gaze.checkpoint={bad}/torn.pt"],
+        "gaze.checkpoint",
+    ),
+    (
+        ["train-ppo", "gaze=learned", "fusion=weighted", "gaze.checkpoint={bad}/nope"],
+        "gaze.checkpoint",
+    ),
+    (["train-tagil", "policy=agil", "gaze.checkpoint={bad}/foreign.pt"], "foreign.pt"),
+    (["train-tagil", "resume={bad}/pickled.pt"], "resume="),
+    # datasets
+    (["train-gaze", "dataset.root={bad}/nope"], "dataset.root"),
+    (["train-gaze", "dataset.root={bad}/salicon_empty"], "salicon_empty"),
+    (
+        ["train-gaze", "model=tgaze", "dataset=atari_head", "dataset.root={bad}/atari_bad_meta"],
+        "meta_data.csv",
+    ),
+    (
+        ["train-gaze", "model=tgaze", "dataset=atari_head", "dataset.root={bad}/atari_no_meta"],
+        "meta_data.csv",
+    ),
+    (["train-tagil", "dataset.root={bad}/atari_bad_meta"], "meta_data.csv"),
+    (["train-tagil", "dataset.game=NoSuchGame"], "dataset.game"),
+    (["train-tagil", "dataset=salicon"], "use dataset=atari_head"),
+    # weights files
+    (["train-ppo", "backbone=resnet18", "backbone.weights={bad}/weights.pt"], "weights.pt"),
+    (["train-ppo", "backbone=resnet18", "backbone.weights={bad}/nope.pt"], "nope.pt"),
+    # ablate and report
+    (["ablate", "ablate.jobs=0"], "ablate.jobs"),
+    (["ablate", "ablation=nope"], "ablation="),
+    (["ablate", "resume={bad}/empty_dir"], "resume="),
+    (["report", "{bad}/empty_dir"], "holds no finished run"),
+    (["report", "{bad}/nope"], "nope"),
+    # data
+    (["data", "action=kitchen-gaze", "n=-3"], "n"),
+    (["data", "action=atari-head-synth", "game=NoSuchGame"], "NoSuchGame"),
+]
+
+
+@pytest.mark.parametrize("argv,needle", ROWS, ids=[" ".join(a)[:60] for a, _ in ROWS])
+def test_bad_file_or_value_exits_2_in_one_line_and_keeps_what_was_written(
+    argv, needle, bad, capsys, runs_dir
+):
+    finished = runs_dir / "train-ppo" / "2026-01-01_00-00-00_finished"  # a run from before
+    (finished / ".hydra").mkdir(parents=True)
+    (finished / "summary.json").write_text('{"frames": 1}')
+    argv = [a.replace("{bad}", str(bad)) for a in argv]
+    try:  # refused before the run (precheck) returns 2; during it, the run exits 2
+        code = cli.main(argv)
+    except SystemExit as e:
+        code = e.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert needle in err, err
+    assert "Traceback" not in err
+    assert run_dirs(runs_dir) == [finished]
+    assert (finished / "summary.json").read_text() == '{"frames": 1}'
+
+
+def test_the_table_and_test_cli_hold_at_least_30_distinct_bad_inputs():
+    import test_cli
+
+    marks = [
+        m
+        for m in test_cli.test_bad_input_exits_2_with_one_line_and_no_run_dir.pytestmark
+        if m.name == "parametrize"
+    ]
+    assert len(ROWS) + len(marks[0].args[1]) >= 30
