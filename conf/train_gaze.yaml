@@ -21,7 +21,7 @@ loss: ${model.default_loss}  # image models: mse (the seed's) | kl; agil and tga
 # tgaze: temporal (its default) | feature | none (see gazebench/gaze/train.py); others: none
 smote: ${oc.select:model.default_smote,none}
 gaze_train:
-  epochs: 10
+  epochs: ${oc.select:model.default_epochs,10}  # the model may set its own (fast_heatmap: 20)
   batch_size: 32
   lr: 1.0e-3
   weight_decay: 0.0       # L2 on all weights (the difficulty head has its own below)

@@ -38,6 +38,9 @@ def test_tiny_run_writes_summary_metrics_and_two_checkpoints(tiny_cfg):
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["frames"] == 256 and summary["updates"] == 4
     assert summary["metrics"] == metrics
+    from gazebench.runtime.provenance import git_commit
+
+    assert summary["git_commit"] == git_commit() and len(summary["git_commit"] or "x" * 40) >= 40
     rows = read_metrics(run_dir / "metrics.jsonl")
     assert [r["step"] for r in rows] == [64, 128, 192, 256]
     for key in ("train/loss_policy", "train/loss_value", "train/entropy", "time/fps"):

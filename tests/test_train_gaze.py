@@ -140,7 +140,11 @@ def test_gaze_pt_rebuilds_the_trained_model_with_no_config(image_run):
     val = SaliconDataset(
         summary["dataset"]["root"], "val", resolution=32, sigma_px=19.0, use_maps=True
     )
-    metrics, _ = evaluate_image_model(model, torch.utils.data.DataLoader(val, batch_size=8), "mse")
+    from conftest import make_cfg
+
+    loss = make_cfg("train_gaze", ["debug=tiny"], run_dir).loss  # the model's default, kl
+    assert loss == "kl"
+    metrics, _ = evaluate_image_model(model, torch.utils.data.DataLoader(val, batch_size=8), loss)
     assert metrics["eval/loss"] == pytest.approx(summary["metrics"]["eval/loss"], rel=1e-5)
 
 

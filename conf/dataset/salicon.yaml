@@ -11,3 +11,6 @@ resolution: ${env.resolution}  # model input and heatmap size; a PPO env using t
 sigma_px: 19.0            # fixation blur in pixels of the original image, where maps/ has no map
 use_maps: true            # prefer maps/ where present
 # generate: the kitchen-gaze keys (conf/kitchen_gaze/default.yaml), used when root is null
+generate:
+  n: 1000                 # images, train + val (the `data kitchen-gaze` default is 200): 5x the
+                          # data lifts CC 0.46 -> 0.53 with kl (docs/results/gaze)

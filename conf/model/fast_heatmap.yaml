@@ -4,4 +4,8 @@ _target_: gazebench.gaze.models.FastHeatmap
 resolution: ${dataset.resolution}
 width: 16
 name: fast_heatmap        # not a constructor argument: the model's name in runs and summaries
-default_loss: mse         # what `loss` defaults to for this model
+# What `loss` and `gaze_train.epochs` default to for this model. kl with 20 epochs on 1000
+# generated images: AUC-Judd 0.806, CC 0.527 on the validation views; the seed's mse with 10
+# epochs on 200: 0.748 / 0.293 (docs/results/gaze).
+default_loss: kl
+default_epochs: 20

@@ -165,11 +165,16 @@ def _json_default(o: Any) -> Any:
 
 
 def write_summary(cfg: DictConfig, metrics: dict, **extra: Any) -> Path:
-    """summary.json: the final metrics plus what is needed to reproduce the run."""
+    """summary.json: the final metrics plus what is needed to reproduce the run: the command,
+    its arguments, the seed, the machine and the git commit of the code (`-dirty` when the
+    checkout had uncommitted changes; null for an installed wheel)."""
+    from gazebench.runtime.provenance import git_commit
+
     payload = {
         "command": OmegaConf.select(cfg, "task_name"),
         "argv": sys.argv,
         "seed": OmegaConf.select(cfg, "seed"),
+        "git_commit": git_commit(),
         "metrics": metrics,
         "machine": machine_info(),
         **extra,
