@@ -10,6 +10,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 import scipy.io
 from hypothesis import HealthCheck, event, given, reject, settings
 from hypothesis import strategies as st
@@ -147,15 +148,6 @@ def test_salicon_json_loads_or_raises_a_dataset_error(doc):
         _loads_or_dataset_error(read_salicon_json, path)
 
 
-@FUZZ
-@given(data=st.binary(max_size=300))
-def test_salicon_json_bytes_load_or_raise_a_dataset_error(data):
-    with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "fixations.json"
-        path.write_bytes(data)
-        _loads_or_dataset_error(read_salicon_json, path)
-
-
 _mat_leaf = st.one_of(
     st.integers(-3, 700),
     st.floats(allow_nan=True, allow_infinity=True, width=64),
@@ -188,13 +180,16 @@ def test_salicon_mat_loads_or_raises_a_dataset_error(content):
         _loads_or_dataset_error(read_salicon_fixations, path)
 
 
+@pytest.mark.parametrize(
+    "loader,name", [(read_salicon_json, "fixations.json"), (read_salicon_fixations, "x.mat")]
+)
 @FUZZ
 @given(data=st.binary(max_size=300))
-def test_salicon_mat_bytes_load_or_raise_a_dataset_error(data):
+def test_salicon_bytes_load_or_raise_a_dataset_error(loader, name, data):
     with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "x.mat"
+        path = Path(d) / name
         path.write_bytes(data)
-        _loads_or_dataset_error(read_salicon_fixations, path)
+        _loads_or_dataset_error(loader, path)
 
 
 def test_bytes_that_are_not_utf8_name_the_file_and_line(tmp_path):
