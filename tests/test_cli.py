@@ -79,6 +79,7 @@ def test_alias_runs_the_same_config(capsys, restore_argv):
     assert "task_name: train-ppo" in alias_out
 
 
+@pytest.mark.slow  # a subprocess of the installed entry point
 def test_installed_entry_point_prints_config():
     exe = Path(sys.executable).parent / "gazebench"
     out = subprocess.run(

@@ -50,6 +50,7 @@ def test_train_ppo_on_cuda_here_exits_2(capsys, runs_dir):
     assert not runs_dir.exists() or not any(runs_dir.rglob("summary.json"))
 
 
+@pytest.mark.slow  # ResNet18 at 224 px config, end to end
 def test_seed000_full_runs_tiny_on_cpu(tmp_path, capsys, runs_dir, restore_argv):
     """The full-size experiment's code path (ResNet18 backbone, weighted fusion, learned gaze,
     train.device=auto), shrunk by debug=tiny to 32 px."""

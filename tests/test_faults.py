@@ -154,6 +154,7 @@ def test_every_state_a_trainer_saves_loads_weights_only(tiny_cfg):
     )
 
 
+@pytest.mark.slow  # a fresh interpreter
 def test_a_fresh_process_evaluates_a_checkpoint(tiny_cfg, tmp_path):
     """Weights-only loading must not depend on what a process happens to have imported: eval
     in a new process loads a train-ppo checkpoint (env state, counters) before building any

@@ -19,6 +19,8 @@ from gazebench.gaze.data import DatasetError
 from gazebench.gaze.data.atari_head import LABEL_HEADER, META_HEADER, AtariHeadDataset
 from gazebench.gaze.data.salicon import read_salicon_fixations, read_salicon_json
 
+pytestmark = pytest.mark.slow  # hypothesis: hundreds of generated files
+
 FUZZ = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 META = ",".join(META_HEADER) + "\nbreakout,100,RZ,0,12,3,180000,null,0.6,0.3,0,False,20\n"
