@@ -34,9 +34,9 @@ test: setup ## run the fast test suite (tiny configs, in-process; a few minutes 
 	$(BIN)/pytest -q
 
 test-slow: setup ## run the slow end-to-end tests (subprocesses, ablations, the wheel); CI runs it after `make test`
-	$(BIN)/pytest -q -m slow
+	$(BIN)/pytest -q -m 'slow and not heavy'
 
-test-all: setup ## run every test, the slow end-to-end ones too
+test-all: setup ## run every test: the slow end-to-end ones and the heavy default-setting runs too
 	$(BIN)/pytest -q -m ""
 
 demo: setup ## the main job: a gaze model, then PPO with weighted gaze fusion, then eval beside random and the oracle

@@ -72,7 +72,7 @@ def test_tagil_target_masks_match_the_reference_construction():
     assert masks[2].sum() > masks[1].sum() and masks[3][0, 0]
 
 
-@pytest.mark.slow  # the default set (3,000 frames at 84 px) and 10 epochs: minutes on one thread
+@pytest.mark.heavy  # the default set (3,000 frames at 84 px) and 10 epochs: minutes on one thread
 def test_default_tgaze_run_learns_to_find_hard_states(tmp_path):
     """`gazebench train-gaze model=tgaze dataset=atari_head` on its defaults: a synthetic set
     with over 100 hard training states and more training than validation frames, on which
