@@ -13,20 +13,12 @@ import sys
 import gazebench  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
 from gazebench.runtime.errors import GazebenchError, one_line
 from gazebench.runtime.paths import CONF_DIR  # re-exported: `gazebench.cli.CONF_DIR` still works
-from gazebench.tasks.registry import TASKS, Task  # noqa: F401  (`cli.TASKS`, `cli.Task` as before)
+from gazebench.tasks.registry import RENAMED_OPTIONS, TASKS, Task  # noqa: F401  (`cli.TASKS`, `cli.Task` as before)
 
 ALIASES = {
     ("train", "ppo"): "train-ppo",
     ("train", "gaze"): "train-gaze",
     ("train", "tagil"): "train-tagil",
-}
-
-# Config options renamed after what they are ({group: {old: new}}). The old spelling still
-# runs: the CLI rewrites it and prints one deprecation line; conf/ keeps the old file as an
-# alias of the new one, for configs that name it.
-RENAMED_OPTIONS = {
-    "reward": {"seed000": "gaze_search"},
-    "ablation": {"seed000": "fusion"},
 }
 
 

@@ -12,6 +12,7 @@ from scipy import stats as sps
 from gazebench.algos import stats
 from gazebench.algos.evaluation import EvalResult
 from gazebench.envs.measures import EPISODE_KEYS
+from gazebench.runtime.errors import ConfigError
 from gazebench.tasks import ablate
 
 
@@ -209,3 +210,25 @@ def test_the_ci_is_over_seeds_not_over_episodes():
     same = np.vstack([np.linspace(0, 1, 50)] * 3)
     tight = stats.interval_estimates(same, reps=500)
     assert tight["mean_lo"] == pytest.approx(tight["mean_hi"])
+
+
+def test_an_ablate_dir_made_under_a_presets_old_name_resumes(tmp_path):
+    """ablation=seed000 is now ablation=fusion: a run dir it made resumes under either name,
+    while another preset's dir is still refused."""
+    from conftest import make_cfg
+    from omegaconf import OmegaConf, open_dict
+
+    old = tmp_path / "old_ablate"
+    (old / ".hydra").mkdir(parents=True)
+    stored = make_cfg("ablate", ["ablation=fusion"], old)
+    with open_dict(stored):
+        stored.ablation.name = "seed000"  # as the preset was called when this dir was made
+    OmegaConf.save(stored, old / ".hydra" / "config.yaml", resolve=False)
+    for name in ("fusion", "seed000"):
+        ablate._check_resume(
+            make_cfg("ablate", [f"ablation={name}", f"resume={old}"], tmp_path / name)
+        )
+    with pytest.raises(ConfigError, match="ablation=seed000, not ablation=fov"):
+        ablate._check_resume(
+            make_cfg("ablate", ["ablation=fov", f"resume={old}"], tmp_path / "fov")
+        )

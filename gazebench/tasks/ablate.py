@@ -43,7 +43,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
-from gazebench.tasks.registry import TASKS
+from gazebench.tasks.registry import RENAMED_OPTIONS, TASKS
 
 log = logging.getLogger(__name__)
 KINDS = ("grid", "ofat")
@@ -330,13 +330,18 @@ def _check_resume(cfg: DictConfig) -> None:
         raise ConfigError(
             f"resume={value}: a {stored.get('task_name')} run dir, not an ablate run dir"
         )
-    if str(stored.ablation.name) != str(cfg.ablation.name):
+    stored_name = RENAMED_OPTIONS["ablation"].get(
+        str(stored.ablation.name), str(stored.ablation.name)
+    )
+    if stored_name != str(cfg.ablation.name):
         raise ConfigError(
             f"resume={value}: that run is ablation={stored.ablation.name}, not ablation={cfg.ablation.name}; "
             "resume it without ablation=, or start a new ablation"
         )
     for key in ("ablation", "overrides", "seed"):
         theirs = OmegaConf.to_container(OmegaConf.create({"v": stored[key]}), resolve=True)["v"]
+        if key == "ablation":  # a run made under a preset's old name is that preset
+            theirs = {**theirs, "name": stored_name}
         ours = OmegaConf.to_container(OmegaConf.create({"v": cfg[key]}), resolve=True)["v"]
         if theirs != ours:
             raise ConfigError(

@@ -52,4 +52,13 @@ TASKS: dict[str, Task] = {
 }
 
 
-__all__ = ["TASKS", "Task"]
+# Config options renamed after what they are ({group: {old: new}}). The old spelling still
+# runs: the CLI rewrites it and prints one deprecation line; conf/ keeps the old file as an
+# alias of the new one, for configs that name it; `ablate resume=` takes a run dir made under
+# the old name.
+RENAMED_OPTIONS = {
+    "reward": {"seed000": "gaze_search"},
+    "ablation": {"seed000": "fusion"},
+}
+
+__all__ = ["RENAMED_OPTIONS", "TASKS", "Task"]
