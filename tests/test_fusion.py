@@ -28,10 +28,38 @@ BACKBONE_CONFS = {p.stem: OmegaConf.load(p) for p in sorted((CONF_DIR / "backbon
 FUSION_CLASSES = {name: get_class(c._target_) for name, c in FUSION_CONFS.items()}
 GAZE_FUSIONS = [cls for cls in FUSION_CLASSES.values() if cls.uses_gaze]
 # (backbone factory from conf/, resolution), each backbone at a small and the default size
-BACKBONES = [
-    pytest.param(instantiate(c), r, id=f"{name}-{r}")
-    for name, c in BACKBONE_CONFS.items()
-    for r in (32, 84)
+
+
+def _one_cell(backbone, resolution: int) -> bool:
+    """Whether the backbone maps a `resolution` input to a 1x1 feature map."""
+    probe = backbone(in_channels=3, resolution=resolution).eval()
+    return probe.features(torch.zeros(1, 3, resolution, resolution)).shape[-2:].numel() == 1
+
+
+_SIZES = [(name, instantiate(c), r) for name, c in BACKBONE_CONFS.items() for r in (32, 84)]
+BACKBONES = [pytest.param(b, r, id=f"{name}-{r}") for name, b, r in _SIZES]
+# A bottleneck on a one-cell feature map is refused (its attention could not use the gaze):
+# tested on its own below, left out of the cases that build the fusion.
+ONE_CELL = [pytest.param(b, r, id=f"{name}-{r}") for name, b, r in _SIZES if _one_cell(b, r)]
+
+
+def _buildable(fusion_name: str) -> list:
+    """The backbone cases a fusion builds on."""
+    if FUSION_CLASSES[fusion_name] is not BottleneckFusion:
+        return BACKBONES
+    return [p for p in BACKBONES if p not in ONE_CELL]
+
+
+FUSION_CASES = [
+    pytest.param(f, *p.values, id=f"{f}-{p.id}")
+    for f in sorted(FUSION_CONFS)
+    for p in _buildable(f)
+]
+GAZE_CASES = [
+    pytest.param(FUSION_CLASSES[f], *p.values, id=f"{FUSION_CLASSES[f].__name__}-{p.id}")
+    for f in sorted(FUSION_CONFS)
+    if FUSION_CLASSES[f].uses_gaze
+    for p in _buildable(f)
 ]
 
 
@@ -40,18 +68,14 @@ def test_conf_offers_the_fusions_and_backbones_of_the_papers():
     assert {"nature_cnn", "resnet18"} <= set(BACKBONE_CONFS)
 
 
-def _fusion_or_refusal(fusion, backbone, resolution):
-    """The fusion built; a bottleneck whose backbone maps the input to one cell must refuse
-    (its attention could not use the gaze), and the test ends there."""
-    build = instantiate(fusion) if OmegaConf.is_config(fusion) else fusion
-    probe = backbone(in_channels=3, resolution=resolution).eval()
-    cells = probe.features(torch.zeros(1, 3, resolution, resolution)).shape[-2:].numel()
-    is_bottleneck = getattr(build, "func", build) is BottleneckFusion
-    if is_bottleneck and cells == 1:
-        with pytest.raises(ConfigError, match="1x1 at resolution"):
-            build(backbone=backbone, resolution=resolution)
-        pytest.skip("refused, as it should be: one feature cell")
-    return build(backbone=backbone, resolution=resolution)
+@pytest.mark.parametrize("backbone,resolution", ONE_CELL)
+def test_bottleneck_refuses_a_one_cell_feature_map(backbone, resolution):
+    with pytest.raises(ConfigError, match="1x1 at resolution"):
+        BottleneckFusion(backbone=backbone, resolution=resolution)
+
+
+def test_some_backbone_size_has_one_cell():  # so the refusal above is exercised
+    assert ONE_CELL
 
 
 def _batch(resolution: int, n: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
@@ -61,13 +85,12 @@ def _batch(resolution: int, n: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
     return rgb, gaze
 
 
-@pytest.mark.parametrize("backbone,resolution", BACKBONES)
-@pytest.mark.parametrize("fusion_name", sorted(FUSION_CONFS))
+@pytest.mark.parametrize("fusion_name,backbone,resolution", FUSION_CASES)
 def test_output_shape(fusion_name, backbone, resolution):
     """Each fusion of conf/ with its YAML defaults on each backbone: the feature size is the
     fusion's own `out_dim` where it has one (bottleneck), else the backbone's."""
     torch.manual_seed(0)
-    fusion = _fusion_or_refusal(FUSION_CONFS[fusion_name], backbone, resolution)
+    fusion = instantiate(FUSION_CONFS[fusion_name])(backbone=backbone, resolution=resolution)
     rgb, gaze = _batch(resolution)
     out = fusion(rgb, gaze)
     expected = FUSION_CONFS[fusion_name].get("out_dim", fusion.backbone.out_dim)
@@ -89,11 +112,10 @@ def _gaze_side_grad(fusion) -> torch.Tensor:
     return torch.cat([p.grad.flatten() for p in fusion.gaze_processor.parameters()])
 
 
-@pytest.mark.parametrize("backbone,resolution", BACKBONES)
-@pytest.mark.parametrize("fusion_cls", GAZE_FUSIONS)
+@pytest.mark.parametrize("fusion_cls,backbone,resolution", GAZE_CASES)
 def test_gradient_reaches_gaze_side(fusion_cls, backbone, resolution):
     torch.manual_seed(0)
-    fusion = _fusion_or_refusal(fusion_cls, backbone, resolution)
+    fusion = fusion_cls(backbone=backbone, resolution=resolution)
     rgb, gaze = _batch(resolution)
     fusion(rgb, gaze).sum().backward()
     grad = _gaze_side_grad(fusion)

@@ -23,8 +23,9 @@ from torchrl.envs import EnvBase
 
 from gazebench.envs.vector import EnvFactory, InProcessVectorEnv
 
-# What a dead worker's pipe raises on the parent's side.
-_DEAD_PIPE = (EOFError, BrokenPipeError, ConnectionResetError, OSError)
+# What a dead worker's pipe raises on the parent's side (BrokenPipeError and
+# ConnectionResetError are OSErrors).
+_DEAD_PIPE = (EOFError, OSError)
 
 
 class WorkerDied(RuntimeError):
@@ -89,7 +90,6 @@ class SubprocVectorEnv(EnvBase):
         self._env_fns, self._kwargs = list(env_fns), kwargs
         self._conns: list[multiprocessing.connection.Connection] = []
         self._procs: list[Any] = []
-        self.restarts = 0
         self._start()
 
     def _start(self) -> None:
@@ -117,7 +117,6 @@ class SubprocVectorEnv(EnvBase):
             conn.close()
         self._conns, self._procs = [], []
         self._start()
-        self.restarts += 1
 
     def worker_pids(self) -> list[int]:
         return [p.pid for p in self._procs]
@@ -136,19 +135,17 @@ class SubprocVectorEnv(EnvBase):
         return td
 
     def _call(self, make: Callable[[int, slice], tuple[str, Any]]) -> list[Any]:
-        i = 0
+        i = 0  # the worker being talked to, for the message
         try:
-            for i, (conn, s) in enumerate(zip(self._conns, self._slices, strict=True)):
-                conn.send(make(i, s))
+            for i, s in enumerate(self._slices):
+                self._conns[i].send(make(i, s))
             out = []
-            for i in range(len(self._conns)):
-                out.append(self._conns[i].recv())
+            for i, conn in enumerate(self._conns):  # noqa: B007 (i names the worker on failure)
+                out.append(conn.recv())
             return out
         except _DEAD_PIPE as e:
-            code = self._procs[i].exitcode if i < len(self._procs) else None
-            raise WorkerDied(
-                f"env worker {i} (pid {self._procs[i].pid}) died (exit code {code})"
-            ) from e
+            p = self._procs[i]
+            raise WorkerDied(f"env worker {i} (pid {p.pid}) died (exit code {p.exitcode})") from e
 
     def _set_seed(self, seed: int | None) -> None:
         base = 0 if seed is None else int(seed)

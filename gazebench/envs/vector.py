@@ -166,10 +166,7 @@ class InProcessVectorEnv(EnvBase):
     def _restore(self, state: dict) -> None:
         for env, s in zip(self.envs, state["envs"], strict=True):
             env.unwrapped.set_state(s)
-        self._trackers = [
-            EpisodeTracker(**t) if isinstance(t, dict) else copy.deepcopy(t)
-            for t in state["trackers"]
-        ]
+        self._trackers = [EpisodeTracker(**copy.deepcopy(t)) for t in state["trackers"]]
         self._seeds = list(state["seeds"])
         self._last_obs[:] = state["last_obs"]
         self._last_info = copy.deepcopy(state["last_info"])

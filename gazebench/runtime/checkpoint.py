@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import pickle
 import shutil
@@ -71,7 +72,7 @@ def load_checkpoint(path: str | Path, field: str = "checkpoint", kind: str | Non
     """Load a checkpoint written by save_checkpoint; a torn or foreign file is a CheckpointError."""
     p = resolve_checkpoint(path, field)
     try:
-        with torch.serialization.safe_globals(_safe_globals()):
+        with torch.serialization.safe_globals(list(_safe_globals())):
             state = torch.load(p, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
         if "Weights only load failed" not in str(e):
@@ -97,7 +98,8 @@ def load_checkpoint(path: str | Path, field: str = "checkpoint", kind: str | Non
     return state
 
 
-def _safe_globals() -> list:
+@functools.cache
+def _safe_globals() -> tuple:
     """What weights_only loading may build beyond torch's own: numpy arrays (RNG states, env
     state). Everything else a gazebench checkpoint holds is tensors and plain data."""
     import numpy as np
@@ -107,7 +109,7 @@ def _safe_globals() -> list:
     except ImportError:  # numpy < 2
         from numpy.core.multiarray import _reconstruct
     dtypes = {type(np.dtype(t)) for t in set(np.sctypeDict.values())}
-    return [np.ndarray, np.dtype, _reconstruct, *dtypes]
+    return (np.ndarray, np.dtype, _reconstruct, *dtypes)
 
 
 def _unsafe_globals(path: Path) -> list[str]:

@@ -479,8 +479,7 @@ class KitchenSearchEnv(gym.Env):
         self._heading, self._pitch = int(state["heading"]), float(state["pitch"])
         self._steps, self._last_blocked = int(state["steps"]), state["last_blocked"]
         self._total_steps = int(state.get("total_steps", 0))
-        prev = state["prev"]
-        self._prev = StepState(**prev) if isinstance(prev, dict) else prev
+        self._prev = None if state["prev"] is None else StepState(**state["prev"])
         self.np_random.bit_generator.state = copy.deepcopy(state["np_random"])
         if state["reward"] is not None:
             self.reward_fn.__dict__.update(copy.deepcopy(state["reward"]))
