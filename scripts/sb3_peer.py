@@ -65,8 +65,8 @@ def main() -> None:
     n = min(eval_envs, args.episodes)
     envs = [make_single_env(env_kwargs(cfg.env), reward_config(cfg.reward)) for _ in range(n)]
 
-    def policy(obs, heat, infos, idx):
-        action, _ = model.predict(obs.numpy(), deterministic=False)
+    def policy(obs, infos, idx):
+        action, _ = model.predict(obs["pixels"].numpy(), deterministic=False)
         return torch.as_tensor(action)
 
     result = evaluate(envs, policy, args.episodes, seed=args.eval_seed)

@@ -112,6 +112,77 @@ def test_train_ppo_fusion_weighted_alone_uses_the_newest_gaze_run(tiny_cfg, tmp_
     assert cfg.gaze.source == "learned"
 
 
+def test_the_run_records_the_gaze_model_it_used_and_eval_reads_that_one(tiny_cfg, tmp_path):
+    """gaze.checkpoint=auto is resolved once, into the run's config: a train-gaze run made
+    after training does not change what eval fuses; and the gaze.pt is read once for the
+    pre-flight check, validate and the env together."""
+    from gazebench.gaze.models import _read_file
+    from gazebench.runtime.hydra_entry import execute
+
+    runs = None
+
+    def gaze_run(name: str) -> Path:
+        d = Path(runs) / "train-gaze" / name
+        d.mkdir(parents=True)
+        torch.save(to_checkpoint(FastHeatmap(resolution=32)), d / "gaze.pt")
+        return d / "gaze.pt"
+
+    cfg = tiny_cfg(["fusion=weighted", "reward.gaze_scale=0.5"])
+    runs = cfg.paths.runs_dir
+    first = gaze_run("2026-01-01_00-00-00_fast_heatmap")
+    _read_file.cache_clear()
+    execute(cfg, train_ppo.run, train_ppo.validate)  # as the CLI runs it, after its pre-flight
+    assert _read_file.cache_info().misses == 1  # one read of gaze.pt for the whole run
+    run_dir = Path(cfg.paths.output_dir)
+    assert cfg.gaze.checkpoint == str(first.resolve())
+    written = OmegaConf.load(run_dir / "config.yaml")
+    assert written.gaze.source == "learned" and written.gaze.checkpoint == str(first.resolve())
+    saved = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=False)
+    assert saved["config"]["gaze"]["checkpoint"] == str(first.resolve())
+
+    newer = gaze_run("2026-01-02_00-00-00_fast_heatmap")
+    newer.touch()
+    ev = tiny_cfg([f"checkpoint={run_dir}", "episodes=2"], sub="eval", config_name="eval")
+    built = []
+    real = evaluate.make_gaze_transform
+
+    def spy(trained, seed, device="cpu"):
+        t = real(trained, seed, device=device)
+        built.append(t.source.path)
+        return t
+
+    evaluate.make_gaze_transform = spy
+    try:
+        evaluate.run(ev)
+    finally:
+        evaluate.make_gaze_transform = real
+    assert built == [first.resolve()]
+
+
+def test_act_samples_or_takes_the_most_likely_action_and_leaves_obs_alone(tiny_cfg):
+    from gazebench.models.factory import make_actor_critic
+
+    cfg = tiny_cfg(["fusion=weighted", "gaze=saliency"])
+    ac = make_actor_critic(cfg, 5)
+    ac.rollout_mode()
+    obs = TensorDict(
+        {
+            "pixels": torch.randint(0, 256, (64, 32, 32, 3), dtype=torch.uint8),
+            "gaze": torch.randint(0, 256, (64, 1, 32, 32), dtype=torch.uint8),
+        },
+        [64],
+    )
+    keys = set(obs.keys())
+    logits = ac.actor.module[0](ac.encoder(obs.clone())["hidden"])
+    assert torch.equal(ac.act(obs, greedy=True), logits.argmax(-1))
+    torch.manual_seed(0)
+    a = ac.act(obs)
+    torch.manual_seed(0)
+    assert torch.equal(a, ac.act(obs)) and set(obs.keys()) == keys
+    torch.manual_seed(1)
+    assert not torch.equal(a, ac.act(obs))  # sampled: 64 draws from ~uniform over 5 actions
+
+
 def test_learned_gaze_of_the_wrong_kind_is_refused(tiny_cfg, tmp_path):
     atari = _gaze_file(tmp_path, AGILGazeNet())
     with pytest.raises(CheckpointError, match="atari"):

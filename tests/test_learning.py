@@ -7,8 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from tensordict import TensorDict
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from gazebench.algos.evaluation import evaluate
 from gazebench.envs.factory import env_kwargs, make_single_env, reward_config
@@ -38,15 +36,15 @@ def test_ppo_beats_random_on_an_easy_layout(tiny_cfg):
     ac.modules().load_state_dict(state["model"])
     envs = [make_single_env(env_kwargs(cfg.env), reward_config(cfg.reward)) for _ in range(4)]
 
-    @torch.no_grad()
-    def greedy(obs, heat, *_):
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
-            return ac.actor(ac.encoder(TensorDict({"pixels": obs}, [obs.shape[0]])))["action"]
+    ac.rollout_mode()
+
+    def greedy(obs, *_):
+        return ac.act(obs, greedy=True)
 
     rng = np.random.default_rng(0)
 
-    def random_policy(obs, heat, *_):
-        return torch.from_numpy(rng.integers(0, state["n_actions"], obs.shape[0]))
+    def random_policy(obs, *_):
+        return torch.from_numpy(rng.integers(0, state["n_actions"], obs.batch_size[0]))
 
     trained = evaluate(envs, greedy, 60, seed=123).summary()["eval/success_rate"]
     baseline = evaluate(envs, random_policy, 60, seed=123).summary()["eval/success_rate"]

@@ -4,19 +4,20 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
+from tensordict import TensorDict
 
 from gazebench.envs.measures import EPISODE_KEYS, EpisodeTracker
+from gazebench.envs.vector import privileged_observations
+from gazebench.gaze.provider import GazeTransform, gaze_iou
 
-# obs batch (B, H, W, 3) uint8, gaze (B, H, W) in [0, 1] or None, the batch's infos and
-# env indices -> actions (B,). Learned policies read only the first two.
-PolicyFn = Callable[[torch.Tensor, torch.Tensor | None, list[dict], list[int]], torch.Tensor]
-# obs batch, their infos, their env indices -> gaze heatmaps (B, H, W) in [0, 1]
-GazeFn = Callable[[torch.Tensor, list[dict], list[int]], torch.Tensor]
+# The batch's observations as the policy network reads them (`pixels` (B, H, W, 3) uint8 and,
+# with a gaze transform, `gaze` (B, 1, H, W) uint8), the batch's infos and env indices ->
+# actions (B,). Learned policies read only the first.
+PolicyFn = Callable[[TensorDict, list[dict], list[int]], torch.Tensor]
 # (env index, episode id, obs, info, gaze heatmap or None)
 FrameHook = Callable[[int, int, np.ndarray, dict, np.ndarray | None], None]
 
@@ -58,20 +59,18 @@ def evaluate(
     episodes: int,
     seed: int,
     on_frame: FrameHook | None = None,
-    gaze: GazeFn | None = None,
-    gaze_threshold: float = 0.3,
+    gaze: GazeTransform | None = None,
 ) -> EvalResult:
     """Run `episodes` episodes split over `envs`; episode k always gets the same layout draw.
 
     Env i is reset with seed `seed + i` once and then continues its own RNG stream, so the set
     of episodes depends only on (seed, number of envs, episodes), never on the policy. Each
     episode records its layout_seed and shortest_path_m, so the runs of two policies can be
-    matched episode by episode. With a gaze source, each episode also reports `gaze_iou`: the
-    mean IoU of the heatmap with the target mask over the steps where the target is visible
-    (the gaze-object alignment).
+    matched episode by episode. With a gaze transform (training's, from
+    `make_gaze_transform`), each batch gets its `gaze` entry from it, and each episode also
+    reports `gaze_iou`: the mean IoU of the heatmap with the target mask, at the transform's
+    threshold, over the steps where the target is visible (the gaze-object alignment).
     """
-    from gazebench.gaze.provider import gaze_iou
-
     n = len(envs)
     per_env = [episodes // n + (1 if i < episodes % n else 0) for i in range(n)]
     trackers = [EpisodeTracker() for _ in range(n)]
@@ -89,11 +88,24 @@ def evaluate(
             starts[i] = _episode_start(infos[i])
     active = [i for i in range(n) if per_env[i] > 0]
     while active:
-        batch = torch.from_numpy(np.stack([obs[i] for i in active]))
-        heat = gaze(batch, [infos[i] for i in active], active) if gaze is not None else None
-        if heat is not None:
-            masks = torch.from_numpy(np.stack([infos[i]["target_mask"] for i in active]))
-            frame_iou = gaze_iou(heat, masks, gaze_threshold)
+        batch_infos = [infos[i] for i in active]
+        td = TensorDict(
+            {"pixels": torch.from_numpy(np.stack([obs[i] for i in active]))},
+            batch_size=[len(active)],
+        )
+        heat = None
+        if gaze is not None:
+            td.update(
+                privileged_observations(
+                    [envs[i] for i in active],
+                    batch_infos,
+                    with_mask=True,
+                    with_segmentation=gaze.source.needs_segmentation,
+                )
+            )
+            heat = gaze.annotate(td)
+            masks = td["target_mask"]
+            frame_iou = gaze_iou(heat, masks, gaze.threshold)
             for k, i in enumerate(active):
                 if masks[k].any():
                     ious[i].append(float(frame_iou[k]))
@@ -102,7 +114,7 @@ def evaluate(
                 on_frame(
                     i, episode_id[i], obs[i], infos[i], None if heat is None else heat[k].numpy()
                 )
-        actions = policy(batch, heat, [infos[i] for i in active], active).cpu().numpy()
+        actions = policy(td, batch_infos, active).cpu().numpy()
         still = []
         for a, i in zip(actions, active, strict=True):
             obs[i], r, term, trunc, infos[i] = envs[i].step(int(a))
@@ -139,7 +151,7 @@ def random_policy(n_actions: int, seed: int) -> PolicyFn:
     """Uniform random actions from a generator of its own (the envs' RNG stays untouched)."""
     rng = np.random.default_rng(seed)
 
-    def act(obs: torch.Tensor, heat: Any, infos: list[dict], idx: list[int]) -> torch.Tensor:
+    def act(obs: TensorDict, infos: list[dict], idx: list[int]) -> torch.Tensor:
         return torch.from_numpy(rng.integers(0, n_actions, len(idx)))
 
     return act
@@ -151,7 +163,7 @@ def oracle_policy(envs: Sequence[gym.Env]) -> PolicyFn:
 
     oracles = [GreedyOracle(env) for env in envs]
 
-    def act(obs: torch.Tensor, heat: Any, infos: list[dict], idx: list[int]) -> torch.Tensor:
+    def act(obs: TensorDict, infos: list[dict], idx: list[int]) -> torch.Tensor:
         return torch.tensor([oracles[i].act(info) for info, i in zip(infos, idx, strict=True)])
 
     return act

@@ -21,15 +21,8 @@ def make_ppo_env(cfg: DictConfig, seed: int, device: Any = "cpu", **overrides: A
     The envs render on the CPU; a learned gaze model runs on `device` (the policy's)."""
     from torchrl.envs import TransformedEnv
 
-    from gazebench.gaze.provider import GazeTransform, make_gaze_source, needs
+    from gazebench.gaze.provider import make_gaze_transform, needs
 
     env = make_vector_env(cfg.env, cfg.reward, seed=seed, **needs(cfg), **overrides)
-    source = make_gaze_source(
-        cfg.gaze, int(cfg.env.resolution), seed, runs_dir=str(cfg.paths.runs_dir), device=device
-    )
-    if source is None:
-        return env
-    reward = cfg.reward
-    return TransformedEnv(
-        env, GazeTransform(source, reward.get("gaze_scale", 0.0), reward.get("gaze_threshold", 0.3))
-    )
+    transform = make_gaze_transform(cfg, seed, device=device)
+    return env if transform is None else TransformedEnv(env, transform)

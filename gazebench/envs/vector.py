@@ -35,6 +35,26 @@ INFO_KEYS: dict[str, torch.dtype] = {
 }
 
 
+def privileged_observations(
+    envs: Sequence[gym.Env], infos: Sequence[dict], with_mask: bool, with_segmentation: bool
+) -> dict[str, torch.Tensor]:
+    """The privileged entries of a batch of observations: `target_mask` (B, H, W) bool from
+    the infos, and `segmentation` (B, H, W) int32, each pixel's part kind (gaze=observer).
+    The vector envs and eval's loop build them here, the same way."""
+    out: dict[str, torch.Tensor] = {}
+    if with_mask:
+        out["target_mask"] = torch.from_numpy(
+            np.stack([info["target_mask"] for info in infos]).astype(bool)
+        )
+    if with_segmentation:
+        from gazebench.envs.part_kinds import part_kind_map
+
+        out["segmentation"] = torch.from_numpy(
+            np.stack([part_kind_map(e) for e in envs]).astype(np.int32)
+        )
+    return out
+
+
 class InProcessVectorEnv(EnvBase):
     """N envs in this process, batch_size [N]. Observations are uint8 HxWx3 `pixels`."""
 
@@ -128,16 +148,11 @@ class InProcessVectorEnv(EnvBase):
         for key, dtype in INFO_KEYS.items():
             vals = [self._last_info[i].get(key, 0) for i in range(n)]
             data[key] = torch.tensor(vals, dtype=dtype)
-        if self.with_mask:
-            data["target_mask"] = torch.from_numpy(
-                np.stack([self._last_info[i]["target_mask"] for i in range(n)]).astype(bool)
+        data.update(
+            privileged_observations(
+                self.envs, self._last_info, self.with_mask, self.with_segmentation
             )
-        if self.with_segmentation:
-            from gazebench.envs.part_kinds import part_kind_map
-
-            data["segmentation"] = torch.from_numpy(
-                np.stack([part_kind_map(e) for e in self.envs]).astype(np.int32)
-            )
+        )
         if fresh:
             for k in EPISODE_KEYS:
                 data[f"episode_{k}"] = torch.zeros(n, dtype=torch.float32)

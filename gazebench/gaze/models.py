@@ -13,6 +13,7 @@ holds the model's name, its constructor arguments and its state dict (a run's `g
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Sequence
@@ -432,8 +433,9 @@ def from_checkpoint(
         source = str(path)
         if not path.is_file():
             raise CheckpointError(f"{source}: no such file")
+        stat = path.stat()
         try:
-            checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+            checkpoint = _read_file(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
         except Exception as e:  # torch raises several types for a corrupt or foreign file
             raise CheckpointError(
                 f"{source}: not a readable checkpoint ({type(e).__name__})"
@@ -459,6 +461,14 @@ def from_checkpoint(
         detail = " ".join(str(e).split())[:200]
         raise CheckpointError(f"{source}: cannot rebuild {name}: {detail}") from e
     return model.eval()
+
+
+@functools.lru_cache(maxsize=4)
+def _read_file(path: str, mtime_ns: int, size: int) -> Any:
+    """A gaze.pt read once per process for each version of the file (keyed by its mtime and
+    size): train-ppo's pre-flight check, its env and a gaze reward all build their model from
+    the one read. Models copy the tensors in `load_state_dict`, so sharing them is safe."""
+    return torch.load(path, map_location="cpu", weights_only=True)
 
 
 __all__ = [

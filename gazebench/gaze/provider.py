@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, open_dict
+from omegaconf import DictConfig, OmegaConf, open_dict
 from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite
 from torchrl.envs import Transform
@@ -164,6 +164,23 @@ def resolve_auto_source(cfg: DictConfig) -> str:
     return cfg.gaze.source
 
 
+def resolve_gaze(cfg: DictConfig) -> str:
+    """Resolve the gaze block once, in place: `gaze.source=auto` becomes a source, and a
+    learned source's `gaze.checkpoint` (a run dir or `auto`) becomes the absolute path of the
+    gaze.pt it names. The run's config then says which model it used, and every later step
+    (the env, the checkpoint, eval) reads that path instead of looking it up again.
+    Resolving a resolved config changes nothing."""
+    source = resolve_auto_source(cfg)
+    if source == "learned":
+        path = resolve_gaze_checkpoint(
+            cfg.gaze.get("checkpoint"),
+            runs_dir=str(OmegaConf.select(cfg, "paths.runs_dir") or "runs"),
+        )
+        with open_dict(cfg):
+            cfg.gaze.checkpoint = str(path.resolve())
+    return source
+
+
 def make_gaze_source(
     gaze_cfg: DictConfig,
     resolution: int,
@@ -188,6 +205,11 @@ def make_gaze_source(
     return ObserverGaze(gaze_cfg.get("observer"), seed)
 
 
+def quantize_gaze(heat: torch.Tensor) -> torch.Tensor:
+    """Heatmaps (..., H, W) in [0, 1] as the policy sees them: uint8 (..., 1, H, W), 255 = 1.0."""
+    return (heat.clamp(0, 1) * 255).round().to(torch.uint8).unsqueeze(-3)
+
+
 def gaze_iou(gaze: torch.Tensor, mask: torch.Tensor, threshold: float) -> torch.Tensor:
     """IoU of the thresholded heatmap with the target mask, per frame (0 where both are empty)."""
     return iou_at(gaze.float(), mask.float(), threshold=threshold).float().reshape(gaze.shape[0])
@@ -204,21 +226,18 @@ class GazeTransform(Transform):
             float(threshold),
         )
 
-    def _gaze(self, td: TensorDictBase) -> torch.Tensor:
+    def annotate(self, td: TensorDictBase) -> torch.Tensor:
+        """Write `gaze` (uint8) next to `pixels` in `td`; return the float heatmaps (N, H, W)
+        that it quantises, for the gaze reward and for eval's gaze-object IoU."""
         pixels = td["pixels"]
         heat = self.source(
             pixels.reshape(-1, *pixels.shape[-3:]), td.reshape(-1) if td.batch_dims else td
         )
-        td["gaze"] = (
-            (heat.clamp(0, 1) * 255)
-            .round()
-            .to(torch.uint8)
-            .reshape(*pixels.shape[:-3], 1, *pixels.shape[-3:-1])
-        )
+        td["gaze"] = quantize_gaze(heat).reshape(*pixels.shape[:-3], 1, *pixels.shape[-3:-1])
         return heat
 
     def _call(self, next_td: TensorDictBase) -> TensorDictBase:
-        heat = self._gaze(next_td)
+        heat = self.annotate(next_td)
         if self.reward_scale > 0:
             mask = next_td["target_mask"].reshape(heat.shape)
             bonus = self.reward_scale * gaze_iou(heat, mask, self.threshold)
@@ -231,7 +250,7 @@ class GazeTransform(Transform):
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
-        self._gaze(tensordict_reset)
+        self.annotate(tensordict_reset)
         return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
@@ -243,8 +262,27 @@ class GazeTransform(Transform):
         return observation_spec
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        self._gaze(tensordict)
+        self.annotate(tensordict)
         return tensordict
+
+
+def make_gaze_transform(
+    cfg: DictConfig, seed: int, device: torch.device | str = "cpu"
+) -> GazeTransform | None:
+    """The gaze transform of a train-ppo config (its `gaze` and `reward` blocks), or None for
+    `gaze=none`. Training puts it on the batched env; eval calls its `annotate` on each batch
+    of observations, so both quantise and reward the same way."""
+    source = make_gaze_source(
+        cfg.gaze,
+        int(cfg.env.resolution),
+        seed,
+        runs_dir=str(OmegaConf.select(cfg, "paths.runs_dir") or "runs"),
+        device=device,
+    )
+    if source is None:
+        return None
+    reward = cfg.reward
+    return GazeTransform(source, reward.get("gaze_scale", 0.0), reward.get("gaze_threshold", 0.3))
 
 
 def needs(cfg: DictConfig) -> dict[str, Any]:

@@ -12,7 +12,9 @@ from dataclasses import dataclass
 
 import torch
 import torch.nn as nn
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import ProbabilisticActor, ValueOperator
 
 from gazebench.models.fusion import Fusion
@@ -104,6 +106,16 @@ class ActorCritic:
 
     def modules(self) -> nn.ModuleDict:
         return nn.ModuleDict({"encoder": self.encoder, "actor": self.actor, "critic": self.critic})
+
+    @torch.no_grad()
+    def act(self, obs: TensorDictBase, greedy: bool = False) -> torch.Tensor:
+        """Actions (B,) for a batch of observations (`pixels`, and `gaze` where the fusion
+        reads it), sampled from the policy or, with `greedy`, its most likely ones. The
+        network's mode is the caller's: `rollout_mode()` first for eval. `obs` is not
+        modified."""
+        mode = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
+        with set_exploration_type(mode):
+            return self.actor(self.encoder(obs.select(*self.encoder.in_keys)))["action"]
 
     def rollout_mode(self) -> None:
         """Eval mode for collecting (and for GAE's extra values): BatchNorm reads its running

@@ -107,6 +107,7 @@ def execute(cfg: DictConfig, run: RunFn, validate: ValidateFn = None) -> dict:
     try:
         if validate is not None:
             validate(cfg)
+        write_run_config(cfg)
         metrics = run(cfg)
     except GazebenchError as e:
         remove_failed_run_dir(run_dir)
@@ -128,6 +129,22 @@ def execute(cfg: DictConfig, run: RunFn, validate: ValidateFn = None) -> dict:
         raise SystemExit(130) from None
     print(f"run_dir={run_dir}", flush=True)
     return metrics
+
+
+RUN_CONFIG = "config.yaml"
+
+
+def write_run_config(cfg: DictConfig) -> Path:
+    """`<run dir>/config.yaml`: the config as the run uses it, after validation has resolved
+    what the composed one leaves open (`gaze.source=auto`, `gaze.checkpoint=auto` become the
+    source and the gaze.pt path). `.hydra/config.yaml` keeps the config as composed."""
+    path = Path(cfg.paths.output_dir) / RUN_CONFIG
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(OmegaConf.to_yaml(cfg))
+    os.replace(tmp, path)
+    return path
 
 
 def hydra_main(conf_dir: Path, config_name: str, run: RunFn, validate: ValidateFn = None) -> int:

@@ -14,10 +14,10 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from gazebench.algos.evaluation import GazeFn, PolicyFn, evaluate, oracle_policy, random_policy
+from gazebench.algos.evaluation import PolicyFn, evaluate, oracle_policy, random_policy
 from gazebench.envs.factory import env_kwargs, make_single_env, reward_config, validate_env_config
+from gazebench.gaze.provider import GazeTransform, make_gaze_transform
 from gazebench.models.factory import make_actor_critic
 from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import ConfigError
@@ -130,12 +130,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     metrics: dict[str, float] = {}
     episodes: dict[str, list[dict]] = {}
     builders = {
-        "trained": lambda: _trained_policy(cfg, state, envs),
-        "random": lambda: (random_policy(envs[0].action_space.n, int(cfg.seed)), None, 0.0),
-        "greedy_oracle": lambda: (oracle_policy(envs), None, 0.0),
+        "trained": lambda: _trained_policy(cfg, state),
+        "random": lambda: (random_policy(envs[0].action_space.n, int(cfg.seed)), None),
+        "greedy_oracle": lambda: (oracle_policy(envs), None),
     }
     for k, (policy_name, prefix) in enumerate(runs):
-        policy, gaze, threshold = builders[policy_name]()
+        policy, gaze = builders[policy_name]()
         result = evaluate(
             envs,
             policy,
@@ -143,7 +143,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             seed=int(cfg.seed),
             on_frame=video.frame if video is not None and k == 0 else None,
             gaze=gaze,
-            gaze_threshold=threshold,
         )
         summary = result.summary()  # eval/<measure>
         metrics.update({f"{prefix}/{key.split('/', 1)[1]}": v for key, v in summary.items()})
@@ -180,55 +179,24 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     return metrics
 
 
-def _trained_policy(
-    cfg: DictConfig, state: dict, envs: list
-) -> tuple[PolicyFn, GazeFn | None, float]:
-    """The checkpoint's actor (and its gaze source) as the eval loop's policy."""
+def _trained_policy(cfg: DictConfig, state: dict) -> tuple[PolicyFn, GazeTransform | None]:
+    """The checkpoint's actor and its gaze transform, built by training's own factories."""
     trained = OmegaConf.create(state["config"])
     device = resolve_device(cfg.get("device"), "device")
     ac = make_actor_critic(trained, int(state["n_actions"]), device=device)
     ac.modules().load_state_dict(state["model"])
     ac.rollout_mode()
-    mode = ExplorationType.DETERMINISTIC if cfg.policy_mode == "greedy" else ExplorationType.RANDOM
-    source = eval_gaze_source(trained, state, int(cfg.seed), device)
-
-    @torch.no_grad()
-    def policy(obs: torch.Tensor, heat: torch.Tensor | None, *_: Any) -> torch.Tensor:
-        td = TensorDict({"pixels": obs}, batch_size=[obs.shape[0]])
-        if heat is not None:
-            td["gaze"] = (heat.clamp(0, 1) * 255).round().to(torch.uint8).unsqueeze(1)
-        with set_exploration_type(mode):
-            if device.type != "cpu":
-                td = td.to(device)
-            return ac.actor(ac.encoder(td))["action"].cpu()
-
-    from gazebench.envs.part_kinds import part_kind_map
-
-    def gaze_fn(obs: torch.Tensor, infos: list[dict], idx: list[int]) -> torch.Tensor:
-        extras = None
-        if source.needs_segmentation:
-            seg = np.stack([part_kind_map(envs[i]) for i in idx]).astype(np.int32)
-            masks = np.stack([info["target_mask"] for info in infos])
-            extras = TensorDict(
-                {"segmentation": torch.from_numpy(seg), "target_mask": torch.from_numpy(masks)},
-                batch_size=[len(idx)],
-            )
-        return source(obs, extras)
-
-    threshold = float(trained.reward.get("gaze_threshold", 0.3))
-    return policy, gaze_fn if source is not None else None, threshold
-
-
-def eval_gaze_source(trained: DictConfig, state: dict, seed: int, device: Any = "cpu"):
-    """The gaze source the policy was trained with (a learned one from the same gaze.pt)."""
-    from gazebench.gaze.provider import make_gaze_source
-
+    greedy = cfg.policy_mode == "greedy"
     gaze_cfg = trained.get("gaze") or OmegaConf.create({"source": "none"})
-    if gaze_cfg.source == "learned":
-        gaze_cfg = OmegaConf.merge(
-            gaze_cfg, {"checkpoint": state.get("gaze_checkpoint") or gaze_cfg.checkpoint}
-        )
-    return make_gaze_source(gaze_cfg, int(trained.env.resolution), seed, device=device)
+    # A run made before the config recorded the resolved gaze.pt kept its path beside it.
+    if gaze_cfg.get("source") == "learned" and state.get("gaze_checkpoint"):
+        trained.gaze.checkpoint = state["gaze_checkpoint"]
+    transform = make_gaze_transform(trained, int(cfg.seed), device=device)
+
+    def policy(obs: TensorDict, *_: Any) -> torch.Tensor:
+        return ac.act(obs.to(device) if device.type != "cpu" else obs, greedy=greedy).cpu()
+
+    return policy, transform
 
 
 def task_note(env_cfg: DictConfig) -> str | None:

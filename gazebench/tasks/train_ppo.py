@@ -14,7 +14,7 @@ from omegaconf import DictConfig
 from gazebench.algos import ppo
 from gazebench.algos.ppo_env import make_ppo_env
 from gazebench.envs.factory import validate_env_config
-from gazebench.gaze.provider import resolve_auto_source
+from gazebench.gaze.provider import resolve_gaze
 from gazebench.models.factory import make_actor_critic
 from gazebench.models.policy import PRECISIONS
 from gazebench.runtime.checkpoint import (
@@ -74,7 +74,7 @@ def validate_gaze(cfg: DictConfig) -> None:
     from gazebench.gaze.provider import SOURCES, make_gaze_source
     from gazebench.models.factory import validate_fusion
 
-    resolve_auto_source(cfg)
+    resolve_gaze(cfg)
     source = require_choice(cfg, "gaze.source", SOURCES)
     scale = require_number(cfg, "reward.gaze_scale", low=0.0)
     require_number(cfg, "reward.gaze_threshold", 0.0, 1.0)
@@ -99,7 +99,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     seed_everything(int(cfg.seed))
-    resolve_auto_source(cfg)
+    resolve_gaze(cfg)  # a no-op after validate: the config already names the gaze.pt
     resume = (
         load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND) if cfg.resume else None
     )
@@ -108,7 +108,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
     device = resolve_device(cfg.train.get("device"), "train.device")
     env = make_ppo_env(cfg, seed=int(cfg.seed), device=device)
-    gaze_checkpoint = _gaze_checkpoint_of(env)
     n_actions = int(env.action_spec.space.n)
     ac = make_actor_critic(cfg, n_actions, device=device)
     log.info(
@@ -145,7 +144,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "rng": rng_state(),
             "env_state": env.get_state() if hasattr(env, "get_state") else None,
             "n_actions": n_actions,
-            "gaze_checkpoint": gaze_checkpoint,
         }
         path = save_checkpoint(ckpt_dir / f"update_{s.update:06d}.pt", payload)
         point_latest(path)
@@ -206,16 +204,6 @@ def time_split(state: ppo.PPOState) -> dict[str, float]:
     total = state.wall_s or 1.0
     out.update({f"{k[:-2]}_fraction": v / total for k, v in list(out.items())})
     return out
-
-
-def _gaze_checkpoint_of(env: Any) -> str | None:
-    """The gaze.pt a learned gaze source loaded, recorded so eval uses the very same model."""
-    from gazebench.gaze.provider import GazeTransform, LearnedGaze
-
-    t = getattr(env, "transform", None)
-    if isinstance(t, GazeTransform) and isinstance(t.source, LearnedGaze):
-        return str(t.source.path)
-    return None
 
 
 def load_policy_checkpoint(path: str, field: str = "checkpoint") -> dict:
