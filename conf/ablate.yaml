@@ -22,6 +22,9 @@ ablate:
   # runs at a time, each in its own process with cores // jobs threads. 2 x 1 thread beat
   # 1 x 2 threads 3.8x on the 2-core Xeon (scripts/measure_ablate_jobs.py; re-measure yours)
   jobs: 2
+  # torch threads of each run (every command's own threads key); null = cores // jobs. Set it to
+  # leave cores free on a shared machine: ablate.jobs=1 ablate.threads=1 uses one core.
+  threads: null
   estimate: true          # time a short warm-up of the first train-ppo run; print the estimate
   ci: 0.95                # bootstrap confidence level of every CI in the tables and curves
   bootstrap_reps: 2000

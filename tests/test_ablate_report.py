@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from gazebench import cli
+from gazebench.tasks import ablate
 
 ROOT = Path(__file__).resolve().parent.parent
 # 2 cells (fov 30 and 90) x 2 seeds, 2 eval episodes each, at debug=tiny's 32 px
@@ -132,6 +133,14 @@ def test_more_jobs_than_runs_is_a_warning_and_the_grid_runs(resumed):
     summary = json.loads((resumed["run_dir"] / "summary.json").read_text())
     assert summary["jobs"] == 4 - len(resumed["before"])  # one process per remaining run
     assert summary["threads_per_job"] == max(1, (os.cpu_count() or 1) // summary["jobs"])
+
+
+def test_ablate_threads_caps_every_run_and_null_splits_the_cores():
+    assert ablate.threads_per_job(None, 2, cores=8) == 4
+    assert ablate.threads_per_job(None, 4, cores=2) == 1
+    assert ablate.threads_per_job(1, 1, cores=8) == 1  # one core left free for other work
+    assert ablate._threads(None, ablate.threads_per_job(1, 1, cores=8)) == 1
+    assert ablate._threads(4, ablate.threads_per_job(2, 1, cores=8)) == 2
 
 
 def test_estimate_is_printed_before_the_first_run_and_the_wall_time_at_the_end(resumed):

@@ -92,6 +92,7 @@ ROWS = [
     (["train-ppo", "backbone=resnet18", "backbone.weights={bad}/nope.pt"], "nope.pt"),
     # ablate and report
     (["ablate", "ablate.jobs=0"], "ablate.jobs"),
+    (["ablate", "ablate.threads=0"], "ablate.threads"),
     (["ablate", "ablation=nope"], "ablation="),
     (["ablate", "resume={bad}/empty_dir"], "resume="),
     (["report", "{bad}/empty_dir"], "holds no finished run"),

@@ -250,6 +250,14 @@ def validate(cfg: DictConfig) -> None:
     jobs = OmegaConf.select(cfg, "ablate.jobs")
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ConfigError(f"ablate.jobs={jobs!r}: must be an integer >= 1 (runs at a time)")
+    per_job = OmegaConf.select(cfg, "ablate.threads")
+    if per_job is not None and (
+        isinstance(per_job, bool) or not isinstance(per_job, int) or per_job < 1
+    ):
+        raise ConfigError(
+            f"ablate.threads={per_job!r}: must be null (the cores shared between the jobs) "
+            "or an integer >= 1 (torch threads of each run)"
+        )
     if cfg.get("resume"):
         _check_resume(cfg)
     for override in cfg.get("overrides") or []:
@@ -436,7 +444,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     total = sum(len(jobs) for _, _, jobs in plan)
     pending = [j for _, _, jobs in plan for j in jobs if not _finished(j.dir, j.evaluate)]
     width = min(int(opts.jobs), max(1, len(pending)))
-    threads = max(1, (os.cpu_count() or 1) // width)
+    threads = threads_per_job(opts.get("threads"), width)
     biggest = max(len(jobs) for _, _, jobs in plan)
     if int(opts.jobs) > biggest:
         log.warning(
@@ -613,6 +621,14 @@ def _source_run(
             f"ablation checkpoint_from: no run of study {src.study!r} matches {dict(want)}"
         )
     return str(same_seed[0]["run_dir"])
+
+
+def threads_per_job(setting: int | None, width: int, cores: int | None = None) -> int:
+    """Each run's share of torch threads: `ablate.threads`, or (null) the cores split between
+    the `width` runs at a time."""
+    if setting is not None:
+        return int(setting)
+    return max(1, (cores or os.cpu_count() or 1) // width)
 
 
 def _threads(value: Any, per_job: int) -> int:
