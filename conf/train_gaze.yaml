@@ -25,6 +25,7 @@ gaze_train:
   batch_size: 32
   lr: 1.0e-3
   weight_decay: 0.0       # L2 on all weights (the difficulty head has its own below)
+  hflip: false            # image models: mirror each training image and its map with p = 0.5
   threads: null           # torch threads; null = all cores
   device: cpu             # cpu | cuda | cuda:<index> | auto (CUDA if there is one)
   tensorboard: true

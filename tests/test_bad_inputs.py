@@ -34,6 +34,9 @@ def bad(tmp_path):
     (d / "not_json.json").write_text("{ not json")
     (d / "no_lists.json").write_text(json.dumps({"images": {}, "annotations": []}))
     (d / "weights.pt").write_bytes(b"not a state dict")
+    from gazebench.models.backbones import NatureCNN
+
+    torch.save(NatureCNN(resolution=32).state_dict(), d / "nature_cnn_weights.pt")
     # an Atari-HEAD root whose meta_data.csv is not the released header
     (d / "atari_bad_meta").mkdir()
     (d / "atari_bad_meta" / "meta_data.csv").write_text("GameName,trial\nbreakout,1\n")
@@ -90,6 +93,14 @@ ROWS = [
     # weights files
     (["train-ppo", "backbone=resnet18", "backbone.weights={bad}/weights.pt"], "weights.pt"),
     (["train-ppo", "backbone=resnet18", "backbone.weights={bad}/nope.pt"], "nope.pt"),
+    (  # a file for another architecture: its first missing and unexpected keys
+        ["train-ppo", "backbone=resnet18", "backbone.weights={bad}/nature_cnn_weights.pt"],
+        "not a resnet18 state dict (",
+    ),
+    (
+        ["train-ppo", "backbone=dino_vits16", "env.resolution=32", "backbone.weights=imagenet"],
+        "has no torchvision",
+    ),
     # ablate and report
     (["ablate", "ablate.jobs=0"], "ablate.jobs"),
     (["ablate", "ablate.threads=0"], "ablate.threads"),

@@ -99,6 +99,23 @@ def _write_corrupt(path: Path) -> Path:
     [
         (["train-ppo", "fusion=nope"], "none"),
         (["train-ppo", "backbone=vgg"], "nature_cnn, resnet18"),
+        # capabilities and shapes, checked at config time (issue 9 §1, §6)
+        (
+            ["train-ppo", "fusion=channel", "gaze=saliency", "backbone=vit_b_16"],
+            "fusion=channel needs a backbone with conv1 surgery, which ViTBackbone has not; "
+            "backbones that have it: convnext_tiny, efficientnet_b0, impala, nature_cnn",
+        ),
+        (
+            ["train-ppo", "fusion=bottleneck", "gaze=saliency", "backbone=dino_vits16"],
+            "needs a backbone with a spatial feature map",
+        ),
+        (["train-ppo", "backbone=vit_b_16", "env.resolution=84"], "multiple of 16"),
+        (
+            ["train-ppo", "backbone.frozen=true", "fusion=weighted", "gaze=saliency"],
+            "use fusion=none",
+        ),
+        (["train-ppo", "backbone.frozen=maybe"], "backbone.frozen='maybe'"),
+        (["train-ppo", "backbone=resnet18", "backbone.arch=resnet101"], "backbone.arch"),
         (["train-ppo", "env=atari2600"], "kitchen"),
         (["train-ppo", "env.fov_deg=0"], "env.fov_deg"),
         (["train-ppo", "env.resolution=-1"], "env.resolution"),

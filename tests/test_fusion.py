@@ -9,7 +9,7 @@ import torch
 from hydra.utils import get_class, instantiate
 from omegaconf import OmegaConf
 
-from gazebench.models.backbones import NatureCNN, ResNetBackbone
+from gazebench.models.backbones import SPATIAL, NatureCNN, ResNetBackbone
 from gazebench.models.fusion import (
     BottleneckFusion,
     ChannelFusion,
@@ -36,27 +36,60 @@ def _one_cell(backbone, resolution: int) -> bool:
     return probe.features(torch.zeros(1, 3, resolution, resolution)).shape[-2:].numel() == 1
 
 
-_SIZES = [(name, instantiate(c), r) for name, c in BACKBONE_CONFS.items() for r in (32, 84)]
-BACKBONES = [pytest.param(b, r, id=f"{name}-{r}") for name, b, r in _SIZES]
+def _factory(conf):
+    """A backbone YAML as its partial, without the keys that say how the policy uses it."""
+    return instantiate({k: v for k, v in conf.items() if k != "frozen"})
+
+
+# The small CNNs at a small and the default size; the ImageNet-sized nets (tested one by one
+# in test_backbones.py) at the small size only, where a fusion's build and pass are quick.
+_SMALL = ("nature_cnn", "impala", "resnet18")
+_SIZES = [
+    (name, _factory(c), get_class(c._target_), r)
+    for name, c in BACKBONE_CONFS.items()
+    for r in ((32, 84) if name in _SMALL else (32,))
+]
+
+
+def _param(name: str, b, r: int):
+    """A case; those of the ImageNet-sized nets take seconds each, so `make test-slow` runs them."""
+    marks = () if name in _SMALL else (pytest.mark.slow,)
+    return pytest.param(b, r, id=f"{name}-{r}", marks=marks)
+
+
+BACKBONES = [_param(name, b, r) for name, b, _, r in _SIZES]
 # A bottleneck on a one-cell feature map is refused (its attention could not use the gaze):
 # tested on its own below, left out of the cases that build the fusion.
-ONE_CELL = [pytest.param(b, r, id=f"{name}-{r}") for name, b, r in _SIZES if _one_cell(b, r)]
+# (The ImageNet-sized nets reduce by 32, so at 32 px their maps are all one cell: they are not
+# built here at collection, and bottleneck is not built on them.)
+ONE_CELL = [
+    pytest.param(b, r, id=f"{name}-{r}")
+    for name, b, cls, r in _SIZES
+    if name in _SMALL and SPATIAL in cls.capabilities and _one_cell(b, r)
+]
 
 
 def _buildable(fusion_name: str) -> list:
-    """The backbone cases a fusion builds on."""
-    if FUSION_CLASSES[fusion_name] is not BottleneckFusion:
-        return BACKBONES
-    return [p for p in BACKBONES if p not in ONE_CELL]
+    """The backbone cases a fusion builds on: those with the capabilities it requires (the
+    others are refused at config time, test_backbones.py), and no one-cell bottleneck."""
+    fusion = FUSION_CLASSES[fusion_name]
+    return [
+        _param(name, b, r)
+        for name, b, cls, r in _SIZES
+        if fusion.requires <= cls.capabilities
+        and not (fusion is BottleneckFusion and (name not in _SMALL or _one_cell(b, r)))
+    ]
 
 
 FUSION_CASES = [
-    pytest.param(f, *p.values, id=f"{f}-{p.id}")
+    pytest.param(f, *p.values, id=f"{f}-{p.id}", marks=p.marks)
     for f in sorted(FUSION_CONFS)
     for p in _buildable(f)
 ]
 GAZE_CASES = [
-    pytest.param(FUSION_CLASSES[f], *p.values, id=f"{FUSION_CLASSES[f].__name__}-{p.id}")
+    pytest.param(
+        FUSION_CLASSES[f], *p.values, id=f"{FUSION_CLASSES[f].__name__}-{p.id}", marks=p.marks
+    )
     for f in sorted(FUSION_CONFS)
     if FUSION_CLASSES[f].uses_gaze
     for p in _buildable(f)
@@ -117,7 +150,9 @@ def test_gradient_reaches_gaze_side(fusion_cls, backbone, resolution):
     torch.manual_seed(0)
     fusion = fusion_cls(backbone=backbone, resolution=resolution)
     rgb, gaze = _batch(resolution)
-    fusion(rgb, gaze).sum().backward()
+    out = fusion(rgb, gaze)
+    # A random projection, not a sum: a sum over a LayerNorm'd output (ConvNeXt's) is constant.
+    (out * torch.randn(out.shape, generator=torch.Generator().manual_seed(1))).sum().backward()
     grad = _gaze_side_grad(fusion)
     assert torch.isfinite(grad).all()
     assert grad.abs().sum() > 0
@@ -262,5 +297,5 @@ def test_features_after_first_conv_continue_features(backbone, resolution):
     torch.manual_seed(0)
     net = backbone(in_channels=3, resolution=resolution).eval()
     rgb, _ = _batch(resolution)
-    x = rgb if net.raw_first_conv else net._normalise(rgb)
+    x = rgb if net.raw_first_conv else net.normalise(rgb)
     torch.testing.assert_close(net.features_after_first_conv(net.first_conv(x)), net.features(rgb))

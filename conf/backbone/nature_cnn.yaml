@@ -2,3 +2,4 @@
 _target_: gazebench.models.backbones.NatureCNN
 _partial_: true
 out_dim: 512
+frozen: false             # true: a fixed feature extractor under PPO (models/frozen.py)

@@ -40,6 +40,7 @@ LR_SCHEDULES = ("constant", "linear")
 _MINIBATCH_KEYS = (
     "pixels",
     "gaze",
+    "features",  # backbone.frozen=true: in place of the pixels
     "action",
     "action_log_prob",
     "advantage",

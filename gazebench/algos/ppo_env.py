@@ -1,6 +1,7 @@
-"""The env that PPO trains on: the batched KitchenSearch env plus the gaze transform.
+"""The env that PPO trains on: the batched KitchenSearch env plus, in the main process, the
+gaze transform and (`backbone.frozen=true`) the frozen-feature transform.
 
-This is the one place where a gaze source is put on an env. It sits above both
+This is the one place where transforms are put on the env. It sits above both
 (`gazebench.envs` never imports `gazebench.gaze`), so train-ppo and bench build the same
 env from the same config.
 """
@@ -9,20 +10,75 @@ from __future__ import annotations
 
 from typing import Any
 
+import torch
 from omegaconf import DictConfig
-from torchrl.envs import EnvBase
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import EnvBase, Transform
 
 from gazebench.envs.factory import make_vector_env
+from gazebench.models.frozen import FEATURES_KEY, FrozenFeatures
 
 
-def make_ppo_env(cfg: DictConfig, seed: int, device: Any = "cpu", **overrides: Any) -> EnvBase:
-    """The batched env plus, when `gaze` is set, the gaze transform in this (the main) process.
+class FrozenFeatureTransform(Transform):
+    """`pixels` -> `features` (float32, (..., out_dim)) through a frozen extractor, once per
+    env step; the pixels are dropped, so the rollout buffer holds features only."""
+
+    def __init__(self, frozen: FrozenFeatures):
+        super().__init__(in_keys=["pixels"], out_keys=[FEATURES_KEY])
+        self.frozen = frozen
+
+    def _featurize(self, td: TensorDictBase) -> TensorDictBase:
+        td.set(FEATURES_KEY, self.frozen(td["pixels"]))
+        del td["pixels"]
+        return td
+
+    def _call(self, next_td: TensorDictBase) -> TensorDictBase:
+        return self._featurize(next_td)
+
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
+        return self._featurize(tensordict_reset)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return self._featurize(tensordict)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        pix = observation_spec["pixels"]
+        lead = pix.shape[:-3]
+        observation_spec[FEATURES_KEY] = Unbounded(
+            shape=(*lead, self.frozen.out_dim), dtype=torch.float32, device=pix.device
+        )
+        del observation_spec["pixels"]
+        return observation_spec
+
+
+def make_ppo_env(
+    cfg: DictConfig,
+    seed: int,
+    device: Any = "cpu",
+    frozen: FrozenFeatures | None = None,
+    **overrides: Any,
+) -> EnvBase:
+    """The batched env plus, when `gaze` is set, the gaze transform in this (the main) process,
+    and with `backbone.frozen=true` the features of `frozen` (the actor-critic's extractor).
 
     The envs render on the CPU; a learned gaze model runs on `device` (the policy's)."""
-    from torchrl.envs import TransformedEnv
+    from torchrl.envs import Compose, TransformedEnv
 
     from gazebench.gaze.provider import make_gaze_transform, needs
+    from gazebench.models.factory import is_frozen
 
     env = make_vector_env(cfg.env, cfg.reward, seed=seed, **needs(cfg), **overrides)
-    transform = make_gaze_transform(cfg, seed, device=device)
-    return env if transform is None else TransformedEnv(env, transform)
+    transforms: list[Transform] = []
+    gaze = make_gaze_transform(cfg, seed, device=device)
+    if gaze is not None:
+        transforms.append(gaze)
+    if is_frozen(cfg):
+        if frozen is None:
+            raise ValueError("backbone.frozen=true: pass the actor-critic's frozen extractor")
+        transforms.append(FrozenFeatureTransform(frozen))
+    if not transforms:
+        return env
+    return TransformedEnv(env, transforms[0] if len(transforms) == 1 else Compose(*transforms))

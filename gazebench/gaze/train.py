@@ -70,6 +70,7 @@ class GazeTrainSettings:
     images: int  # validation examples shown in TensorBoard per epoch
     seed: int
     device: torch.device = torch.device("cpu")  # where the model is; batches are moved there
+    hflip: bool = False  # image models: mirror each training pair left-right with p = 0.5
 
 
 @dataclass(frozen=True)
@@ -203,6 +204,8 @@ def train_image_model(
     )
     val_loader = DataLoader(val_set, batch_size=settings.batch_size)
     optimizer = _optimizer(model, settings, None)
+    # Its own stream, so that hflip=false draws exactly what it drew before the option existed.
+    flips = torch.Generator().manual_seed(settings.seed + 1)
 
     def validate(epoch: int) -> dict[str, float]:
         result = evaluate_image_model(
@@ -217,6 +220,10 @@ def train_image_model(
         model.train()
         t0, total, seen = time.perf_counter(), 0.0, 0
         for image, heatmap, _ in train_loader:
+            if settings.hflip:  # a mirrored view with its mirrored fixations is as likely
+                flip = (torch.rand(len(image), generator=flips) < 0.5).view(-1, 1, 1, 1)
+                image = torch.where(flip, image.flip(-1), image)
+                heatmap = torch.where(flip, heatmap.flip(-1), heatmap)
             image = image.to(settings.device, non_blocking=True)
             heatmap = heatmap.to(settings.device, non_blocking=True)
             loss = loss_fn(model(image), heatmap)

@@ -5,8 +5,9 @@ from __future__ import annotations
 from typing import Any
 
 from hydra.utils import instantiate
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
+from gazebench.models.frozen import FrozenFeatures
 from gazebench.models.policy import ActorCritic, build_actor_critic
 from gazebench.runtime.errors import ConfigError
 
@@ -26,13 +27,87 @@ def validate_fusion(cfg: DictConfig) -> None:
     if not (isinstance(cls, type) and issubclass(cls, Fusion)):
         raise ConfigError(f"fusion._target_={target!r}: not a gazebench.models.fusion.Fusion")
     cls.validate_config(cfg)
+    backbone = backbone_class(cfg)
+    fusion = cls.__name__.removesuffix("Fusion").lower()  # ChannelFusion -> channel
+    if is_frozen(cfg) and cls.uses_gaze:
+        raise ConfigError(
+            f"backbone.frozen=true computes fixed features before the policy, so fusion={fusion} "
+            "has no backbone input to fuse gaze into: use fusion=none (or backbone.frozen=false)"
+        )
+    missing = sorted(cls.requires - backbone.capabilities)
+    if missing:
+        from gazebench.models.backbones import CAPABILITY_NAMES, supporting
+
+        need = missing[0]
+        raise ConfigError(
+            f"fusion={fusion} needs a backbone with {CAPABILITY_NAMES[need]}, which "
+            f"{backbone.__name__} has not; backbones that have it: {', '.join(supporting(need))}"
+        )
+    backbone.check_config(cfg)
 
 
-def make_actor_critic(cfg: DictConfig, n_actions: int, device: Any = None) -> ActorCritic:
+def backbone_class(cfg: DictConfig) -> type:
+    """The class of `backbone._target_`, with `backbone.frozen` checked; the class's own
+    `check_config` (shapes, arch) runs after the fusion's capability check."""
+    from hydra.utils import get_class
+
+    from gazebench.models.backbones import Backbone
+
+    target = OmegaConf.select(cfg, "backbone._target_")
+    try:
+        cls = get_class(str(target))
+    except Exception as e:  # hydra raises ImportError or ValueError wrapped variously
+        raise ConfigError(f"backbone._target_={target!r}: cannot be imported") from e
+    if not (isinstance(cls, type) and issubclass(cls, Backbone)):
+        raise ConfigError(
+            f"backbone._target_={target!r}: not a gazebench.models.backbones.Backbone"
+        )
+    frozen = OmegaConf.select(cfg, "backbone.frozen", default=False)
+    if not isinstance(frozen, bool):
+        raise ConfigError(f"backbone.frozen={frozen!r}: must be true or false")
+    return cls
+
+
+# Keys of `backbone:` that say how the policy uses it, not constructor arguments. `freeze`:
+# the name in configs saved before `frozen` (it was never read with a true value).
+_USE_KEYS = ("frozen", "freeze")
+
+
+def is_frozen(cfg: DictConfig) -> bool:
+    return bool(OmegaConf.select(cfg, "backbone.frozen", default=False))
+
+
+def backbone_factory(cfg: DictConfig):
+    """`backbone:` as a partial (in_channels, resolution to come), without its use keys."""
+    spec = OmegaConf.to_container(cfg.backbone, resolve=True)
+    for key in _USE_KEYS:
+        spec.pop(key, None)
+    return instantiate(spec)
+
+
+def make_frozen_features(cfg: DictConfig, device: Any = None) -> FrozenFeatures | None:
+    """The frozen feature extractor of a `backbone.frozen=true` config, else None."""
+    if not is_frozen(cfg):
+        return None
+    frozen = FrozenFeatures(
+        backbone_factory(cfg)(in_channels=3, resolution=int(cfg.env.resolution))
+    )
+    return frozen.to(device) if device is not None else frozen
+
+
+def make_actor_critic(
+    cfg: DictConfig, n_actions: int, device: Any = None, frozen: FrozenFeatures | None = None
+) -> ActorCritic:
     """`cfg` needs `backbone`, `fusion`, `policy`, `train` and `env.resolution`; the modules
-    are moved to `device` when one is given."""
-    backbone = instantiate(cfg.backbone)
-    fusion = instantiate(cfg.fusion)(backbone=backbone, resolution=int(cfg.env.resolution))
+    are moved to `device` when one is given. With `backbone.frozen=true` the heads read the
+    features of `frozen` (the one the env computes them with; built here when not given)."""
+    fusion = None
+    if is_frozen(cfg):
+        frozen = frozen if frozen is not None else make_frozen_features(cfg)
+    else:
+        fusion = instantiate(cfg.fusion)(
+            backbone=backbone_factory(cfg), resolution=int(cfg.env.resolution)
+        )
     ac = build_actor_critic(
         fusion,
         n_actions=n_actions,
@@ -40,6 +115,7 @@ def make_actor_critic(cfg: DictConfig, n_actions: int, device: Any = None) -> Ac
         activation=cfg.policy.activation,
         precision=cfg.train.precision,
         channels_last=bool(cfg.train.channels_last),
+        frozen=frozen,
     )
     if device is not None:
         ac.modules().to(device)  # in place: the rollout module shares these parameters

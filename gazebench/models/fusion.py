@@ -13,7 +13,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from omegaconf import DictConfig, OmegaConf
 
-from gazebench.models.backbones import Backbone
+from gazebench.models.backbones import CONV_STEM, SPATIAL, Backbone, ConvStemBackbone
 from gazebench.models.blockconv import block_weighted_conv, block_weighting_fits
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.validate import require_choice, require_int, select
@@ -26,6 +26,9 @@ class Fusion(nn.Module):
     whose `_target_` names it; it checks its own config keys in `validate_config`."""
 
     uses_gaze: bool = False
+    #: backbone capabilities (`models.backbones.SPATIAL`, `CONV_STEM`) this fusion needs,
+    #: checked at config time against `backbone._target_`
+    requires: frozenset[str] = frozenset()
     out_dim: int
 
     @classmethod
@@ -78,6 +81,7 @@ class ChannelFusion(Fusion):
     """
 
     uses_gaze = True
+    requires = frozenset({CONV_STEM})
 
     def __init__(self, backbone: BackboneFactory, resolution: int):
         super().__init__()
@@ -122,6 +126,7 @@ class BottleneckFusion(Fusion):
     """
 
     uses_gaze = True
+    requires = frozenset({SPATIAL})
 
     @classmethod
     def validate_config(cls, cfg: DictConfig) -> None:
@@ -255,6 +260,7 @@ class WeightedFusion(Fusion):
         self.out_dim = self.backbone.out_dim
         self.fused_first_conv = (
             upsample == "nearest"
+            and isinstance(self.backbone, ConvStemBackbone)
             and self.backbone.raw_first_conv
             and block_weighting_fits(self.backbone.first_conv, self.stride, resolution)
         )

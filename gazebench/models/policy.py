@@ -17,6 +17,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import ProbabilisticActor, ValueOperator
 
+from gazebench.models.frozen import FEATURES_KEY, FeatureEncoder, FrozenFeatures
 from gazebench.models.fusion import Fusion
 from gazebench.models.init import orthogonal_
 from gazebench.runtime.errors import ConfigError
@@ -85,7 +86,7 @@ class _RolloutStep(nn.Module):
         self.encoder, self.actor_net, self.critic_net = encoder, actor_net, critic_net
 
     def forward(self, pixels: torch.Tensor, gaze: torch.Tensor | None = None):
-        hidden = self.encoder(pixels, gaze)
+        hidden = self.encoder(pixels) if gaze is None else self.encoder(pixels, gaze)
         dist = torch.distributions.Categorical(logits=self.actor_net(hidden), validate_args=False)
         action = dist.sample()
         return action, dist.log_prob(action), self.critic_net(hidden)
@@ -100,12 +101,19 @@ class ActorCritic:
     critic: ValueOperator  # hidden -> state_value
     policy: TensorDictSequential  # encoder, actor, critic
     rollout: TensorDictModule  # the same, fused: what the collector runs
+    # backbone.frozen=true: the fixed extractor whose `features` the encoder reads (the env
+    # computes them; `act` computes them itself where a batch has only pixels)
+    frozen: FrozenFeatures | None = None
 
     def parameters(self):
         return nn.ModuleList([self.encoder, self.actor, self.critic]).parameters()
 
     def modules(self) -> nn.ModuleDict:
-        return nn.ModuleDict({"encoder": self.encoder, "actor": self.actor, "critic": self.critic})
+        """Every module whose weights a checkpoint holds (with a frozen extractor, it too)."""
+        mods = {"encoder": self.encoder, "actor": self.actor, "critic": self.critic}
+        if self.frozen is not None:
+            mods["frozen"] = self.frozen
+        return nn.ModuleDict(mods)
 
     @torch.no_grad()
     def act(self, obs: TensorDictBase, greedy: bool = False) -> torch.Tensor:
@@ -114,6 +122,8 @@ class ActorCritic:
         network's mode is the caller's: `rollout_mode()` first for eval. `obs` is not
         modified."""
         mode = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
+        if self.frozen is not None and FEATURES_KEY not in obs.keys():
+            obs = obs.select("pixels").set(FEATURES_KEY, self.frozen(obs["pixels"]))
         with set_exploration_type(mode):
             return self.actor(self.encoder(obs.select(*self.encoder.in_keys)))["action"]
 
@@ -137,21 +147,28 @@ class ActorCritic:
 
 
 def build_actor_critic(
-    fusion: Fusion,
+    fusion: Fusion | None,
     n_actions: int,
     hidden_sizes: list[int] | None = None,
     activation: str = "relu",
     precision: str = "fp32",
     channels_last: bool = True,
+    frozen: FrozenFeatures | None = None,
 ) -> ActorCritic:
+    """Heads over `fusion(backbone)` on pixels, or, with `frozen` (and no fusion), over the
+    frozen extractor's features."""
     if activation not in ACTIVATIONS:
         raise ConfigError(
             f"policy.activation={activation!r}: must be one of {', '.join(ACTIVATIONS)}"
         )
     if precision not in PRECISIONS:
         raise ConfigError(f"train.precision={precision!r}: must be one of {', '.join(PRECISIONS)}")
-    encoder_net = PixelEncoder(fusion, precision, channels_last)
-    in_keys = ["pixels", "gaze"] if fusion.uses_gaze else ["pixels"]
+    if frozen is not None:
+        encoder_net: nn.Module = FeatureEncoder(frozen.out_dim)
+        in_keys = [FEATURES_KEY]
+    else:
+        encoder_net = PixelEncoder(fusion, precision, channels_last)
+        in_keys = ["pixels", "gaze"] if fusion.uses_gaze else ["pixels"]
     encoder = TensorDictModule(encoder_net, in_keys=in_keys, out_keys=["hidden"])
     actor_mlp, a_dim = _mlp(encoder_net.out_dim, list(hidden_sizes or []), activation)
     critic_mlp, c_dim = _mlp(encoder_net.out_dim, list(hidden_sizes or []), activation)
@@ -171,4 +188,4 @@ def build_actor_critic(
         in_keys=in_keys,
         out_keys=["action", "action_log_prob", "state_value"],
     )
-    return ActorCritic(encoder, actor, critic, policy, rollout)
+    return ActorCritic(encoder, actor, critic, policy, rollout, frozen)

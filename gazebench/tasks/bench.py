@@ -132,13 +132,14 @@ def _ppo_fps(cfg: DictConfig, frames: int, log_dir: Path) -> float:
     warm-up update that pays for oneDNN primitive creation and the allocator."""
     from gazebench.algos import ppo
     from gazebench.algos.ppo_env import make_ppo_env
-    from gazebench.models.factory import make_actor_critic
+    from gazebench.models.factory import make_actor_critic, make_frozen_features
     from gazebench.runtime.metrics_log import MetricLogger
 
     def once(total: int) -> float:
         torch.manual_seed(int(cfg.seed))
-        env = make_ppo_env(cfg, seed=int(cfg.seed))
-        ac = make_actor_critic(cfg, int(env.action_spec.space.n))
+        frozen = make_frozen_features(cfg)
+        env = make_ppo_env(cfg, seed=int(cfg.seed), frozen=frozen)
+        ac = make_actor_critic(cfg, int(env.action_spec.space.n), frozen=frozen)
         opt = ppo.make_optimizer(ac.parameters(), cfg.algo)
         with MetricLogger(log_dir, tensorboard=False) as logger:
             start = time.perf_counter()

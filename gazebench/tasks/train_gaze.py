@@ -145,6 +145,7 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "gaze_train.images", minimum=0)
     require_int(cfg, "gaze_train.keep_checkpoints", minimum=1)
     require_bool(cfg, "gaze_train.tensorboard")
+    require_bool(cfg, "gaze_train.hflip")
     if OmegaConf.select(cfg, "gaze_train.threads") is not None:
         require_int(cfg, "gaze_train.threads", minimum=1)
     if cls.has_difficulty:
@@ -313,6 +314,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         images=int(cfg.gaze_train.images),
         seed=int(cfg.seed),
         device=device,
+        hflip=bool(cfg.gaze_train.get("hflip", False)),
     )
     config = OmegaConf.to_container(cfg, resolve=True)
     config.pop("paths", None)

@@ -15,7 +15,7 @@ from gazebench.algos import ppo
 from gazebench.algos.ppo_env import make_ppo_env
 from gazebench.envs.factory import validate_env_config
 from gazebench.gaze.provider import resolve_gaze
-from gazebench.models.factory import make_actor_critic
+from gazebench.models.factory import make_actor_critic, make_frozen_features
 from gazebench.models.policy import PRECISIONS
 from gazebench.runtime.checkpoint import (
     CHECKPOINT_DIR,
@@ -107,12 +107,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         check_resume_config(cfg.resume, resume["config"], cfg, _RESUME_FREE_KEYS)
 
     device = resolve_device(cfg.train.get("device"), "train.device")
-    env = make_ppo_env(cfg, seed=int(cfg.seed), device=device)
+    frozen = make_frozen_features(cfg, device=device)  # None unless backbone.frozen=true
+    env = make_ppo_env(cfg, seed=int(cfg.seed), device=device, frozen=frozen)
     n_actions = int(env.action_spec.space.n)
-    ac = make_actor_critic(cfg, n_actions, device=device)
+    ac = make_actor_critic(cfg, n_actions, device=device, frozen=frozen)
     log.info(
-        "policy: %s, precision %s, on %s",
+        "policy: %s%s, precision %s, on %s",
         cfg.backbone._target_.rsplit(".", 1)[-1],
+        " (frozen: PPO trains the heads on its features)" if frozen is not None else "",
         cfg.train.precision,
         device,
     )

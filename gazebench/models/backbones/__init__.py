@@ -1,0 +1,48 @@
+"""Image backbones: image(s) in, feature vector out (the interface: `base.py`).
+
+Adding a backbone: one class (in `cnn.py`, `torchvision_nets.py` or a new module imported
+here), registered under its config name, and one `conf/backbone/<name>.yaml`.
+"""
+
+from gazebench.models.backbones.base import (
+    BACKBONES,
+    CAPABILITY_NAMES,
+    CONV_STEM,
+    SPATIAL,
+    Backbone,
+    ConvStemBackbone,
+    Normalise,
+    SpatialBackbone,
+    register,
+    supporting,
+)
+from gazebench.models.backbones.cnn import ImpalaCNN, NatureCNN
+from gazebench.models.backbones.torchvision_nets import (
+    DinoViT,
+    ResNetBackbone,
+    StagedBackbone,
+    SwAVResNet50,
+    ViTBackbone,
+)
+from gazebench.models.backbones.weights import load_weights
+
+__all__ = [
+    "BACKBONES",
+    "CAPABILITY_NAMES",
+    "CONV_STEM",
+    "SPATIAL",
+    "Backbone",
+    "ConvStemBackbone",
+    "DinoViT",
+    "ImpalaCNN",
+    "NatureCNN",
+    "Normalise",
+    "ResNetBackbone",
+    "SpatialBackbone",
+    "StagedBackbone",
+    "SwAVResNet50",
+    "ViTBackbone",
+    "load_weights",
+    "register",
+    "supporting",
+]
