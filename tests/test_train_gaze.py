@@ -397,3 +397,66 @@ def test_bad_model_weights_fail_before_any_data_is_written(gaze_cfg):
     with pytest.raises(ConfigError, match="model.weights"):
         train_gaze.run(cfg)
     assert not (Path(cfg.paths.output_dir) / "kitchen_gaze").exists()
+
+
+def test_hflip_mirrors_image_and_map_together_and_off_changes_nothing(tmp_path):
+    from torch.utils.data import TensorDataset
+
+    from gazebench.gaze.train import GazeTrainSettings, train_image_model
+    from gazebench.runtime.metrics_log import MetricLogger
+
+    g = torch.Generator().manual_seed(0)
+    images = torch.rand(16, 3, 16, 16, generator=g)
+    maps = torch.zeros(16, 1, 16, 16)
+    maps[..., :4] = 1.0  # every map on the left edge: a flip puts it on the right
+    data = TensorDataset(images, maps, maps)
+
+    def seen(hflip: bool) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        torch.manual_seed(0)
+        model = FastHeatmap(resolution=16, width=4)
+        pairs: list = []
+        real = model.forward
+        model.forward = lambda x: (pairs.append(x.clone()), real(x))[1]
+        losses: list = []
+        loss = gaze_train_loss(losses)
+        settings = GazeTrainSettings(
+            epochs=2, batch_size=8, lr=1e-3, weight_decay=0.0, images=0, seed=0, hflip=hflip
+        )
+        import gazebench.gaze.train as gt
+
+        saved, gt.image_loss = gt.image_loss, lambda name: loss
+        try:
+            with MetricLogger(tmp_path / f"h{hflip}", tensorboard=False) as logger:
+                train_image_model(model, data, data, "kl", settings, logger)
+        finally:
+            gt.image_loss = saved
+        return list(zip(pairs, losses, strict=False))
+
+    plain, flipped = seen(False), seen(True)
+    again = seen(False)
+    assert all(torch.equal(a[0], b[0]) for a, b in zip(plain, again, strict=True))
+    n_flipped = 0
+    for x, heat in flipped:
+        for xi, hi in zip(x, heat, strict=True):
+            if not any(
+                torch.equal(xi, im) for im in images
+            ):  # the image is a mirrored training image, and its map is mirrored too
+                assert any(torch.equal(xi, im.flip(-1)) for im in images)
+                assert hi[..., -4:].min() == 1.0 and hi[..., :-4].max() == 0.0
+                n_flipped += 1
+            else:
+                assert hi[..., :4].min() == 1.0
+    assert 0 < n_flipped < 32  # about half of 2 epochs x 16 training pairs
+
+
+def gaze_train_loss(record: list):
+    """A KL loss that records the target maps it is given (the training pairs)."""
+    from gazebench.gaze.train import image_loss
+
+    kl = image_loss("kl")
+
+    def loss(pred, target):
+        record.append(target.clone())
+        return kl(pred, target)
+
+    return loss

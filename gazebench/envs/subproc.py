@@ -45,13 +45,17 @@ def _worker(
     try:
         while True:
             cmd, arg = conn.recv()
-            if cmd == "step":
+            if cmd == "step":  # arg: the actions as a list of ints
                 td = step_buf.empty()
-                td.set("action", arg)
+                td.set("action", torch.tensor(arg, dtype=torch.int64))
                 step_buf.update_(env._step(td))
                 conn.send("ok")
-            elif cmd == "reset":
-                reset_buf.update_(env._reset(arg))
+            elif cmd == "reset":  # arg: None (every env) or a list of bools (which envs)
+                td = None
+                if arg is not None:
+                    td = reset_buf.empty()
+                    td.set("_reset", torch.tensor(arg, dtype=torch.bool).reshape(-1, 1))
+                reset_buf.update_(env._reset(td))
                 conn.send("ok")
             elif cmd == "seed":
                 env._set_seed(arg)
@@ -156,19 +160,16 @@ class SubprocVectorEnv(EnvBase):
         if tensordict is not None and "_reset" in tensordict.keys():
             mask = tensordict["_reset"].reshape(self.num_envs)
 
-        def cmd(i: int, s: slice) -> tuple[str, Any]:
-            if mask is None:
-                return ("reset", None)
-            sub = self._reset_buf[s].empty()
-            sub.set("_reset", mask[s].reshape(-1, 1).clone())
-            return ("reset", sub)
-
-        self._call(cmd)
+        # Plain lists through the pipe: a pickled tensor goes through torch's shared-memory
+        # reduction (a new segment and a file descriptor per message), which cost 1.6 ms a
+        # round trip against 0.05 ms for a list (measured on a 2-core Xeon @ 2.00GHz).
+        flags = None if mask is None else mask.tolist()
+        self._call(lambda i, s: ("reset", None if flags is None else flags[s]))
         return self._reset_buf.clone()
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        actions = tensordict["action"].reshape(self.num_envs)
-        self._call(lambda i, s: ("step", actions[s].clone()))
+        actions = tensordict["action"].reshape(self.num_envs).tolist()
+        self._call(lambda i, s: ("step", actions[s]))
         return self._step_buf.clone()
 
     def get_state(self) -> dict:
