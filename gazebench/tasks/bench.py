@@ -89,17 +89,26 @@ def bench_env(cfg: DictConfig) -> dict[str, float]:
     )
     _say(f"env: raw MuJoCo render (RGB)                {raw_fps:8.0f} frames/s")
     _say(f"env: env.step (RGB + target mask), 1 env    {step_fps:8.0f} steps/s")
-    batch = {}
-    for workers in sorted({1, int(cfg.bench.workers)}):
-        batch[workers] = _vector_rate(cfg, workers, float(cfg.bench.seconds))
+    # 1 worker and all workers, interleaved `repeats` times so load drift hits both: medians.
+    counts = sorted({1, int(cfg.bench.workers)})
+    rates: dict[int, list[float]] = {w: [] for w in counts}
+    for _ in range(int(cfg.bench.repeats)):
+        for workers in counts:
+            rates[workers].append(_vector_rate(cfg, workers, float(cfg.bench.seconds)))
+    batch = {w: statistics.median(r) for w, r in rates.items()}
+    for workers in counts:
         _say(
-            f"env: batched env, {int(cfg.env.num_envs)} envs, {workers} worker(s)   {batch[workers]:8.0f} steps/s"
+            f"env: batched env, {int(cfg.env.num_envs)} envs, {workers} worker(s)   "
+            f"{batch[workers]:8.0f} steps/s (range {min(rates[workers]):.0f}-{max(rates[workers]):.0f})"
         )
+    scaling = batch[counts[-1]] / batch[1]
     _say(f"env_step_vs_raw_render={ratio:.3f}")
+    _say(f"env_workers_scaling={scaling:.3f}  ({counts[-1]} workers over 1)")
     return {
         "bench/raw_render_fps": raw_fps,
         "bench/env_step_fps": step_fps,
         "bench/env_step_vs_raw_render": ratio,
+        "bench/env_workers_scaling": scaling,
         **{f"bench/batched_env_fps_{w}_workers": v for w, v in batch.items()},
     }
 
