@@ -1,4 +1,4 @@
-# gazebench bench env|ppo|all: throughput as ratios against references measured in the same run.
+# gazebench bench env|ppo|gaze|frozen|data|all: throughput as ratios against references measured in the same run.
 defaults:
   - _self_
   - hydra: default
@@ -17,7 +17,7 @@ defaults:
 task_name: bench
 name: ${suite}
 seed: 0
-suite: all                # env | ppo | gaze | data | all
+suite: all                # env | ppo | gaze | frozen | data | all
 bench:
   seconds: 3.0            # per timed block
   repeats: 3              # env: interleaved raw/env blocks, median taken

@@ -34,6 +34,8 @@ def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
         "ppo_fraction_of_compute_limit",
         "train_vs_bench",
         "gaze_fps_vs_none",
+        "env_workers_scaling",
+        "frozen_fps_vs_finetune",
         "preprocess_cold_fps",
         "cache_speedup",
     ):

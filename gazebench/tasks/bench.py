@@ -2,6 +2,8 @@
 
 - env: the raw MuJoCo render rate of a scene vs `env.step` (RGB + target mask) over the same
   camera poses, then the batched env with 1 and with all workers.
+- frozen: PPO with a frozen ResNet18 (features computed once per step, cached in the rollout)
+  vs the same backbone fine-tuned end to end.
 - ppo: gazebench PPO vs Stable-Baselines3 PPO (CnnPolicy) at equal hyperparameters on the same
   env, and the compute limit: env step + policy forward + epochs x (forward + backward), each
   timed alone.
@@ -33,7 +35,7 @@ from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
 from gazebench.runtime.validate import require_choice, require_int, require_number
 
 log = logging.getLogger(__name__)
-SUITES = ("env", "ppo", "gaze", "data", "all")
+SUITES = ("env", "ppo", "gaze", "frozen", "data", "all")
 
 
 def validate(cfg: DictConfig) -> None:
@@ -103,7 +105,8 @@ def bench_env(cfg: DictConfig) -> dict[str, float]:
         )
     scaling = batch[counts[-1]] / batch[1]
     _say(f"env_step_vs_raw_render={ratio:.3f}")
-    _say(f"env_workers_scaling={scaling:.3f}  ({counts[-1]} workers over 1)")
+    _say(f"env: all workers ({counts[-1]}) over 1 worker, same envs:")
+    _say(f"env_workers_scaling={scaling:.3f}")
     return {
         "bench/raw_render_fps": raw_fps,
         "bench/env_step_fps": step_fps,
@@ -217,6 +220,43 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         "bench/ppo_fps_fusion_none": variants["none"],
         "bench/ppo_fps_weighted_learned": variants["weighted"],
         "bench/gaze_fps_vs_none": ratio,
+    }
+
+
+def bench_frozen(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
+    """Training frames/s with `backbone=resnet18 backbone.frozen=true` (Peek-a-bot: the heads
+    train on features the env computes once per step) vs the same backbone fine-tuned end to
+    end, interleaved `bench.repeats` times, same run."""
+    from gazebench.runtime.paths import CONF_DIR
+
+    frames = max(int(cfg.bench.frames), int(cfg.env.num_envs) * int(cfg.algo.rollout_steps))
+    configs = {}
+    for name, frozen in (("finetune", False), ("frozen", True)):
+        with open_dict(cfg):
+            v = cfg.copy()
+            v.backbone = OmegaConf.load(CONF_DIR / "backbone" / "resnet18.yaml")
+            v.backbone.frozen = frozen
+            v.fusion = OmegaConf.load(CONF_DIR / "fusion" / "none.yaml")
+            v.gaze = OmegaConf.create({"source": "none"})
+        configs[name] = v
+    runs: dict[str, list[float]] = {name: [] for name in configs}
+    for _ in range(max(1, int(cfg.bench.repeats))):
+        for name, v in configs.items():
+            runs[name].append(_ppo_fps(v, frames, run_dir / f"frozen_{name}"))
+    fps = {name: statistics.median(rates) for name, rates in runs.items()}
+    res = int(cfg.env.resolution)
+    for name, label in (("finetune", "fine-tuned end to end"), ("frozen", "frozen, features cached")):
+        r = runs[name]
+        _say(
+            f"frozen: PPO, ResNet18 at {res}x{res}, {label:24s}{fps[name]:8.1f} frames/s "
+            f"(median of {len(r)}: {min(r):.1f}-{max(r):.1f})"
+        )
+    ratio = fps["frozen"] / fps["finetune"]
+    _say(f"frozen_fps_vs_finetune={ratio:.3f}")
+    return {
+        "bench/ppo_fps_resnet18_finetune": fps["finetune"],
+        "bench/ppo_fps_resnet18_frozen": fps["frozen"],
+        "bench/frozen_fps_vs_finetune": ratio,
     }
 
 
@@ -447,6 +487,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         results.update(bench_ppo(cfg, run_dir))
     if cfg.suite in ("gaze", "all"):
         results.update(bench_gaze(cfg, run_dir))
+    if cfg.suite in ("frozen", "all"):
+        results.update(bench_frozen(cfg, run_dir))
     if cfg.suite in ("data", "all"):
         results.update(bench_data(cfg, run_dir))
     write_json_atomic(run_dir / "bench.json", results)
