@@ -481,6 +481,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     results: dict[str, float] = {}
+    from gazebench.runtime.machine import machine_info
+
+    m = machine_info()  # every figure below is of this machine: compare ratios, not rates
+    _say(
+        f"machine: {m['cpu_model']}, {m['cores']} cores, {m['torch_threads']} torch threads"
+        + (f", GPU {m['gpu']}" if m.get("gpu") else "")
+    )
     if cfg.suite in ("env", "all"):
         results.update(bench_env(cfg))
     if cfg.suite in ("ppo", "all"):
