@@ -32,6 +32,7 @@ from gazebench.envs.factory import (
 )
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
+from gazebench.runtime.machine import machine_info
 from gazebench.runtime.validate import require_choice, require_int, require_number
 
 log = logging.getLogger(__name__)
@@ -481,8 +482,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     results: dict[str, float] = {}
-    from gazebench.runtime.machine import machine_info
-
     m = machine_info()  # every figure below is of this machine: compare ratios, not rates
     _say(
         f"machine: {m['cpu_model']}, {m['cores']} cores, {m['torch_threads']} torch threads"
