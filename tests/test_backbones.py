@@ -28,6 +28,8 @@ from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.paths import CONF_DIR
 
 CONFS = {p.stem: OmegaConf.load(p) for p in sorted((CONF_DIR / "backbone").glob("*.yaml"))}
+# Those built from weights in this process; backbone=onnx runs a file (tests/test_onnx.py).
+TORCH_BACKBONES = sorted(n for n in CONFS if n != "onnx")
 
 
 def _build(name: str, resolution: int = 32):
@@ -40,7 +42,7 @@ def test_the_registry_is_conf_backbone_and_holds_the_papers_backbones():
     assert set(BACKBONES) == set(CONFS)
     for name, conf in CONFS.items():
         assert get_class(conf._target_) is BACKBONES[name], name
-        assert conf.frozen is False, name
+        assert conf.frozen is (name == "onnx"), name  # onnxruntime computes no gradients
     assert {
         "nature_cnn", "impala", "resnet18", "resnet34", "resnet50", "convnext_tiny",
         "swin_v2_t", "efficientnet_b0", "vit_b_16", "dino_vits16", "swav_resnet50",
@@ -49,7 +51,7 @@ def test_the_registry_is_conf_backbone_and_holds_the_papers_backbones():
     assert "resnet18" in supporting(CONV_STEM) and "swin_v2_t" in supporting(SPATIAL)
 
 
-@pytest.mark.parametrize("name", sorted(CONFS))
+@pytest.mark.parametrize("name", TORCH_BACKBONES)
 def test_every_backbone_runs_frozen_and_fine_tuned(name):
     torch.manual_seed(0)
     net = _build(name)

@@ -37,6 +37,13 @@ def bad(tmp_path):
     from gazebench.models.backbones import NatureCNN
 
     torch.save(NatureCNN(resolution=32).state_dict(), d / "nature_cnn_weights.pt")
+    import warnings
+
+    with warnings.catch_warnings():  # an ONNX model of rank-2 input: not an image encoder
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            torch.nn.Linear(12, 4), (torch.rand(1, 12),), str(d / "flat.onnx"), dynamo=False
+        )
     # an Atari-HEAD root whose meta_data.csv is not the released header
     (d / "atari_bad_meta").mkdir()
     (d / "atari_bad_meta" / "meta_data.csv").write_text("GameName,trial\nbreakout,1\n")
@@ -102,6 +109,11 @@ ROWS = [
         "has no torchvision",
     ),
     # ablate and report
+    # ONNX encoders and exports
+    (["train-ppo", "backbone=onnx", "backbone.path={bad}/flat.onnx"], "has rank 2"),
+    (["train-ppo", "backbone=onnx", "backbone.path={bad}/torn.pt"], "not a readable ONNX model"),
+    (["export", "onnx", "checkpoint={bad}/empty_dir"], "empty_dir"),
+    (["eval", "checkpoint={bad}/flat.onnx"], "not a policy exported by"),
     (["ablate", "ablate.jobs=0"], "ablate.jobs"),
     (["ablate", "ablate.threads=0"], "ablate.threads"),
     (["ablate", "ablation=nope"], "ablation="),

@@ -96,6 +96,11 @@ REFUSED = {
     ("train-tagil", "policy=agil"): "make one with: gazebench train-gaze model=agil",
     ("train-tagil", "policy=tagil"): "make one with: gazebench train-gaze model=tgaze",
     ("eval", "policy=trained"): "checkpoint is required",
+    ("train-ppo", "backbone=onnx"): "backbone=onnx needs the model file",
+    ("bench", "backbone=onnx"): "backbone=onnx needs the model file",
+    # the bench cases run at 36 px (bench ppo's minimum), which no 16-pixel patch grid divides
+    ("bench", "backbone=dino_vits16"): "use a multiple of 16",
+    ("bench", "backbone=vit_b_16"): "use a multiple of 16",
     # conf/policy holds PPO heads, imitation nets and eval's policies; each command takes its own
     **{
         ("train-ppo", f"policy={p}"): "choose one of: actor_critic"

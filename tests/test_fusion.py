@@ -44,9 +44,11 @@ def _factory(conf):
 # The small CNNs at a small and the default size; the ImageNet-sized nets (tested one by one
 # in test_backbones.py) at the small size only, where a fusion's build and pass are quick.
 _SMALL = ("nature_cnn", "impala", "resnet18")
+# backbone=onnx is frozen-only, so no fusion takes it (tests/test_onnx.py runs it).
 _SIZES = [
     (name, _factory(c), get_class(c._target_), r)
     for name, c in BACKBONE_CONFS.items()
+    if name != "onnx"
     for r in ((32, 84) if name in _SMALL else (32,))
 ]
 

@@ -33,7 +33,8 @@ class FrozenFeatures(nn.Module):
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         lead = pixels.shape[:-3]
-        device = next(self.backbone.parameters()).device
+        # where the backbone's weights are (an ONNX backbone has none: it runs on the CPU)
+        device = next(self.backbone.parameters(), pixels.new_empty(0)).device
         with torch.inference_mode():
             x = pixels.reshape(-1, *pixels.shape[-3:]).to(device).permute(0, 3, 1, 2)
             feats = self.backbone(x.float().div_(255.0)).float()

@@ -48,8 +48,10 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "bench.train_frames", minimum=1)
     require_int(cfg, "bench.workers", minimum=1)
     from gazebench.algos.ppo import validate_algo
+    from gazebench.models.factory import validate_fusion
 
     validate_algo(cfg)
+    validate_fusion(cfg)  # fusion keys, the backbone and what the fusion needs of it
     if cfg.suite in ("ppo", "all") and int(cfg.env.resolution) < 36:
         raise ConfigError(
             f"env.resolution={cfg.env.resolution}: bench ppo needs >= 36 (Stable-Baselines3's NatureCNN has no padding)"
@@ -246,7 +248,10 @@ def bench_frozen(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
             runs[name].append(_ppo_fps(v, frames, run_dir / f"frozen_{name}"))
     fps = {name: statistics.median(rates) for name, rates in runs.items()}
     res = int(cfg.env.resolution)
-    for name, label in (("finetune", "fine-tuned end to end"), ("frozen", "frozen, features cached")):
+    for name, label in (
+        ("finetune", "fine-tuned end to end"),
+        ("frozen", "frozen, features cached"),
+    ):
         r = runs[name]
         _say(
             f"frozen: PPO, ResNet18 at {res}x{res}, {label:24s}{fps[name]:8.1f} frames/s "

@@ -99,8 +99,17 @@ def validate(cfg: DictConfig) -> None:
     resolve_device(cfg.get("device"), "device")
     trained = None
     if eval_policy(cfg) == "trained":
-        trained = OmegaConf.create(load_policy_checkpoint(str(cfg.checkpoint))["config"])
+        trained = OmegaConf.create(load_eval_policy(str(cfg.checkpoint))["config"])
     validate_env_config(eval_env_config(cfg, trained))
+
+
+def load_eval_policy(checkpoint: str) -> dict:
+    """A train-ppo checkpoint (a run dir or a file), or a policy.onnx from `gazebench export`."""
+    from gazebench.tasks.export import is_onnx, onnx_policy_state
+
+    return (
+        onnx_policy_state(checkpoint) if is_onnx(checkpoint) else load_policy_checkpoint(checkpoint)
+    )
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -109,7 +118,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     torch.set_num_threads(int(cfg.get("threads") or os.cpu_count() or 1))
     seed_everything(int(cfg.seed))
     name = eval_policy(cfg)
-    state = load_policy_checkpoint(str(cfg.checkpoint)) if name == "trained" else None
+    state = load_eval_policy(str(cfg.checkpoint)) if name == "trained" else None
     trained = OmegaConf.create(state["config"]) if state is not None else None
     env_cfg = eval_env_config(cfg, trained)
     validate_env_config(env_cfg)
@@ -183,15 +192,19 @@ def _trained_policy(cfg: DictConfig, state: dict) -> tuple[PolicyFn, GazeTransfo
     """The checkpoint's actor and its gaze transform, built by training's own factories."""
     trained = OmegaConf.create(state["config"])
     device = resolve_device(cfg.get("device"), "device")
-    ac = make_actor_critic(trained, int(state["n_actions"]), device=device)
-    ac.modules().load_state_dict(state["model"])
-    ac.rollout_mode()
     greedy = cfg.policy_mode == "greedy"
     gaze_cfg = trained.get("gaze") or OmegaConf.create({"source": "none"})
     # A run made before the config recorded the resolved gaze.pt kept its path beside it.
     if gaze_cfg.get("source") == "learned" and state.get("gaze_checkpoint"):
         trained.gaze.checkpoint = state["gaze_checkpoint"]
     transform = make_gaze_transform(trained, int(cfg.seed), device=device)
+    if "onnx" in state:  # an exported policy: onnxruntime on the CPU
+        from gazebench.tasks.export import onnx_policy_fn
+
+        return onnx_policy_fn(state, greedy), transform
+    ac = make_actor_critic(trained, int(state["n_actions"]), device=device)
+    ac.modules().load_state_dict(state["model"])
+    ac.rollout_mode()
 
     def policy(obs: TensorDict, *_: Any) -> torch.Tensor:
         return ac.act(obs.to(device) if device.type != "cpu" else obs, greedy=greedy).cpu()

@@ -49,6 +49,9 @@ TASKS: dict[str, Task] = {
         "report", "gazebench.tasks.report", "tables and figures from finished runs", "dir"
     ),
     "bench": Task("bench", "gazebench.tasks.bench", "side-by-side throughput figures", "suite"),
+    "export": Task(
+        "export", "gazebench.tasks.export", "a trained policy or gaze model as ONNX", "format"
+    ),
 }
 
 

@@ -17,6 +17,7 @@ from gazebench.models.backbones.base import (
     supporting,
 )
 from gazebench.models.backbones.cnn import ImpalaCNN, NatureCNN
+from gazebench.models.backbones.onnx import OnnxBackbone
 from gazebench.models.backbones.torchvision_nets import (
     DinoViT,
     ResNetBackbone,
@@ -37,6 +38,7 @@ __all__ = [
     "ImpalaCNN",
     "NatureCNN",
     "Normalise",
+    "OnnxBackbone",
     "ResNetBackbone",
     "SpatialBackbone",
     "StagedBackbone",
