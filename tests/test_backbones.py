@@ -226,3 +226,16 @@ def test_frozen_ppo_stores_features_trains_only_the_heads_and_evals_from_pixels(
     obs = TensorDict({"pixels": pixels}, [4])
     with_feats = TensorDict({"features": ev.frozen(pixels)}, [4])
     assert torch.equal(ev.act(obs, greedy=True), ev.act(with_feats, greedy=True))
+
+
+def test_policy_and_critic_heads_have_their_own_sizes(tiny_cfg):
+    cfg = tiny_cfg(
+        ["policy.hidden_sizes=[128]", "policy.critic_hidden_sizes=[32,16]", "policy.activation=elu"]
+    )
+    ac = make_actor_critic(cfg, 5)
+    actor_net, critic_net = ac.actor.module[0].module, ac.critic.module
+    widths = lambda net: [m.out_features for m in net.modules() if isinstance(m, torch.nn.Linear)]  # noqa: E731
+    assert widths(actor_net) == [128, 5] and widths(critic_net) == [32, 16, 1]
+    assert any(isinstance(m, torch.nn.ELU) for m in critic_net.modules())
+    same = make_actor_critic(tiny_cfg(["policy.hidden_sizes=[64]"]), 5)
+    assert widths(same.critic.module) == [64, 1]  # null: the critic as the policy

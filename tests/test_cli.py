@@ -98,7 +98,7 @@ def _write_corrupt(path: Path) -> Path:
     ("argv", "needle"),
     [
         (["train-ppo", "fusion=nope"], "none"),
-        (["train-ppo", "backbone=vgg"], "nature_cnn, resnet18"),
+        (["train-ppo", "backbone=vgg"], "impala, nature_cnn, onnx, resnet18"),
         # capabilities and shapes, checked at config time (issue 9 §1, §6)
         (
             ["train-ppo", "fusion=channel", "gaze=saliency", "backbone=vit_b_16"],
@@ -115,6 +115,8 @@ def _write_corrupt(path: Path) -> Path:
             "use fusion=none",
         ),
         (["train-ppo", "backbone.frozen=maybe"], "backbone.frozen='maybe'"),
+        (["train-ppo", "policy.critic_hidden_sizes=[0]"], "policy.critic_hidden_sizes=[0]"),
+        (["train-ppo", "policy.activation=swish"], "policy.activation='swish'"),
         (["train-ppo", "backbone=resnet18", "backbone.arch=resnet101"], "backbone.arch"),
         (["train-ppo", "env=atari2600"], "kitchen"),
         (["train-ppo", "env.fov_deg=0"], "env.fov_deg"),

@@ -1,3 +1,6 @@
-# Actor and critic heads on the shared encoder. hidden_sizes: MLP layers before each head.
+# Actor and critic heads on the shared encoder. hidden_sizes: MLP layers before the policy head;
+# critic_hidden_sizes: before the value head (null = the same as hidden_sizes). Peek-a-bot's
+# baseline: one layer of 128 each (Table 3 varies them separately).
 hidden_sizes: []
+critic_hidden_sizes: null
 activation: relu          # relu | tanh | elu | gelu

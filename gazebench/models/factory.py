@@ -27,6 +27,7 @@ def validate_fusion(cfg: DictConfig) -> None:
     if not (isinstance(cls, type) and issubclass(cls, Fusion)):
         raise ConfigError(f"fusion._target_={target!r}: not a gazebench.models.fusion.Fusion")
     cls.validate_config(cfg)
+    validate_heads(cfg)
     backbone = backbone_class(cfg)
     fusion = cls.__name__.removesuffix("Fusion").lower()  # ChannelFusion -> channel
     if is_frozen(cfg) and cls.uses_gaze:
@@ -44,6 +45,28 @@ def validate_fusion(cfg: DictConfig) -> None:
             f"{backbone.__name__} has not; backbones that have it: {', '.join(supporting(need))}"
         )
     backbone.check_config(cfg)
+
+
+def validate_heads(cfg: DictConfig) -> None:
+    """`policy.hidden_sizes` and `policy.critic_hidden_sizes` (lists of layer widths) and
+    `policy.activation`, with one-line errors."""
+    from gazebench.models.policy import ACTIVATIONS
+
+    for key in ("hidden_sizes", "critic_hidden_sizes"):
+        sizes = OmegaConf.select(cfg, f"policy.{key}")
+        if sizes is None and key == "critic_hidden_sizes":
+            continue
+        if not OmegaConf.is_list(sizes) or not all(
+            isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in sizes
+        ):
+            raise ConfigError(
+                f"policy.{key}={sizes}: must be a list of layer widths >= 1, e.g. [128] or []"
+            )
+    activation = OmegaConf.select(cfg, "policy.activation")
+    if activation not in ACTIVATIONS:
+        raise ConfigError(
+            f"policy.activation={activation!r}: must be one of {', '.join(ACTIVATIONS)}"
+        )
 
 
 def backbone_class(cfg: DictConfig) -> type:
@@ -112,6 +135,11 @@ def make_actor_critic(
         fusion,
         n_actions=n_actions,
         hidden_sizes=list(cfg.policy.hidden_sizes),
+        critic_hidden_sizes=(
+            None
+            if OmegaConf.select(cfg, "policy.critic_hidden_sizes") is None
+            else list(cfg.policy.critic_hidden_sizes)
+        ),
         activation=cfg.policy.activation,
         precision=cfg.train.precision,
         channels_last=bool(cfg.train.channels_last),

@@ -154,6 +154,7 @@ def build_actor_critic(
     precision: str = "fp32",
     channels_last: bool = True,
     frozen: FrozenFeatures | None = None,
+    critic_hidden_sizes: list[int] | None = None,
 ) -> ActorCritic:
     """Heads over `fusion(backbone)` on pixels, or, with `frozen` (and no fusion), over the
     frozen extractor's features."""
@@ -171,7 +172,8 @@ def build_actor_critic(
         in_keys = ["pixels", "gaze"] if fusion.uses_gaze else ["pixels"]
     encoder = TensorDictModule(encoder_net, in_keys=in_keys, out_keys=["hidden"])
     actor_mlp, a_dim = _mlp(encoder_net.out_dim, list(hidden_sizes or []), activation)
-    critic_mlp, c_dim = _mlp(encoder_net.out_dim, list(hidden_sizes or []), activation)
+    critic_sizes = hidden_sizes if critic_hidden_sizes is None else critic_hidden_sizes
+    critic_mlp, c_dim = _mlp(encoder_net.out_dim, list(critic_sizes or []), activation)
     # Small actor init keeps the first policy near uniform (Andrychowicz et al. 2021, §3.2).
     actor_net = nn.Sequential(actor_mlp, orthogonal_(nn.Linear(a_dim, n_actions), gain=0.01))
     critic_net = nn.Sequential(critic_mlp, orthogonal_(nn.Linear(c_dim, 1), gain=1.0))
