@@ -177,8 +177,13 @@ def test_a_fresh_process_evaluates_a_checkpoint(tiny_cfg, tmp_path):
 
 
 @pytest.mark.slow  # env worker processes (spawn), two short runs
+@pytest.mark.parametrize(
+    "policy",
+    [[], ["policy.memory=lstm", "policy.memory_size=16", "env.max_steps=10"]],
+    ids=["feedforward", "lstm"],
+)
 def test_a_killed_env_worker_is_restarted_and_the_run_equals_an_uninterrupted_one(
-    tiny_cfg, monkeypatch, caplog
+    tiny_cfg, monkeypatch, caplog, policy
 ):
     """R4: SIGKILL one env worker in the middle of update 2's rollout. The pool restarts, the
     envs and RNG go back to the rollout's start, the rollout is redone, the restart is logged
@@ -186,7 +191,12 @@ def test_a_killed_env_worker_is_restarted_and_the_run_equals_an_uninterrupted_on
     import json
     import signal
 
-    overrides = ["env.workers=2", "train.total_frames=256", "train.checkpoint_every_updates=4"]
+    overrides = [
+        "env.workers=2",
+        "train.total_frames=256",
+        "train.checkpoint_every_updates=4",
+        *policy,  # a memory policy's carried state goes back to the rollout's start too
+    ]
     ref_cfg = tiny_cfg(overrides, sub="reference")
     train_ppo.run(ref_cfg)
 

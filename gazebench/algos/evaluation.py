@@ -81,6 +81,7 @@ def evaluate(
     ious: list[list[float]] = [[] for _ in range(n)]
     starts: list[dict[str, float]] = [{} for _ in range(n)]
     result = EvalResult()
+    fresh = [True] * n
     for i, env in enumerate(envs):
         if per_env[i] > 0:
             obs[i], infos[i] = env.reset(seed=seed + i)
@@ -90,7 +91,11 @@ def evaluate(
     while active:
         batch_infos = [infos[i] for i in active]
         td = TensorDict(
-            {"pixels": torch.from_numpy(np.stack([obs[i] for i in active]))},
+            {
+                "pixels": torch.from_numpy(np.stack([obs[i] for i in active])),
+                # an episode's first step (memory policies start their state there)
+                "is_init": torch.tensor([fresh[i] for i in active]).reshape(-1, 1),
+            },
             batch_size=[len(active)],
         )
         heat = None
@@ -118,6 +123,7 @@ def evaluate(
         still = []
         for a, i in zip(actions, active, strict=True):
             obs[i], r, term, trunc, infos[i] = envs[i].step(int(a))
+            fresh[i] = False
             trackers[i].step(r, infos[i])
             if term or trunc:
                 episode = {
@@ -134,6 +140,7 @@ def evaluate(
                 if done_count[i] >= per_env[i]:
                     continue
                 obs[i], infos[i] = envs[i].reset()
+                fresh[i] = True
                 trackers[i].start(infos[i])
                 starts[i] = _episode_start(infos[i])
             still.append(i)

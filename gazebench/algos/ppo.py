@@ -16,13 +16,15 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
+from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
+from gazebench.algos.ppo_env import memory_carry_of
 from gazebench.envs.subproc import WorkerDied
 from gazebench.models.policy import ActorCritic
 from gazebench.runtime.errors import ConfigError
@@ -62,6 +64,8 @@ class PPOState:
     collect_s: float = 0.0  # rollout: env steps, policy forward, the gaze transform
     update_s: float = 0.0  # advantages and the PPO epochs
     worker_restarts: int = 0  # env worker processes that died and were replaced
+    # memory policies: each env's `is_init` and recurrent state at the next rollout's start
+    memory_carry: dict | None = None
     episodes: deque = field(default_factory=lambda: deque(maxlen=EPISODE_WINDOW))
 
     # A checkpoint holds plain data (numbers, a list of dicts), which weights_only loading
@@ -95,6 +99,13 @@ def validate_algo(cfg: DictConfig) -> None:
     require_choice(cfg, "algo.value_loss", VALUE_LOSSES)
     require_choice(cfg, "algo.advantage_norm", ADVANTAGE_NORMS)
     frames_per_batch = cfg.env.num_envs * cfg.algo.rollout_steps
+    memory = OmegaConf.select(cfg, "policy.memory", default="none")
+    if memory not in (None, "none") and cfg.algo.minibatch_size % cfg.algo.rollout_steps:
+        raise ConfigError(
+            f"algo.minibatch_size={cfg.algo.minibatch_size}: with policy.memory={memory} PPO "
+            f"trains on whole rollout segments, so it must be a multiple of "
+            f"algo.rollout_steps={cfg.algo.rollout_steps}"
+        )
     if cfg.algo.minibatch_size > frames_per_batch:
         raise ConfigError(
             f"algo.minibatch_size={cfg.algo.minibatch_size}: must be <= "
@@ -249,6 +260,9 @@ def train(
     n_updates_total = math.ceil(total_frames / frames_per_batch)
     loss_module = make_loss(ac, algo)
     params = [p for p in ac.parameters() if p.requires_grad]
+    carry = memory_carry_of(env) if ac.state_keys else None
+    if carry is not None:
+        carry.load(state.memory_carry)  # a resumed run continues its episodes' memories
 
     # total_frames=-1: the loop stops itself, because the collector closes the env before
     # yielding its last batch, and the final checkpoint needs the envs' state.
@@ -281,7 +295,7 @@ def train(
     # collected again (the run stays equal to an uninterrupted one).
     pool = getattr(env, "base_env", env)
     restartable = hasattr(pool, "restart")
-    snapshot = (env.get_state(), rng_state()) if restartable else None
+    snapshot = (env.get_state(), rng_state(), state.memory_carry) if restartable else None
     last: dict[str, float] = {}
     t_collect = time.perf_counter()
     with _DeferredInterrupt() as interrupt:
@@ -303,6 +317,8 @@ def train(
                 collector.shutdown(close_env=False, raise_on_error=False)  # keeps the env
                 pool.restart()
                 env.load_state(snapshot[0])
+                if carry is not None:
+                    carry.load(snapshot[2])
                 collector = make_collector()
                 set_rng_state(snapshot[1])
                 batches = iter(collector)
@@ -319,6 +335,9 @@ def train(
             ):
                 state.episodes.append({k[len("episode_") :]: float(v) for k, v in row.items()})
 
+            if ac.state_keys:
+                state.memory_carry = _memory_carry(batch, ac.state_keys)
+
             # advantages
             add_advantages(batch, ac, algo.gamma, algo.gae_lambda)
 
@@ -327,7 +346,15 @@ def train(
             lr = learning_rate(algo, state.update / max(n_updates_total, 1))
             for group in optimizer.param_groups:
                 group["lr"] = lr
-            flat = batch.select(*[k for k in _MINIBATCH_KEYS if k in batch.keys()]).reshape(-1)
+            keys = (
+                (*_MINIBATCH_KEYS, "is_init", *ac.state_keys) if ac.state_keys else _MINIBATCH_KEYS
+            )
+            flat = batch.select(*[k for k in keys if k in batch.keys()])
+            # Memory policies train on whole [envs, T] segments (rows), others on frames.
+            flat = flat if ac.state_keys else flat.reshape(-1)
+            per_minibatch = (
+                algo.minibatch_size // batch.shape[-1] if ac.state_keys else algo.minibatch_size
+            )
             if algo.advantage_norm == "batch":
                 flat["advantage"] = normalize_advantage(flat["advantage"])
             stats: dict[str, list[float]] = {
@@ -338,10 +365,11 @@ def train(
                 "clip": [],
             }
             for epoch in range(algo.epochs):
-                for i, idx in enumerate(torch.randperm(flat.shape[0]).split(algo.minibatch_size)):
-                    loss, terms = minibatch_loss(
-                        loss_module, ac, flat[idx], algo.advantage_norm == "minibatch"
-                    )
+                for i, idx in enumerate(torch.randperm(flat.shape[0]).split(per_minibatch)):
+                    with set_recurrent_mode(bool(ac.state_keys)):
+                        loss, terms = minibatch_loss(
+                            loss_module, ac, flat[idx], algo.advantage_norm == "minibatch"
+                        )
                     optimizer_step(
                         optimizer,
                         loss,
@@ -383,7 +411,7 @@ def train(
             ):
                 checkpoint(state)
             if restartable:
-                snapshot = (env.get_state(), rng_state())
+                snapshot = (env.get_state(), rng_state(), state.memory_carry)
             if interrupt.requested:
                 collector.shutdown()
                 raise KeyboardInterrupt
@@ -393,6 +421,17 @@ def train(
                 break
     collector.shutdown()
     return last
+
+
+def _memory_carry(batch: TensorDictBase, keys: tuple[str, ...]) -> dict[str, torch.Tensor]:
+    """What the collector carries into the next rollout: `is_init` where the last step ended
+    an episode (the env was reset), and the recurrent state, zero there."""
+    done = batch["next", "done"][:, -1].clone()
+    out = {"is_init": done}
+    for key in keys:
+        nxt = batch["next", key][:, -1]
+        out[key] = torch.where(done.reshape(-1, *[1] * (nxt.dim() - 1)), 0.0, nxt).clone()
+    return out
 
 
 def summarise(state: PPOState, stats: dict[str, list[float]]) -> dict[str, float]:

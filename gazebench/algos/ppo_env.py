@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import EnvBase, Transform
@@ -54,6 +54,53 @@ class FrozenFeatureTransform(Transform):
         return observation_spec
 
 
+class MemoryCarry(Transform):
+    """Exact resume for memory policies. At a rollout's start the collector's carried step
+    holds each env's `is_init` and recurrent state; a checkpoint keeps them (`PPOState.
+    memory_carry`), and after `load` the next reset (the one that restores the envs) writes them
+    back instead of InitTracker's all-True and the primer's zeros."""
+
+    def __init__(self, keys: tuple[str, ...]):
+        super().__init__(in_keys=[], out_keys=[])
+        self.keys = keys
+        self._pending: dict[str, torch.Tensor] | None = None
+
+    def load(self, carry: dict[str, torch.Tensor] | None) -> None:
+        self._pending = carry
+
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
+        if self._pending is not None:
+            for key in ("is_init", *self.keys):
+                tensordict_reset.set(key, self._pending[key].clone())
+            self._pending = None
+        return tensordict_reset
+
+
+def memory_transforms(cfg: DictConfig) -> list[Transform]:
+    """For `policy.memory=lstm|gru`: InitTracker (`is_init`), TorchRL's primer of the
+    recurrent state (zeros at every reset) and the resume carry."""
+    from torchrl.envs import InitTracker
+
+    from gazebench.models.policy import MEMORY_STATE_KEYS, memory_module
+
+    kind = str(OmegaConf.select(cfg, "policy.memory", default="none") or "none")
+    if kind == "none":
+        return []
+    size = int(OmegaConf.select(cfg, "policy.memory_size", default=128))
+    primer = memory_module(kind, 1, size).make_tensordict_primer()
+    return [InitTracker(), primer, MemoryCarry(MEMORY_STATE_KEYS[kind])]
+
+
+def memory_carry_of(env: EnvBase) -> MemoryCarry | None:
+    transform = getattr(env, "transform", None)
+    for t in getattr(transform, "transforms", [transform]):
+        if isinstance(t, MemoryCarry):
+            return t
+    return None
+
+
 def make_ppo_env(
     cfg: DictConfig,
     seed: int,
@@ -79,6 +126,7 @@ def make_ppo_env(
         if frozen is None:
             raise ValueError("backbone.frozen=true: pass the actor-critic's frozen extractor")
         transforms.append(FrozenFeatureTransform(frozen))
+    transforms += memory_transforms(cfg)
     if not transforms:
         return env
     return TransformedEnv(env, transforms[0] if len(transforms) == 1 else Compose(*transforms))

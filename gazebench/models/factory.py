@@ -62,6 +62,14 @@ def validate_heads(cfg: DictConfig) -> None:
             raise ConfigError(
                 f"policy.{key}={sizes}: must be a list of layer widths >= 1, e.g. [128] or []"
             )
+    from gazebench.models.policy import MEMORY_KINDS
+
+    memory = OmegaConf.select(cfg, "policy.memory", default="none")
+    if memory not in MEMORY_KINDS:
+        raise ConfigError(f"policy.memory={memory!r}: must be one of {', '.join(MEMORY_KINDS)}")
+    size = OmegaConf.select(cfg, "policy.memory_size", default=128)
+    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+        raise ConfigError(f"policy.memory_size={size!r}: must be an integer >= 1")
     activation = OmegaConf.select(cfg, "policy.activation")
     if activation not in ACTIVATIONS:
         raise ConfigError(
@@ -144,6 +152,8 @@ def make_actor_critic(
         precision=cfg.train.precision,
         channels_last=bool(cfg.train.channels_last),
         frozen=frozen,
+        memory=str(OmegaConf.select(cfg, "policy.memory", default="none") or "none"),
+        memory_size=int(OmegaConf.select(cfg, "policy.memory_size", default=128) or 128),
     )
     if device is not None:
         ac.modules().to(device)  # in place: the rollout module shares these parameters

@@ -27,6 +27,23 @@ ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "gelu": nn.GELU}
 # forwards, batch-64 updates) autocast's casts cost more than AMX saves here (bench ppo:
 # collect 2.5 vs 1.4 ms/frame, update 1.95 vs 1.6 ms/frame on 2 cores).
 PRECISIONS = ("fp32", "bf16")
+# policy.memory: a recurrent layer between the encoder and the heads (Peek-a-bot: an LSTM of
+# 128), with TorchRL's LSTMModule / GRUModule; the keys of its carried state per kind.
+MEMORY_KINDS = ("none", "lstm", "gru")
+MEMORY_STATE_KEYS = {
+    "lstm": ("recurrent_state_h", "recurrent_state_c"),
+    "gru": ("recurrent_state",),
+}
+
+
+def memory_module(kind: str, input_size: int, size: int) -> TensorDictModule:
+    """TorchRL's LSTMModule or GRUModule: `embed` (+ `is_init`, the carried state) -> `hidden`
+    (+ the next state). In recurrent mode it runs whole [B, T] segments, restarting at every
+    `is_init`; otherwise one step."""
+    from torchrl.modules import GRUModule, LSTMModule
+
+    cls = {"lstm": LSTMModule, "gru": GRUModule}[kind]
+    return cls(input_size=input_size, hidden_size=size, in_key="embed", out_key="hidden")
 
 
 class PixelEncoder(nn.Module):
@@ -92,6 +109,39 @@ class _RolloutStep(nn.Module):
         return action, dist.log_prob(action), self.critic_net(hidden)
 
 
+class _RecurrentRolloutStep(nn.Module):
+    """`_RolloutStep` with the memory between encoder and heads, one step at a time: the
+    carried state is zeroed where `is_init` (an episode's first step), as TorchRL's module
+    does, and the next state goes out as `("next", <state key>)`, which the collector carries
+    to the following step."""
+
+    def __init__(self, encoder: nn.Module, memory: TensorDictModule, actor_net, critic_net):
+        super().__init__()
+        self.encoder, self.actor_net, self.critic_net = encoder, actor_net, critic_net
+        self.rnn = memory.lstm if hasattr(memory, "lstm") else memory.gru
+        self.lstm = hasattr(memory, "lstm")
+
+    def forward(self, *args: torch.Tensor):
+        n_state = 2 if self.lstm else 1
+        *inputs, is_init = args[: len(args) - n_state]
+        states = args[len(args) - n_state :]
+        embed = self.encoder(*inputs)
+        fresh = is_init.reshape(-1, 1, 1)
+        # (B, layers, H) -> (layers, B, H), zero at an episode's first step
+        h0 = [torch.where(fresh, 0.0, st).transpose(0, 1).contiguous() for st in states]
+        out, nxt = self.rnn(embed.unsqueeze(1), tuple(h0) if self.lstm else h0[0])
+        hidden = out.squeeze(1)
+        nxt = nxt if self.lstm else (nxt,)
+        dist = torch.distributions.Categorical(logits=self.actor_net(hidden), validate_args=False)
+        action = dist.sample()
+        return (
+            action,
+            dist.log_prob(action),
+            self.critic_net(hidden),
+            *[st.transpose(0, 1) for st in nxt],
+        )
+
+
 @dataclass
 class ActorCritic:
     """The TorchRL modules PPO needs, sharing one encoder."""
@@ -104,6 +154,12 @@ class ActorCritic:
     # backbone.frozen=true: the fixed extractor whose `features` the encoder reads (the env
     # computes them; `act` computes them itself where a batch has only pixels)
     frozen: FrozenFeatures | None = None
+    # policy.memory: "none", or the recurrent layer's kind (its state keys: `state_keys`)
+    memory: str = "none"
+
+    @property
+    def state_keys(self) -> tuple[str, ...]:
+        return MEMORY_STATE_KEYS.get(self.memory, ())
 
     def parameters(self):
         return nn.ModuleList([self.encoder, self.actor, self.critic]).parameters()
@@ -120,12 +176,22 @@ class ActorCritic:
         """Actions (B,) for a batch of observations (`pixels`, and `gaze` where the fusion
         reads it), sampled from the policy or, with `greedy`, its most likely ones. The
         network's mode is the caller's: `rollout_mode()` first for eval. `obs` is not
-        modified."""
+        modified. A memory policy also needs `is_init` and its state: `act_with_state`."""
+        return self.act_with_state(obs, greedy)[0]
+
+    @torch.no_grad()
+    def act_with_state(
+        self, obs: TensorDictBase, greedy: bool = False
+    ) -> tuple[torch.Tensor, TensorDictBase | None]:
+        """`act`, plus (memory policies) the next carried state: `obs` holds `is_init` (B, 1)
+        and the state keys (B, layers, size), zeros for a new episode."""
         mode = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
         if self.frozen is not None and FEATURES_KEY not in obs.keys():
-            obs = obs.select("pixels").set(FEATURES_KEY, self.frozen(obs["pixels"]))
+            obs = obs.copy().set(FEATURES_KEY, self.frozen(obs["pixels"]))
         with set_exploration_type(mode):
-            return self.actor(self.encoder(obs.select(*self.encoder.in_keys)))["action"]
+            out = self.actor(self.encoder(obs.select(*self.encoder.in_keys)))
+        nxt = out["next"].select(*self.state_keys) if self.state_keys else None
+        return out["action"], nxt
 
     def rollout_mode(self) -> None:
         """Eval mode for collecting (and for GAE's extra values): BatchNorm reads its running
@@ -155,9 +221,12 @@ def build_actor_critic(
     channels_last: bool = True,
     frozen: FrozenFeatures | None = None,
     critic_hidden_sizes: list[int] | None = None,
+    memory: str = "none",
+    memory_size: int = 128,
 ) -> ActorCritic:
     """Heads over `fusion(backbone)` on pixels, or, with `frozen` (and no fusion), over the
-    frozen extractor's features."""
+    frozen extractor's features; with `memory` (lstm | gru), over a recurrent layer of
+    `memory_size` on top of the encoder, shared by both heads."""
     if activation not in ACTIVATIONS:
         raise ConfigError(
             f"policy.activation={activation!r}: must be one of {', '.join(ACTIVATIONS)}"
@@ -170,10 +239,21 @@ def build_actor_critic(
     else:
         encoder_net = PixelEncoder(fusion, precision, channels_last)
         in_keys = ["pixels", "gaze"] if fusion.uses_gaze else ["pixels"]
-    encoder = TensorDictModule(encoder_net, in_keys=in_keys, out_keys=["hidden"])
-    actor_mlp, a_dim = _mlp(encoder_net.out_dim, list(hidden_sizes or []), activation)
+    if memory not in MEMORY_KINDS:
+        raise ConfigError(f"policy.memory={memory!r}: must be one of {', '.join(MEMORY_KINDS)}")
+    head_in = encoder_net.out_dim
+    mem = None
+    if memory == "none":
+        encoder = TensorDictModule(encoder_net, in_keys=in_keys, out_keys=["hidden"])
+    else:
+        mem = memory_module(memory, encoder_net.out_dim, int(memory_size))
+        encoder = TensorDictSequential(
+            TensorDictModule(encoder_net, in_keys=in_keys, out_keys=["embed"]), mem
+        )
+        head_in = int(memory_size)
+    actor_mlp, a_dim = _mlp(head_in, list(hidden_sizes or []), activation)
     critic_sizes = hidden_sizes if critic_hidden_sizes is None else critic_hidden_sizes
-    critic_mlp, c_dim = _mlp(encoder_net.out_dim, list(critic_sizes or []), activation)
+    critic_mlp, c_dim = _mlp(head_in, list(critic_sizes or []), activation)
     # Small actor init keeps the first policy near uniform (Andrychowicz et al. 2021, §3.2).
     actor_net = nn.Sequential(actor_mlp, orthogonal_(nn.Linear(a_dim, n_actions), gain=0.01))
     critic_net = nn.Sequential(critic_mlp, orthogonal_(nn.Linear(c_dim, 1), gain=1.0))
@@ -185,9 +265,17 @@ def build_actor_critic(
     )
     critic = ValueOperator(critic_net, in_keys=["hidden"])
     policy = TensorDictSequential(encoder, actor, critic)
-    rollout = TensorDictModule(
-        _RolloutStep(encoder_net, actor_net, critic_net),
-        in_keys=in_keys,
-        out_keys=["action", "action_log_prob", "state_value"],
-    )
-    return ActorCritic(encoder, actor, critic, policy, rollout, frozen)
+    if mem is None:
+        rollout = TensorDictModule(
+            _RolloutStep(encoder_net, actor_net, critic_net),
+            in_keys=in_keys,
+            out_keys=["action", "action_log_prob", "state_value"],
+        )
+    else:
+        keys = list(MEMORY_STATE_KEYS[memory])
+        rollout = TensorDictModule(
+            _RecurrentRolloutStep(encoder_net, mem, actor_net, critic_net),
+            in_keys=[*in_keys, "is_init", *keys],
+            out_keys=["action", "action_log_prob", "state_value", *[("next", k) for k in keys]],
+        )
+    return ActorCritic(encoder, actor, critic, policy, rollout, frozen, memory)

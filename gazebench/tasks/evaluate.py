@@ -205,11 +205,43 @@ def _trained_policy(cfg: DictConfig, state: dict) -> tuple[PolicyFn, GazeTransfo
     ac = make_actor_critic(trained, int(state["n_actions"]), device=device)
     ac.modules().load_state_dict(state["model"])
     ac.rollout_mode()
+    memory = RecurrentState(ac) if ac.state_keys else None
 
-    def policy(obs: TensorDict, *_: Any) -> torch.Tensor:
-        return ac.act(obs.to(device) if device.type != "cpu" else obs, greedy=greedy).cpu()
+    def policy(obs: TensorDict, infos: Any, idx: list[int]) -> torch.Tensor:
+        if memory is not None:
+            obs = memory.into(obs, idx)
+        actions, nxt = ac.act_with_state(obs.to(device) if device.type != "cpu" else obs, greedy)
+        if memory is not None:
+            memory.keep(nxt.cpu(), idx)
+        return actions.cpu()
 
     return policy, transform
+
+
+class RecurrentState:
+    """Each eval env's recurrent state between its steps (the collector's job in training);
+    the policy zeroes it where `is_init` (a new episode)."""
+
+    def __init__(self, ac: Any):
+        size = int(
+            ac.encoder[-1].lstm.hidden_size
+            if ac.memory == "lstm"
+            else ac.encoder[-1].gru.hidden_size
+        )
+        self.keys, self.shape = ac.state_keys, (1, size)
+        self.states: dict[int, dict[str, torch.Tensor]] = {}
+
+    def into(self, obs: TensorDict, idx: list[int]) -> TensorDict:
+        obs = obs.copy()
+        for key in self.keys:
+            obs[key] = torch.stack(
+                [self.states.get(i, {}).get(key, torch.zeros(self.shape)) for i in idx]
+            )
+        return obs
+
+    def keep(self, nxt: TensorDict, idx: list[int]) -> None:
+        for k, i in enumerate(idx):
+            self.states[i] = {key: nxt[key][k] for key in self.keys}
 
 
 def task_note(env_cfg: DictConfig) -> str | None:

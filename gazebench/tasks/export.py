@@ -131,6 +131,11 @@ def _export_policy(checkpoint: Path, out: Path, seed: int) -> tuple[Path, float]
     ac = make_actor_critic(config, int(state["n_actions"]))
     ac.modules().load_state_dict(state["model"])
     ac.rollout_mode()
+    if ac.state_keys:
+        raise ConfigError(
+            f"checkpoint={checkpoint}: a memory policy (policy.memory={ac.memory}); export onnx "
+            "writes feed-forward policies only, for now"
+        )
     if ac.frozen is not None and isinstance(ac.frozen.backbone, OnnxBackbone):
         raise ConfigError(
             f"checkpoint={checkpoint}: its backbone is already an ONNX file "
