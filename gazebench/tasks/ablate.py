@@ -728,7 +728,11 @@ def run_job(spec: dict[str, Any]) -> float:
     root.addHandler(handler)
     try:
         if spec["train"] is not None:
-            importlib.import_module(spec["module"]).run(OmegaConf.create(spec["train"]))
+            from gazebench.runtime.hydra_entry import write_run_config
+
+            train_cfg = OmegaConf.create(spec["train"])
+            importlib.import_module(spec["module"]).run(train_cfg)
+            write_run_config(train_cfg)  # the config as run (auto values resolved), as the CLI
         if spec["eval"] is not None:
             from gazebench.tasks import evaluate
 
@@ -1055,15 +1059,26 @@ def summarise_study(
     factors = [str(k) for k in study.grid]
     metrics = [str(m) for m in study.metrics]
     table = aggregate(rows, factors, metrics, episodes=episodes, ci=ci, reps=reps)
-    tests = comparisons(rows, factors, _compare_specs(study), ci=ci, reps=reps)
+    baseline = {str(k): _fmt(v[0]) for k, v in study.grid.items()} if study.kind == "ofat" else None
+    tests = comparisons(rows, factors, _compare_specs(study), ci=ci, reps=reps, baseline=baseline)
     stem = "ablation" if name == "main" else f"ablation_{name}"
     seeds = len({r["seed"] for r in rows})
     title = (
         f"{ab.name}{'' if name == 'main' else ' / ' + name} "
         f"({study.command}, {_split(study)}, {seeds} seeds)"
     )
+    paper = paper_column(study, table, factors)
     write_tables(
-        out_dir, rows, table, factors, metrics, title=title, tests=tests, stem=stem, echo=echo
+        out_dir,
+        rows,
+        table,
+        factors,
+        metrics,
+        title=title,
+        tests=tests,
+        stem=stem,
+        echo=echo,
+        paper=paper,
     )
     plot(out_dir / f"{stem}.png", table, factors, metrics)
     curve_keys = opts.get("curves") or _default_curves(study)
@@ -1172,12 +1187,31 @@ def significance(
 
 
 def comparisons(
-    rows: list[dict], factors: list[str], specs: list[dict], ci: float = 0.95, reps: int = 2000
+    rows: list[dict],
+    factors: list[str],
+    specs: list[dict],
+    ci: float = 0.95,
+    reps: int = 2000,
+    baseline: dict[str, str] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every named comparison of one table, with Holm–Bonferroni adjusted p-values over all."""
+    """Every named comparison of one table, with Holm–Bonferroni adjusted p-values over all.
+
+    A grid compares the two values of a factor at each setting of the others; one factor at a
+    time (`baseline`: each factor's first value) compares them with the others at baseline,
+    the only setting where both were run."""
     from gazebench.algos.stats import holm
 
-    tests = [t for spec in specs for t in significance(rows, factors, spec, ci=ci, reps=reps)]
+    def at_baseline(spec: dict) -> list[dict]:
+        if baseline is None:
+            return rows
+        others = [f for f in factors if f != spec["factor"]]
+        return [r for r in rows if all(_fmt(r[f]) == baseline[f] for f in others)]
+
+    tests = [
+        t
+        for spec in specs
+        for t in significance(at_baseline(spec), factors, spec, ci=ci, reps=reps)
+    ]
     for t, adjusted in zip(tests, holm([t["p"] for t in tests]), strict=True):
         t["p_holm"] = adjusted
     return tests
@@ -1195,6 +1229,34 @@ def _pm(t: dict, m: str) -> str:
 def _ci(t: dict, m: str, lo: str = "ci_lo", hi: str = "ci_hi") -> str:
     a, b = t.get(f"{m}_{lo}", math.nan), t.get(f"{m}_{hi}", math.nan)
     return f"[{_num(a)}, {_num(b)}]" if np.isfinite(a) and np.isfinite(b) else "n/a"
+
+
+def cell_label(cell: dict[str, Any], study: DictConfig, factors: list[str]) -> str:
+    """How a preset's `paper.values` names a cell: for one-factor-at-a-time, `baseline` or the
+    one `factor=value` that differs from it; for a grid, every `factor=value`, comma-joined."""
+    if study.kind == "ofat":
+        base = {str(k): _fmt(v[0]) for k, v in study.grid.items()}
+        changed = [f"{f}={_fmt(cell[f])}" for f in factors if _fmt(cell[f]) != base[f]]
+        return changed[0] if changed else "baseline"
+    return ",".join(f"{f}={_fmt(cell[f])}" for f in factors)
+
+
+def paper_column(
+    study: DictConfig, table: list[dict], factors: list[str]
+) -> tuple[str, list[str]] | None:
+    """(header, one entry per table row) of the preset's `paper:` numbers, or None: the
+    published figure of each cell, labelled as the paper's so nobody takes it for ours."""
+    paper = study.get("paper")
+    if not paper:
+        return None
+    values = {str(k): v for k, v in (paper.get("values") or {}).items()}
+    labels = [cell_label(t, study, factors) for t in table]
+    entries = [values.get(label) for label in labels]
+    unmatched = sorted(set(values) - set(labels))
+    if unmatched:  # cells left out of a narrowed grid, or a misspelt key
+        log.info("paper values with no cell in this table: %s", ", ".join(unmatched))
+    header = f"{paper.get('metric', '')} {paper.get('label', 'paper')}".strip()
+    return header, ["" if v is None else _fmt(v) for v in entries]
 
 
 def table_header(factors: list[str], metrics: list[str]) -> list[str]:
@@ -1233,7 +1295,10 @@ def write_tables(
     tests: list[dict] | None = None,
     stem: str = "ablation",
     echo: bool = True,
+    paper: tuple[str, list[str]] | None = None,
 ) -> None:
+    """The tables as CSV and markdown (and a rich table on stdout with `echo`); `paper` adds
+    the published numbers as a last, labelled column."""
     tests = tests or []
     runs_csv = "runs.csv" if stem == "ablation" else f"runs_{stem.removeprefix('ablation_')}.csv"
     with (run_dir / runs_csv).open("w", newline="") as f:
@@ -1249,10 +1314,11 @@ def write_tables(
             w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for t in tests for k in t)))
             w.writeheader()
             w.writerows(tests)
-    header = table_header(factors, metrics)
+    header = table_header(factors, metrics) + ([paper[0]] if paper else [])
     lines = [f"# {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for t in table:
-        lines.append("| " + " | ".join(table_cells(t, factors, metrics)) + " |")
+    for i, t in enumerate(table):
+        row = table_cells(t, factors, metrics) + ([paper[1][i]] if paper else [])
+        lines.append("| " + " | ".join(row) + " |")
     lines += [
         "",
         "CIs: percentile stratified bootstrap over seeds (rliable, Agarwal et al. 2021); "

@@ -17,7 +17,7 @@ from gazebench.models.backbones.base import (
     Normalise,
     register,
 )
-from gazebench.models.backbones.weights import load_weights
+from gazebench.models.backbones.weights import check_weights, load_weights
 from gazebench.runtime.errors import ConfigError
 
 # ImageNet statistics, the normalisation torchvision's weights (and DINO's, SwAV's) expect.
@@ -26,10 +26,12 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 _RESNETS = ("resnet18", "resnet34", "resnet50")
 
 
-def _arch_of(cfg: DictConfig, allowed: tuple[str, ...]) -> str:
+def _arch_of(cfg: DictConfig, allowed: tuple[str, ...], torchvision: bool = True) -> str:
+    """`backbone.arch`, checked, after checking that `backbone.weights` can be loaded."""
     arch = OmegaConf.select(cfg, "backbone.arch")
     if arch not in allowed:
         raise ConfigError(f"backbone.arch={arch!r}: must be one of {', '.join(allowed)}")
+    check_weights(OmegaConf.select(cfg, "backbone.weights"), arch, arch if torchvision else None)
     return arch
 
 
@@ -114,7 +116,7 @@ class SwAVResNet50(ResNetBackbone):
 
     @classmethod
     def check_config(cls, cfg: DictConfig) -> None:
-        _arch_of(cfg, ("resnet50",))
+        _arch_of(cfg, ("resnet50",), torchvision=False)
 
     def __init__(self, arch: str = "resnet50", **kwargs):
         super().__init__(arch="resnet50", **kwargs)
@@ -222,6 +224,10 @@ class _ViT(Backbone):
     @classmethod
     def check_config(cls, cfg: DictConfig) -> None:
         _check_patches(cfg)
+        arch = str(OmegaConf.select(cfg, "backbone.arch"))
+        check_weights(
+            OmegaConf.select(cfg, "backbone.weights"), arch, arch if arch == "vit_b_16" else None
+        )
 
     def _build(self, resolution: int, weights, name: str, tv_arch: str | None, remap, **vit):
         from torchvision.models.vision_transformer import VisionTransformer, interpolate_embeddings

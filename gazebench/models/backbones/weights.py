@@ -66,6 +66,40 @@ def load_weights(
     return source
 
 
+def check_weights(
+    weights: str | None, arch: str, torchvision_arch: str | None, field: str = "backbone.weights"
+) -> None:
+    """At config time, before any run starts: a file must exist, and torchvision weights must
+    be in torch's cache or downloadable now (the download lands in the cache the run reads).
+    A grid of runs thus stops before its first cell, not in each one."""
+    if weights in RANDOM:
+        return
+    name = str(weights)
+    path = Path(name).expanduser()
+    if path.exists() or path.suffix in (".pt", ".pth", ".tar", ".bin"):
+        if not path.is_file():
+            raise ConfigError(f"{field}={weights}: no such file")
+        return
+    if torchvision_arch is None:
+        raise ConfigError(
+            f"{field}={weights!r}: {arch} has no torchvision weights; pass a local "
+            "state-dict file (backbone.weights=<file>)"
+        )
+    spec = torchvision_weight(torchvision_arch, name, field)
+    cached = cached_weight_file(spec.url)
+    if cached.is_file():
+        return
+    try:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        torch.hub.download_url_to_file(spec.url, str(cached), progress=False)
+    except Exception as e:  # offline: URLError/OSError
+        raise ConfigError(
+            f"{field}={name}: {torchvision_arch}'s weights are not in torch's cache ({cached}) "
+            f"and could not be downloaded ({type(e).__name__}); download {spec.url} to that "
+            f"path, or pass {field}=<state-dict file>"
+        ) from e
+
+
 def _read_state(path: Path, field: str) -> dict[str, torch.Tensor]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
