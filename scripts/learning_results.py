@@ -184,7 +184,13 @@ def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dic
     for s in args.seeds:
         ax.plot(xs, [curve[f][s] for f in xs], color="tab:blue", alpha=0.3, lw=1)
     means = [m for m, _, _ in stats_]
-    ax.plot(xs, means, color="tab:blue", lw=2, label=f"PPO, mean of {len(args.seeds)} seed" + ("s" if len(args.seeds) > 1 else ""))
+    ax.plot(
+        xs,
+        means,
+        color="tab:blue",
+        lw=2,
+        label=f"PPO, mean of {len(args.seeds)} seed" + ("s" if len(args.seeds) > 1 else ""),
+    )
     if len(args.seeds) > 1:
         ax.fill_between(
             xs,

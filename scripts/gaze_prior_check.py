@@ -1,0 +1,57 @@
+"""Train vs held-out AUC-Judd of a train-gaze run, and the effect of mixing a centre prior
+(the training set's mean map) into its predictions (docs/results/gaze, "This round").
+
+    python scripts/gaze_prior_check.py runs/train-gaze/<run>   # a run that wrote kitchen_gaze/
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gazebench.gaze.data.salicon import SaliconDataset
+from gazebench.gaze.metrics import auc_judd, cc
+from gazebench.gaze.models import from_checkpoint
+
+
+def _split(root: Path, split: str, resolution: int):
+    # sigma_px only blurs fixations where a set has no maps; the generated one has them
+    ds = SaliconDataset(root, split, use_maps=True, resolution=resolution, sigma_px=19.0)
+    images, maps, fixations = zip(*[ds[i] for i in range(len(ds))], strict=True)
+    return torch.stack(images), torch.stack(maps)[:, 0], torch.stack(fixations)[:, 0]
+
+
+def _normalise(p: torch.Tensor) -> torch.Tensor:
+    return p / p.sum(dim=(1, 2), keepdim=True).clamp_min(1e-12)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("run", type=Path, help="a train-gaze run dir with its kitchen_gaze/ set")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    model = from_checkpoint(args.run / "gaze.pt", kind="image").eval()
+    res = int(model.init_kwargs["resolution"])
+    xt, ht, ft = _split(args.run / "kitchen_gaze", "train", res)
+    xv, hv, fv = _split(args.run / "kitchen_gaze", "val", res)
+    with torch.no_grad():
+        pt = torch.cat([model(xt[i : i + 50]) for i in range(0, len(xt), 50)])[:, 0]
+        pv = torch.cat([model(xv[i : i + 50]) for i in range(0, len(xv), 50)])[:, 0]
+    prior = ht.mean(0)
+    prior = prior / prior.sum()
+    print("mix  train_auc_judd  val_auc_judd  val_cc")
+    for eps in (0.0, 0.02, 0.05, 0.1, 0.2, 0.3):
+        mt = (1 - eps) * _normalise(pt) + eps * prior
+        mv = (1 - eps) * _normalise(pv) + eps * prior
+        print(
+            f"{eps:4.2f}  {np.nanmean(auc_judd(mt, ft)):14.3f}  {np.nanmean(auc_judd(mv, fv)):12.3f}"
+            f"  {float(cc(mv, hv).mean()):6.3f}"
+        )
+    print(f"the prior alone, val AUC-Judd: {np.nanmean(auc_judd(prior.expand_as(pv), fv)):.3f}")
+
+
+if __name__ == "__main__":
+    main()
