@@ -203,20 +203,15 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
             v.fusion = OmegaConf.load(CONF_DIR / "fusion" / f"{fusion}.yaml")
             v.gaze = OmegaConf.create(gaze)
         configs[name] = v
-    # Interleaved repeats, median of each: the VM's speed drifts by up to 2x over minutes, and
-    # timing one contender after the other would put that drift into the ratio.
-    runs: dict[str, list[float]] = {name: [] for name in configs}
-    for _ in range(max(1, int(cfg.bench.repeats))):
-        for name, v in configs.items():
-            runs[name].append(_ppo_fps(v, frames, run_dir / f"gaze_{name}"))
-    variants = {name: statistics.median(rates) for name, rates in runs.items()}
-    _say(f"gaze: learned gaze model: {note}")
-    for name, label in (("none", "fusion=none"), ("weighted", "fusion=weighted gaze=learned")):
-        r = runs[name]
-        _say(
-            f"gaze: PPO {label:31s}{variants[name]:8.1f} frames/s "
-            f"(median of {len(r)}: {min(r):.1f}-{max(r):.1f})"
-        )
+    variants = _interleaved_ppo(
+        cfg,
+        configs,
+        frames,
+        run_dir / "gaze",
+        {"none": "fusion=none", "weighted": "fusion=weighted gaze=learned"},
+        prefix="gaze: PPO ",
+        note=f"gaze: learned gaze model: {note}",
+    )
     ratio = variants["weighted"] / variants["none"]
     _say(f"gaze_fps_vs_none={ratio:.3f}")
     return {
@@ -224,6 +219,36 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         "bench/ppo_fps_weighted_learned": variants["weighted"],
         "bench/gaze_fps_vs_none": ratio,
     }
+
+
+def _interleaved_ppo(
+    cfg: DictConfig,
+    configs: dict[str, DictConfig],
+    frames: int,
+    log_dir: Path,
+    labels: dict[str, str],
+    prefix: str,
+    note: str | None = None,
+) -> dict[str, float]:
+    """PPO training frames/s of each config, `bench.repeats` interleaved rounds, medians.
+
+    Interleaving matters: the VM's speed drifts by up to 2x over minutes, and timing one
+    contender after the other would put that drift into their ratio. Prints a line each."""
+    runs: dict[str, list[float]] = {name: [] for name in configs}
+    for _ in range(max(1, int(cfg.bench.repeats))):
+        for name, v in configs.items():
+            runs[name].append(_ppo_fps(v, frames, Path(f"{log_dir}_{name}")))
+    medians = {name: statistics.median(rates) for name, rates in runs.items()}
+    if note:
+        _say(note)
+    width = max(len(label) for label in labels.values()) + 1
+    for name, label in labels.items():
+        r = runs[name]
+        _say(
+            f"{prefix}{label:{width}s}{medians[name]:8.1f} frames/s "
+            f"(median of {len(r)}: {min(r):.1f}-{max(r):.1f})"
+        )
+    return medians
 
 
 def bench_frozen(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
@@ -242,21 +267,15 @@ def bench_frozen(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
             v.fusion = OmegaConf.load(CONF_DIR / "fusion" / "none.yaml")
             v.gaze = OmegaConf.create({"source": "none"})
         configs[name] = v
-    runs: dict[str, list[float]] = {name: [] for name in configs}
-    for _ in range(max(1, int(cfg.bench.repeats))):
-        for name, v in configs.items():
-            runs[name].append(_ppo_fps(v, frames, run_dir / f"frozen_{name}"))
-    fps = {name: statistics.median(rates) for name, rates in runs.items()}
     res = int(cfg.env.resolution)
-    for name, label in (
-        ("finetune", "fine-tuned end to end"),
-        ("frozen", "frozen, features cached"),
-    ):
-        r = runs[name]
-        _say(
-            f"frozen: PPO, ResNet18 at {res}x{res}, {label:24s}{fps[name]:8.1f} frames/s "
-            f"(median of {len(r)}: {min(r):.1f}-{max(r):.1f})"
-        )
+    fps = _interleaved_ppo(
+        cfg,
+        configs,
+        frames,
+        run_dir / "frozen",
+        {"finetune": "fine-tuned end to end", "frozen": "frozen, features cached"},
+        prefix=f"frozen: PPO, ResNet18 at {res}x{res}, ",
+    )
     ratio = fps["frozen"] / fps["finetune"]
     _say(f"frozen_fps_vs_finetune={ratio:.3f}")
     return {

@@ -26,11 +26,22 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 _RESNETS = ("resnet18", "resnet34", "resnet50")
 
 
-def _arch_of(cfg: DictConfig, allowed: tuple[str, ...], torchvision: bool = True) -> str:
-    """`backbone.arch`, checked, after checking that `backbone.weights` can be loaded."""
-    arch = OmegaConf.select(cfg, "backbone.arch")
+def _require_arch(arch: str, allowed: tuple[str, ...]) -> str:
     if arch not in allowed:
         raise ConfigError(f"backbone.arch={arch!r}: must be one of {', '.join(allowed)}")
+    return arch
+
+
+def _torchvision_net(arch: str, allowed: tuple[str, ...]) -> nn.Module:
+    """torchvision's `arch`, random init (weights are loaded by `load_weights`)."""
+    import torchvision
+
+    return getattr(torchvision.models, _require_arch(arch, allowed))(weights=None)
+
+
+def _arch_of(cfg: DictConfig, allowed: tuple[str, ...], torchvision: bool = True) -> str:
+    """`backbone.arch`, checked, after checking that `backbone.weights` can be loaded."""
+    arch = _require_arch(OmegaConf.select(cfg, "backbone.arch"), allowed)
     check_weights(OmegaConf.select(cfg, "backbone.weights"), arch, arch if torchvision else None)
     return arch
 
@@ -55,11 +66,7 @@ class ResNetBackbone(ConvStemBackbone):
         weights: str | None = None,
     ):
         super().__init__()
-        import torchvision
-
-        if arch not in _RESNETS:
-            raise ConfigError(f"backbone.arch={arch!r}: must be one of {', '.join(_RESNETS)}")
-        net = getattr(torchvision.models, arch)(weights=None)
+        net = _torchvision_net(arch, _RESNETS)
         self.weights_source = load_weights(
             net,
             weights,
@@ -149,11 +156,7 @@ class StagedBackbone(ConvStemBackbone):
         weights: str | None = None,
     ):
         super().__init__()
-        import torchvision
-
-        if arch not in _STAGED:
-            raise ConfigError(f"backbone.arch={arch!r}: must be one of {', '.join(_STAGED)}")
-        net = getattr(torchvision.models, arch)(weights=None)
+        net = _torchvision_net(arch, _STAGED)
         head = {
             "convnext_tiny": "classifier.2.",
             "efficientnet_b0": "classifier.",
