@@ -37,9 +37,9 @@ def main() -> None:
     from stable_baselines3 import PPO
 
     from gazebench.algos.evaluation import evaluate
+    from gazebench.bench.suites import sb3_ppo
     from gazebench.envs.factory import env_kwargs, make_single_env, reward_config
     from gazebench.runtime.machine import machine_info
-    from gazebench.tasks.bench import sb3_ppo
 
     torch.set_num_threads(args.threads)
     with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):

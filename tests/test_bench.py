@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from gazebench.tasks import bench
+from gazebench import bench
 
 
 @pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)

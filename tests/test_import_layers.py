@@ -18,7 +18,16 @@ PKG_DIR = Path(__file__).resolve().parent.parent / "gazebench"
 # transform goes on the env above them, in gazebench.algos.ppo_env), while gaze's datasets do
 # use the envs. `models` and `gaze` share a rank (the BC policy uses gaze nets, gaze nets use
 # backbones); a cycle between their modules is still caught by test_no_import_cycles.
-LAYERS = {"runtime": 0, "envs": 1, "models": 2, "gaze": 2, "algos": 3, "tasks": 4, "cli": 5}
+LAYERS = {
+    "runtime": 0,
+    "envs": 1,
+    "models": 2,
+    "gaze": 2,
+    "algos": 3,
+    "tasks": 4,
+    "bench": 4,  # the bench command and its studies: they time what the tasks run
+    "cli": 5,
+}
 ROOT_RANK = -1  # `gazebench` itself (sets MUJOCO_GL): every module may import it, it imports none
 
 

@@ -48,7 +48,7 @@ TASKS: dict[str, Task] = {
     "report": Task(
         "report", "gazebench.tasks.report", "tables and figures from finished runs", "dir"
     ),
-    "bench": Task("bench", "gazebench.tasks.bench", "side-by-side throughput figures", "suite"),
+    "bench": Task("bench", "gazebench.bench", "side-by-side throughput figures", "suite"),
     "export": Task(
         "export", "gazebench.tasks.export", "a trained policy or gaze model as ONNX", "format"
     ),

@@ -142,7 +142,7 @@ def _vector_rate(cfg: DictConfig, workers: int, seconds: float) -> float:
 
 
 # -- ppo ------------------------------------------------------------------------------------------
-def _ppo_fps(cfg: DictConfig, frames: int, log_dir: Path) -> float:
+def ppo_fps(cfg: DictConfig, frames: int, log_dir: Path) -> float:
     """gazebench PPO training frames/s (env, gaze source, rollout, GAE, updates), after a
     warm-up update that pays for oneDNN primitive creation and the allocator."""
     from gazebench.algos import ppo
@@ -237,7 +237,7 @@ def _interleaved_ppo(
     runs: dict[str, list[float]] = {name: [] for name in configs}
     for _ in range(max(1, int(cfg.bench.repeats))):
         for name, v in configs.items():
-            runs[name].append(_ppo_fps(v, frames, Path(f"{log_dir}_{name}")))
+            runs[name].append(ppo_fps(v, frames, Path(f"{log_dir}_{name}")))
     medians = {name: statistics.median(rates) for name, rates in runs.items()}
     if note:
         _say(note)
@@ -335,7 +335,7 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         f"{cfg.env.resolution}x{cfg.env.resolution}, {frames} frames each after one warm-up update"
     )
 
-    ours = _ppo_fps(cfg, frames, run_dir / "gazebench_ppo")
+    ours = ppo_fps(cfg, frames, run_dir / "gazebench_ppo")
     _say(f"ppo: gazebench PPO (TorchRL)           {ours:8.1f} frames/s")
 
     sb3 = _sb3_fps(cfg, frames, frames_per_update)

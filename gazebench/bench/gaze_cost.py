@@ -1,13 +1,13 @@
 """Where weighted fusion's training time goes: a diagnostic for `gazebench bench gaze`.
 
-Times PPO (the bench's `_ppo_fps`, same config and frames) four ways, interleaved and repeated:
+Times PPO (the bench's `ppo_fps`, same config and frames) four ways, interleaved and repeated:
 `fusion=none`; `fusion=weighted gaze=learned`; the same with the weights computed but not
 applied (the gaze model and the processor, forward and backward, but no weighting); and with
 no processor either (the gaze model in the rollout only). Each figure is a ratio to
 `fusion=none`, so it bounds what a faster weighting step could bring the bench's
 `gaze_fps_vs_none` to. The last two variants are not models anyone should train.
 
-    .venv/bin/python scripts/gaze_cost_breakdown.py [--frames 2048] [--repeats 2] [--gaze PT]
+    python -m gazebench.bench.gaze_cost [--frames 2048] [--repeats 2] [--gaze PT]
 """
 
 from __future__ import annotations
@@ -22,11 +22,11 @@ from hydra import compose, initialize_config_dir
 
 import gazebench  # noqa: F401  (MUJOCO_GL, LP_NUM_THREADS)
 import gazebench.models.fusion as fusion
-from gazebench.cli import CONF_DIR
+from gazebench.bench.suites import ppo_fps
 from gazebench.gaze.models import FastHeatmap, to_checkpoint
 from gazebench.gaze.provider import resolve_gaze_checkpoint
+from gazebench.runtime.paths import CONF_DIR
 from gazebench.runtime.rundir import register_resolvers
-from gazebench.tasks.bench import _ppo_fps
 
 
 def _weights_unused(self, rgb, gaze=None):
@@ -74,7 +74,7 @@ def main() -> None:
         for name, cfg, forward in variants:
             fusion.WeightedFusion.forward = forward
             try:
-                rates[name].append(_ppo_fps(cfg, args.frames, tmp / "log"))
+                rates[name].append(ppo_fps(cfg, args.frames, tmp / "log"))
             finally:
                 fusion.WeightedFusion.forward = full
     base = statistics.median(rates["fusion=none"])

@@ -2,7 +2,7 @@
 (1 run with 2 threads) on this machine? Runs the same small ablation both ways through the
 CLI, alternating, and prints train frames/s of each (total train frames / ablate wall time).
 
-    PYTHONPATH=. python scripts/measure_ablate_jobs.py [--repeats 2] [--frames 3072]
+    python -m gazebench.bench.ablate_jobs [--repeats 2] [--frames 3072]
 """
 
 from __future__ import annotations
