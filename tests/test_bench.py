@@ -32,6 +32,7 @@ def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
         "env_step_vs_raw_render",
         "ppo_fps_vs_sb3",
         "ppo_fraction_of_compute_limit",
+        "ppo_limit_vs_sb3",
         "train_vs_bench",
         "gaze_fps_vs_none",
         "env_workers_scaling",

@@ -335,30 +335,53 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         f"{cfg.env.resolution}x{cfg.env.resolution}, {frames} frames each after one warm-up update"
     )
 
-    ours = ppo_fps(cfg, frames, run_dir / "gazebench_ppo")
-    _say(f"ppo: gazebench PPO (TorchRL)           {ours:8.1f} frames/s")
+    # The two contenders interleaved, bench.repeats rounds, medians with their ranges: the VM's
+    # speed drifts over minutes, and one after the other would put the drift into the ratio.
+    runs: dict[str, list[float]] = {"ours": [], "sb3": []}
+    for i in range(max(1, int(cfg.bench.repeats))):
+        runs["ours"].append(ppo_fps(cfg, frames, run_dir / f"gazebench_ppo_{i}"))
+        runs["sb3"].append(_sb3_fps(cfg, frames, frames_per_update))
+    ours, sb3 = (statistics.median(runs[k]) for k in ("ours", "sb3"))
+    vec = str(cfg.bench.sb3_vec_env)
 
-    sb3 = _sb3_fps(cfg, frames, frames_per_update)
-    _say(f"ppo: Stable-Baselines3 PPO (CnnPolicy) {sb3:8.1f} frames/s")
-    limit, parts = _compute_limit(cfg)
+    def rng(key: str) -> str:
+        r = runs[key]
+        return f"(median of {len(r)}: {min(r):.1f}-{max(r):.1f})"
+
+    _say(f"ppo: gazebench PPO (TorchRL)           {ours:8.1f} frames/s {rng('ours')}")
+    _say(f"ppo: Stable-Baselines3 PPO (CnnPolicy, {vec} vec env) {sb3:8.1f} frames/s {rng('sb3')}")
+    serial, parallel, parts = _compute_limit(cfg)
+    workers = int(cfg.env.workers)
     _say(
-        "ppo: compute limit "
-        f"{limit:8.1f} frames/s = 1 / (env {parts['env_ms']:.3f} + forward {parts['forward_ms']:.3f} "
-        f"+ {algo.epochs} x train {parts['train_ms']:.3f}) ms per frame"
+        f"ppo: per frame: env step {parts['env_ms']:.3f} ms, policy forward (the rollout's "
+        f"fused path) {parts['forward_ms']:.3f} ms, train step {parts['train_ms']:.3f} ms"
+    )
+    _say(
+        f"ppo: compute limit, serial   {serial:8.1f} frames/s = 1 / (env + forward + "
+        f"{algo.epochs} x train)"
+    )
+    _say(
+        f"ppo: compute limit, parallel {parallel:8.1f} frames/s = 1 / (max(env / {workers} "
+        f"workers, forward) + {algo.epochs} x train)"
     )
     train_fps = _train_run_fps(cfg, run_dir / "train_ppo_run")
     _say(f"ppo: gazebench train-ppo, same config   {train_fps:8.1f} frames/s (its summary.json)")
     _say(f"ppo_fps_vs_sb3={ours / sb3:.3f}")
-    _say(f"ppo_fraction_of_compute_limit={ours / limit:.3f}")
+    _say(f"ppo_limit_vs_sb3={parallel / sb3:.3f}")
+    _say(f"ppo_fraction_of_compute_limit={ours / parallel:.3f}")
     _say(f"train_vs_bench={train_fps / ours:.3f}")
     return {
         "bench/train_ppo_fps": train_fps,
         "bench/train_vs_bench": train_fps / ours,
         "bench/gazebench_ppo_fps": ours,
+        "bench/gazebench_ppo_fps_runs": runs["ours"],
         "bench/sb3_ppo_fps": sb3,
+        "bench/sb3_ppo_fps_runs": runs["sb3"],
         "bench/ppo_fps_vs_sb3": ours / sb3,
-        "bench/compute_limit_fps": limit,
-        "bench/ppo_fraction_of_compute_limit": ours / limit,
+        "bench/compute_limit_fps": parallel,
+        "bench/compute_limit_serial_fps": serial,
+        "bench/ppo_limit_vs_sb3": parallel / sb3,
+        "bench/ppo_fraction_of_compute_limit": ours / parallel,
         **{f"bench/limit_{k}": v for k, v in parts.items()},
     }
 
@@ -435,8 +458,11 @@ def _sb3_fps(cfg: DictConfig, frames: int, warmup: int) -> float:
     return run(frames)
 
 
-def _compute_limit(cfg: DictConfig) -> tuple[float, dict[str, float]]:
-    """Per-frame cost of each part timed alone: env.step, policy forward, one train step."""
+def _compute_limit(cfg: DictConfig) -> tuple[float, float, dict[str, float]]:
+    """(serial limit, parallel limit, per-frame parts): env.step, the policy forward on the
+    path training uses (the fused `ac.rollout`), one train step, each timed alone. Serial:
+    1 / (env + forward + epochs x train). Parallel, what env workers and pipelining could
+    reach: 1 / (max(env / workers, forward) + epochs x train)."""
     from tensordict import TensorDict
 
     from gazebench.algos import ppo
@@ -466,9 +492,12 @@ def _compute_limit(cfg: DictConfig) -> tuple[float, dict[str, float]]:
         {"pixels": torch.randint(0, 256, (n_envs, *obs_shape), dtype=torch.uint8)}, [n_envs]
     )
 
+    ac.rollout_mode()
+    fused = set(ac.rollout.in_keys) <= set(step_td.keys())  # feed-forward pixel policies
+
     @torch.no_grad()
     def forward() -> int:
-        ac.policy(step_td.clone())
+        (ac.rollout if fused else ac.policy)(step_td.clone())
         return n_envs
 
     forward()
@@ -494,11 +523,15 @@ def _compute_limit(cfg: DictConfig) -> tuple[float, dict[str, float]]:
         opt.step()
         return mb
 
+    ac.update_mode()
     train_step()
     train_fps = _rate(train_step, seconds)
     parts = {"env_ms": 1e3 / env_fps, "forward_ms": 1e3 / fwd_fps, "train_ms": 1e3 / train_fps}
-    limit = 1e3 / (parts["env_ms"] + parts["forward_ms"] + int(algo.epochs) * parts["train_ms"])
-    return limit, parts
+    update = int(algo.epochs) * parts["train_ms"]
+    serial = 1e3 / (parts["env_ms"] + parts["forward_ms"] + update)
+    workers = max(1, int(cfg.env.workers))
+    parallel = 1e3 / (max(parts["env_ms"] / workers, parts["forward_ms"]) + update)
+    return serial, parallel, parts
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
