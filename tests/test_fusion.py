@@ -88,6 +88,8 @@ FUSION_CASES = [
     for f in sorted(FUSION_CONFS)
     for p in _buildable(f)
 ]
+# The gradient check on the small CNNs only: the ImageNet-sized nets' output shapes are
+# checked above, and their gradients in tests/test_backbones.py.
 GAZE_CASES = [
     pytest.param(
         FUSION_CLASSES[f], *p.values, id=f"{FUSION_CLASSES[f].__name__}-{p.id}", marks=p.marks
@@ -95,6 +97,7 @@ GAZE_CASES = [
     for f in sorted(FUSION_CONFS)
     if FUSION_CLASSES[f].uses_gaze
     for p in _buildable(f)
+    if p.id.split("-")[0] in _SMALL
 ]
 
 
