@@ -25,6 +25,9 @@ ALIASES = {
 def _renamed(args: list[str]) -> list[str]:
     out = []
     for arg in args:
+        if arg.startswith("backbone=timm:"):  # any timm model: backbone=timm:<name>
+            out += ["backbone=timm", f"backbone.name={arg.split(':', 1)[1]}"]
+            continue
         key, sep, value = arg.partition("=")
         renames = RENAMED_OPTIONS.get(key.lstrip("+~")) if sep else None
         if renames and any(v in renames for v in value.split(",")):

@@ -28,8 +28,9 @@ from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.paths import CONF_DIR
 
 CONFS = {p.stem: OmegaConf.load(p) for p in sorted((CONF_DIR / "backbone").glob("*.yaml"))}
-# Those built from weights in this process; backbone=onnx runs a file (tests/test_onnx.py).
-TORCH_BACKBONES = sorted(n for n in CONFS if n != "onnx")
+# Those whose YAML builds one net; backbone=onnx runs a file (tests/test_onnx.py) and
+# backbone=timm any timm model (below).
+TORCH_BACKBONES = sorted(n for n in CONFS if n not in ("onnx", "timm"))
 
 
 def _build(name: str, resolution: int = 32):
@@ -239,3 +240,33 @@ def test_policy_and_critic_heads_have_their_own_sizes(tiny_cfg):
     assert any(isinstance(m, torch.nn.ELU) for m in critic_net.modules())
     same = make_actor_critic(tiny_cfg(["policy.hidden_sizes=[64]"]), 5)
     assert widths(same.critic.module) == [64, 1]  # null: the critic as the policy
+
+
+def test_any_timm_model_runs_frozen_and_fine_tuned_and_timm_colon_is_the_shorthand(
+    tiny_cfg, tmp_path, capsys
+):
+    pytest.importorskip("timm")
+    from gazebench.cli import _renamed
+    from gazebench.tasks import train_ppo
+
+    assert _renamed(["backbone=timm:resnet10t", "seed=1"]) == [
+        "backbone=timm",
+        "backbone.name=resnet10t",
+        "seed=1",
+    ]
+    cfg = tiny_cfg(["backbone=timm", "backbone.name=resnet10t", "backbone.frozen=true"])
+    train_ppo.validate(cfg)
+    ac = make_actor_critic(cfg, 5)
+    assert ac.frozen.out_dim == 512
+    pixels = torch.randint(0, 256, (3, 32, 32, 3), dtype=torch.uint8)
+    assert ac.act(TensorDict({"pixels": pixels}, [3])).shape == (3,)
+    # a weights file through the strict loader, then a model timm does not have
+    net = backbone_factory(cfg)(in_channels=3, resolution=32)
+    path = tmp_path / "r10t.pt"
+    torch.save(net.net.state_dict(), path)
+    again = backbone_factory(OmegaConf.merge(cfg, {"backbone": {"weights": str(path)}}))(
+        in_channels=3, resolution=32
+    )
+    assert all(torch.equal(a, b) for a, b in zip(net.parameters(), again.parameters(), strict=True))
+    with pytest.raises(ConfigError, match="not a timm model"):
+        train_ppo.validate(tiny_cfg(["backbone=timm", "backbone.name=resnet_nope"]))

@@ -98,13 +98,25 @@ REFUSED = {
     ("eval", "policy=trained"): "checkpoint is required",
     ("train-ppo", "backbone=onnx"): "backbone=onnx needs the model file",
     ("bench", "backbone=onnx"): "backbone=onnx needs the model file",
+    ("train-ppo", "backbone=timm"): "backbone=timm needs a model",
+    # Peek-a-bot's paper profile names SwinV2-T's ImageNet weights, absent offline
+    ("train-ppo", "experiment=peekabot"): "swin_v2_t's weights are not in torch's cache",
+    ("ablate", "ablation=peekabot_rl"): "swin_v2_t's weights are not in torch's cache",
+    ("ablate", "ablation=peekabot_backbones"): "swin_v2_t's weights are not in torch's cache",
+    ("bench", "backbone=timm"): "backbone=timm needs a model",
     # the bench cases run at 36 px (bench ppo's minimum), which no 16-pixel patch grid divides
     ("bench", "backbone=dino_vits16"): "use a multiple of 16",
     ("bench", "backbone=vit_b_16"): "use a multiple of 16",
     # conf/policy holds PPO heads, imitation nets and eval's policies; each command takes its own
     **{
-        ("train-ppo", f"policy={p}"): "choose one of: actor_critic"
+        (command, f"policy={p}"): "choose one of: actor_critic"
+        for command in ("train-ppo", "bench")
         for p in ("agil", "bc", "greedy_oracle", "random", "tagil", "trained")
+    },
+    **{
+        (command, f"experiment={e}"): NOT_THIS_COMMANDS
+        for command in ("train-gaze", "train-tagil")
+        for e in ("peekabot", "peekabot_short")
     },
     **{
         ("train-tagil", f"policy={p}"): "choose one of: bc, agil, tagil"
@@ -120,6 +132,22 @@ REFUSED = {
 @pytest.fixture(autouse=True)
 def _empty_runs_dir(tmp_path, monkeypatch):
     monkeypatch.setenv("GAZEBENCH_RUNS_DIR", str(tmp_path / "runs"))
+
+
+@pytest.fixture(autouse=True)
+def _offline_weights(tmp_path, monkeypatch):
+    """An empty torch hub cache and no downloads, as on a fresh offline machine: presets that
+    name ImageNet weights are refused at config time, and no test downloads a network."""
+    import urllib.error
+
+    import torch
+
+    monkeypatch.setattr(torch.hub, "get_dir", lambda: str(tmp_path / "hub"))
+
+    def offline(*a, **k):
+        raise urllib.error.URLError("offline (tests)")
+
+    monkeypatch.setattr(torch.hub, "download_url_to_file", offline)
 
 
 def test_every_command_has_cases():

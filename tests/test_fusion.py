@@ -48,7 +48,7 @@ _SMALL = ("nature_cnn", "impala", "resnet18")
 _SIZES = [
     (name, _factory(c), get_class(c._target_), r)
     for name, c in BACKBONE_CONFS.items()
-    if name != "onnx"
+    if name not in ("onnx", "timm")  # a file; any model (tests/test_backbones.py)
     for r in ((32, 84) if name in _SMALL else (32,))
 ]
 

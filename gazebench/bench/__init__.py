@@ -6,6 +6,6 @@ modules run with `python -m`:
 - `python -m gazebench.bench.ablate_jobs`: whether 2 jobs x 1 thread beat 1 x 2 for `ablate`.
 """
 
-from gazebench.bench.suites import SUITES, run, validate
+from gazebench.bench.suites import GROUP_CHOICES, SUITES, run, validate
 
-__all__ = ["SUITES", "run", "validate"]
+__all__ = ["GROUP_CHOICES", "SUITES", "run", "validate"]

@@ -37,6 +37,8 @@ from gazebench.runtime.validate import require_choice, require_int, require_numb
 
 log = logging.getLogger(__name__)
 SUITES = ("env", "ppo", "gaze", "frozen", "data", "all")
+# conf/policy is shared with eval and train-tagil; bench times PPO's actor-critic only.
+GROUP_CHOICES = {"policy": ("actor_critic",)}
 
 
 def validate(cfg: DictConfig) -> None:

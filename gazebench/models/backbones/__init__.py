@@ -18,6 +18,7 @@ from gazebench.models.backbones.base import (
 )
 from gazebench.models.backbones.cnn import ImpalaCNN, NatureCNN
 from gazebench.models.backbones.onnx import OnnxBackbone
+from gazebench.models.backbones.timm_nets import TimmBackbone
 from gazebench.models.backbones.torchvision_nets import (
     DinoViT,
     ResNetBackbone,
@@ -43,6 +44,7 @@ __all__ = [
     "SpatialBackbone",
     "StagedBackbone",
     "SwAVResNet50",
+    "TimmBackbone",
     "ViTBackbone",
     "load_weights",
     "register",
