@@ -75,7 +75,7 @@ CASES = [
 # (command, group=option) that are refused with one line, and why. Everything else must compose
 # and validate.
 NO_GAZE_RUN = "no train-gaze run under"  # gaze=learned (auto) with no train-gaze run yet
-NOT_THIS_COMMANDS = "Could not override"  # an experiment of another command's groups
+NOT_THIS_COMMANDS = "is a preset of another command"  # an experiment of another command's groups
 REFUSED = {
     ("ablate", "ablation=complexity"): NO_GAZE_RUN,
     ("ablate", "ablation=fusion"): NO_GAZE_RUN,

@@ -68,6 +68,21 @@ def compose_error(e: Exception) -> ConfigError:
     return ConfigError(one_line(str(e)))
 
 
+def _preset_error(e: Exception, job: list[str], config_name: str) -> ConfigError | None:
+    """Hydra's "In 'experiment/x': Could not override 'reward'" for an experiment preset of
+    another command, said as what it is."""
+    import re
+
+    m = re.search(r"In '(\w+)/([\w.-]+)': Could not override '([\w.]+)'", str(e))
+    if not m or f"{m.group(1)}={m.group(2)}" not in job:
+        return None
+    group, name, missing = m.groups()
+    return ConfigError(
+        f"{group}={name} is a preset of another command: it sets the '{missing}' group, which "
+        f"this command ({config_name.replace('_', '-')}) does not have"
+    )
+
+
 def precheck(
     conf_dir: Path,
     config_name: str,
@@ -96,7 +111,7 @@ def precheck(
             try:
                 cfg = compose(config_name, overrides=job)
             except (HydraException, OmegaConfBaseException) as e:
-                raise compose_error(e) from e
+                raise _preset_error(e, job, config_name) or compose_error(e) from e
             if validate is not None:
                 validate(cfg)
 
