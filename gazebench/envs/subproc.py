@@ -48,17 +48,17 @@ def _worker(
             if cmd == "step":  # arg: the actions as a list of ints
                 td = step_buf.empty()
                 td.set("action", torch.tensor(arg, dtype=torch.int64))
-                step_buf.update_(env._step(td))
+                step_buf.update_(env.step_raw(td))
                 conn.send("ok")
             elif cmd == "reset":  # arg: None (every env) or a list of bools (which envs)
                 td = None
                 if arg is not None:
                     td = reset_buf.empty()
                     td.set("_reset", torch.tensor(arg, dtype=torch.bool).reshape(-1, 1))
-                reset_buf.update_(env._reset(td))
+                reset_buf.update_(env.reset_raw(td))
                 conn.send("ok")
             elif cmd == "seed":
-                env._set_seed(arg)
+                env.seed_raw(arg)
                 conn.send("ok")
             elif cmd == "get_state":
                 conn.send(env.get_state())

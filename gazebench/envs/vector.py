@@ -161,6 +161,21 @@ class InProcessVectorEnv(EnvBase):
             data["truncated"] = torch.zeros(n, 1, dtype=torch.bool)
         return TensorDict(data, batch_size=[n], device=self.device)
 
+    # -- the raw batched calls, for an env worker process ---------------------------------------
+    # TorchRL's step()/reset() wrap these with spec checks and `next` bookkeeping, which the
+    # worker pool (envs/subproc.py) does once in the main process instead.
+    def step_raw(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The batch's next observations, rewards and done flags for `tensordict["action"]`."""
+        return self._step(tensordict)
+
+    def reset_raw(self, tensordict: TensorDictBase | None = None) -> TensorDictBase:
+        """Reset every env, or those `tensordict["_reset"]` marks; the batch's observations."""
+        return self._reset(tensordict)
+
+    def seed_raw(self, seed: int | None) -> None:
+        """Seed env i with `seed + i` at its next reset."""
+        self._set_seed(seed)
+
     # -- exact resume --------------------------------------------------------------------------
     def get_state(self) -> dict:
         """Everything needed to continue every episode exactly where it is."""
