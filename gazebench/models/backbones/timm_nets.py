@@ -16,7 +16,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from gazebench.models.backbones.base import SPATIAL, Normalise, SpatialBackbone, register
-from gazebench.models.backbones.weights import RANDOM, load_weights
+from gazebench.models.backbones.weights import load_weights
 from gazebench.runtime.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -74,10 +74,8 @@ class TimmBackbone(SpatialBackbone):
         if pretrained:
             self.weights_source = f"timm {name} pretrained"
             log.info("timm %s: pretrained weights", name)
-        elif weights not in RANDOM:
+        else:  # random init, or a state-dict file through the strict loader
             self.weights_source = load_weights(self.net, weights, f"timm {name}")
-        else:
-            self.weights_source = load_weights(self.net, None, f"timm {name}")
         cfg = getattr(self.net, "pretrained_cfg", {}) or {}
         mean, std = cfg.get("mean", (0.485, 0.456, 0.406)), cfg.get("std", (0.229, 0.224, 0.225))
         self.normalise = Normalise(tuple(mean), tuple(std))

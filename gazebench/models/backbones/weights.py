@@ -44,21 +44,13 @@ def load_weights(
     if weights in RANDOM:
         log.info("%s: random init (no weights given)", arch)
         return "random init"
-    name = str(weights)
-    path = Path(name).expanduser()
-    if path.exists() or path.suffix in (".pt", ".pth", ".tar", ".bin"):
-        if not path.is_file():
-            raise ConfigError(f"{field}={weights}: no such file")
+    path = _weights_file(weights, arch, torchvision_arch, field)
+    if path is not None:
         state = _read_state(path, field)
         source = str(path)
     else:
-        if torchvision_arch is None:
-            raise ConfigError(
-                f"{field}={weights!r}: {arch} has no torchvision weights; pass a local "
-                "state-dict file (backbone.weights=<file>)"
-            )
-        state = _torchvision_state(torchvision_arch, name, field)
-        source = f"torchvision {torchvision_arch} {name}"
+        state = _torchvision_state(torchvision_arch, str(weights), field)
+        source = f"torchvision {torchvision_arch} {weights}"
     if remap is not None:
         state = remap(state)
     _load_strict(net, state, field, str(weights), arch, tuple(ignore))
@@ -72,20 +64,9 @@ def check_weights(
     """At config time, before any run starts: a file must exist, and torchvision weights must
     be in torch's cache or downloadable now (the download lands in the cache the run reads).
     A grid of runs thus stops before its first cell, not in each one."""
-    if weights in RANDOM:
+    if weights in RANDOM or _weights_file(weights, arch, torchvision_arch, field) is not None:
         return
-    name = str(weights)
-    path = Path(name).expanduser()
-    if path.exists() or path.suffix in (".pt", ".pth", ".tar", ".bin"):
-        if not path.is_file():
-            raise ConfigError(f"{field}={weights}: no such file")
-        return
-    if torchvision_arch is None:
-        raise ConfigError(
-            f"{field}={weights!r}: {arch} has no torchvision weights; pass a local "
-            "state-dict file (backbone.weights=<file>)"
-        )
-    spec = torchvision_weight(torchvision_arch, name, field)
+    spec = torchvision_weight(torchvision_arch, str(weights), field)
     cached = cached_weight_file(spec.url)
     if cached.is_file():
         return
@@ -93,11 +74,31 @@ def check_weights(
         cached.parent.mkdir(parents=True, exist_ok=True)
         torch.hub.download_url_to_file(spec.url, str(cached), progress=False)
     except Exception as e:  # offline: URLError/OSError
+        raise _not_cached(torchvision_arch, str(weights), spec.url, field, e) from e
+
+
+def _weights_file(weights: str, arch: str, torchvision_arch: str | None, field: str) -> Path | None:
+    """The state-dict file `weights` names (it must exist), or None for a torchvision weight
+    name, which only a backbone with torchvision weights takes."""
+    path = Path(str(weights)).expanduser()
+    if path.exists() or path.suffix in (".pt", ".pth", ".tar", ".bin"):
+        if not path.is_file():
+            raise ConfigError(f"{field}={weights}: no such file")
+        return path
+    if torchvision_arch is None:
         raise ConfigError(
-            f"{field}={name}: {torchvision_arch}'s weights are not in torch's cache ({cached}) "
-            f"and could not be downloaded ({type(e).__name__}); download {spec.url} to that "
-            f"path, or pass {field}=<state-dict file>"
-        ) from e
+            f"{field}={weights!r}: {arch} has no torchvision weights; pass a local "
+            "state-dict file (backbone.weights=<file>)"
+        )
+    return None
+
+
+def _not_cached(arch: str, name: str, url: str, field: str, e: Exception) -> ConfigError:
+    return ConfigError(
+        f"{field}={name}: {arch}'s weights are not in torch's cache ({cached_weight_file(url)}) "
+        f"and could not be downloaded ({type(e).__name__}); download {url} to that path, or "
+        f"pass {field}=<state-dict file>"
+    )
 
 
 def _read_state(path: Path, field: str) -> dict[str, torch.Tensor]:
@@ -135,17 +136,12 @@ def cached_weight_file(url: str) -> Path:
 
 def _torchvision_state(arch: str, name: str, field: str) -> dict[str, torch.Tensor]:
     spec = torchvision_weight(arch, name, field)
-    cached = cached_weight_file(spec.url)
     try:
         return torch.hub.load_state_dict_from_url(
             spec.url, map_location="cpu", progress=False, check_hash=False, weights_only=True
         )
     except Exception as e:  # offline: URLError/OSError from the download
-        raise ConfigError(
-            f"{field}={name}: {arch}'s weights are not in torch's cache ({cached}) and could "
-            f"not be downloaded ({type(e).__name__}); download {spec.url} to that path, or pass "
-            f"{field}=<state-dict file>"
-        ) from e
+        raise _not_cached(arch, name, spec.url, field, e) from e
 
 
 def _load_strict(
