@@ -79,6 +79,7 @@ NOT_THIS_COMMANDS = "is a preset of another command"  # an experiment of another
 REFUSED = {
     ("ablate", "ablation=complexity"): NO_GAZE_RUN,
     ("ablate", "ablation=fusion"): NO_GAZE_RUN,
+    ("ablate", "ablation=fusion_complexity"): NO_GAZE_RUN,
     ("ablate", "ablation=seed000"): NO_GAZE_RUN,
     ("train-ppo", "gaze=learned"): NO_GAZE_RUN,
     ("train-ppo", "fusion=bottleneck"): NO_GAZE_RUN,  # the default gaze source is auto
