@@ -69,7 +69,7 @@ def test_bootstrap_band_skips_missing_steps():
 
 def test_episode_fields_are_the_ones_eval_averages():
     rng = np.random.default_rng(1)
-    keys = (*EPISODE_KEYS, "gaze_iou")
+    keys = (*EPISODE_KEYS, "gaze_iou", "blindness")
     eps = [{"episode": float(i), **{k: float(rng.random()) for k in keys}} for i in range(7)]
     summary = EvalResult(eps).summary()
     for metric, fld in ablate.EPISODE_FIELDS.items():

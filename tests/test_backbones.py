@@ -17,6 +17,7 @@ from gazebench.models.backbones import (
     BACKBONES,
     CONV_STEM,
     SPATIAL,
+    BoxBackbone,
     DinoViT,
     ResNetBackbone,
     SwAVResNet50,
@@ -28,9 +29,12 @@ from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.paths import CONF_DIR
 
 CONFS = {p.stem: OmegaConf.load(p) for p in sorted((CONF_DIR / "backbone").glob("*.yaml"))}
-# Those whose YAML builds one net; backbone=onnx runs a file (tests/test_onnx.py) and
-# backbone=timm any timm model (below).
-TORCH_BACKBONES = sorted(n for n in CONFS if n not in ("onnx", "timm"))
+# Those whose YAML builds one net to fine-tune; backbone=onnx runs a file (tests/test_onnx.py),
+# backbone=timm any timm model (below), and box backbones are frozen only (tests/test_boxes.py).
+BOX_BACKBONES = sorted(
+    n for n, c in CONFS.items() if issubclass(get_class(c._target_), BoxBackbone)
+)
+TORCH_BACKBONES = sorted(n for n in CONFS if n not in ("onnx", "timm", *BOX_BACKBONES))
 
 
 def _build(name: str, resolution: int = 32):
@@ -43,7 +47,8 @@ def test_the_registry_is_conf_backbone_and_holds_the_papers_backbones():
     assert set(BACKBONES) == set(CONFS)
     for name, conf in CONFS.items():
         assert get_class(conf._target_) is BACKBONES[name], name
-        assert conf.frozen is (name == "onnx"), name  # onnxruntime computes no gradients
+        # onnxruntime computes no gradients, and boxes carry none
+        assert conf.frozen is (name == "onnx" or name in BOX_BACKBONES), name
     assert {
         "nature_cnn", "impala", "resnet18", "resnet34", "resnet50", "convnext_tiny",
         "swin_v2_t", "efficientnet_b0", "vit_b_16", "dino_vits16", "swav_resnet50",

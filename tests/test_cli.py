@@ -98,7 +98,7 @@ def _write_corrupt(path: Path) -> Path:
     ("argv", "needle"),
     [
         (["train-ppo", "fusion=nope"], "none"),
-        (["train-ppo", "backbone=vgg"], "impala, nature_cnn, onnx, resnet18"),
+        (["train-ppo", "backbone=vgg"], "impala, nature_cnn, onnx, oracle_boxes, resnet18"),
         # capabilities and shapes, checked at config time (issue 9 §1, §6)
         (
             ["train-ppo", "fusion=channel", "gaze=saliency", "backbone=vit_b_16"],
@@ -121,6 +121,30 @@ def _write_corrupt(path: Path) -> Path:
         (["train-ppo", "env=atari2600"], "kitchen"),
         (["train-ppo", "env.fov_deg=0"], "env.fov_deg"),
         (["train-ppo", "env.resolution=-1"], "env.resolution"),
+        # wide frames and box observations (issue 9 §3, §6)
+        (["train-ppo", "env.width=0"], "env.width=0: must be null (= env.resolution)"),
+        (
+            ["train-ppo", "env.width=96", "env.height=32", "fusion=weighted", "gaze=saliency"],
+            "wide frames take fusion=none",
+        ),
+        (
+            ["train-ppo", "env.width=96", "env.height=32", "gaze=saliency"],
+            "wide frames take gaze=none",
+        ),
+        (
+            ["train-ppo", "env.width=96", "env.height=32", "backbone=vit_b_16"],
+            "position embedding is square",
+        ),
+        (
+            ["train-ppo", "backbone=fasterrcnn_mobilenet_v3", "backbone.frozen=false"],
+            "fasterrcnn_mobilenet_v3_large_fpn gives boxes, which carry no gradient",
+        ),
+        (["train-ppo", "backbone=oracle_boxes", "backbone.top_k=0"], "backbone.top_k=0"),
+        (["train-ppo", "backbone=retinanet_resnet50", "backbone.nms_iou=2"], "backbone.nms_iou=2"),
+        (
+            ["train-ppo", "backbone=retinanet_resnet50", "backbone.weights=COCO_V1"],
+            "retinanet_resnet50_fpn's weights are not in torch's cache",
+        ),
         (["train-ppo", "env.complexity=huge"], "simple, cluttered, complex"),
         (["train-ppo", "algo.advantage_norm=global"], "algo.advantage_norm='global'"),
         (["train-ppo", "algo.value_loss=huber"], "algo.value_loss='huber'"),

@@ -103,7 +103,10 @@ REFUSED = {
     # Peek-a-bot's paper profile names SwinV2-T's ImageNet weights, absent offline
     ("train-ppo", "experiment=peekabot"): "swin_v2_t's weights are not in torch's cache",
     ("ablate", "ablation=peekabot_rl"): "swin_v2_t's weights are not in torch's cache",
-    ("ablate", "ablation=peekabot_backbones"): "swin_v2_t's weights are not in torch's cache",
+    (
+        "ablate",
+        "ablation=peekabot_backbones",
+    ): "fasterrcnn_mobilenet_v3_large_fpn's weights are not",
     ("bench", "backbone=timm"): "backbone=timm needs a model",
     # the bench cases run at 36 px (bench ppo's minimum), which no 16-pixel patch grid divides
     ("bench", "backbone=dino_vits16"): "use a multiple of 16",

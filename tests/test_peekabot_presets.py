@@ -16,6 +16,11 @@ from gazebench.runtime.errors import ConfigError
 from gazebench.tasks import ablate
 
 SHORT = "ablation.base=['experiment=peekabot_short']"
+# Table 2's box study in the CPU profile: the short agent on small wide frames
+SHORT_BOXES = (
+    "ablation.studies.boxes.base=['experiment=peekabot_short','env.width=128','env.height=16',"
+    "'env.fov_deg=90']"
+)
 
 
 @pytest.fixture(autouse=True)
@@ -31,10 +36,22 @@ def offline_hub(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("preset", ["peekabot_rl", "peekabot_backbones"])
 def test_the_presets_validate_in_the_cpu_profile(tiny_cfg, preset):
-    cfg = tiny_cfg([f"ablation={preset}", SHORT, "ablation.seeds=1"], config_name="ablate")
+    boxes = [SHORT_BOXES] if preset == "peekabot_backbones" else []
+    cfg = tiny_cfg([f"ablation={preset}", SHORT, *boxes, "ablation.seeds=1"], config_name="ablate")
     ablate.validate(cfg)
     ab = cfg.ablation
     assert ab.kind == ("ofat" if preset == "peekabot_rl" else "grid")
+
+
+def test_table_2_has_a_detector_and_the_oracle_on_the_papers_detector_frames(tiny_cfg):
+    cfg = tiny_cfg(["ablation=peekabot_backbones"], config_name="ablate")
+    boxes = cfg.ablation.studies.boxes
+    assert {"fasterrcnn_mobilenet_v3", "oracle_boxes"} <= set(boxes.grid.backbone)
+    assert {"env.width=1024", "env.height=128", "env.fov_deg=90"} <= set(boxes.base)
+    assert boxes.metrics.blindness == "eval/blindness"
+    # offline, the detector's COCO weights stop the grid before its first cell
+    with pytest.raises(ConfigError, match="fasterrcnn_mobilenet_v3_large_fpn's weights are not"):
+        ablate.validate(cfg)
 
 
 def test_the_paper_profile_offline_stops_before_any_run_naming_the_weights(tiny_cfg):

@@ -3,8 +3,10 @@
 # 16 (the seed used 4): more layouts per update; docs/results/learning.
 num_envs: 16
 workers: 1
-resolution: 84
-fov_deg: 90
+resolution: 84            # square frames; env.width/env.height override it for wide ones
+width: null               # null = resolution; e.g. 1024 x 128 for detectors (Peek-a-bot)
+height: null
+fov_deg: 90               # horizontal field of view (the vertical one follows the aspect ratio)
 complexity: simple        # simple | cluttered | complex
 target: microwave         # microwave | fridge | toaster | kettle
 obstacles: false

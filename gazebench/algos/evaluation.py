@@ -50,6 +50,9 @@ class EvalResult:
         )
         if "gaze_iou" in eps[0]:
             out["eval/gaze_iou"] = float(np.mean([e["gaze_iou"] for e in eps]))
+        if "blindness" in eps[0]:  # box observations: the share of steps with no box at all
+            # a mean over episodes, like every eval measure (ablate's per-episode CIs use it)
+            out["eval/blindness"] = float(np.mean([e["blindness"] for e in eps]))
         return out
 
 
@@ -60,6 +63,7 @@ def evaluate(
     seed: int,
     on_frame: FrameHook | None = None,
     gaze: GazeTransform | None = None,
+    with_segmentation: bool = False,
 ) -> EvalResult:
     """Run `episodes` episodes split over `envs`; episode k always gets the same layout draw.
 
@@ -70,6 +74,9 @@ def evaluate(
     `make_gaze_transform`), each batch gets its `gaze` entry from it, and each episode also
     reports `gaze_iou`: the mean IoU of the heatmap with the target mask, at the transform's
     threshold, over the steps where the target is visible (the gaze-object alignment).
+    `with_segmentation` adds the env's `segmentation` to each batch (oracle_boxes reads it).
+    A policy that sets a (B,) bool `blind` entry in the batch (box observations: no box at all)
+    gets each episode's `blind_steps` counted.
     """
     n = len(envs)
     per_env = [episodes // n + (1 if i < episodes % n else 0) for i in range(n)]
@@ -80,6 +87,7 @@ def evaluate(
     infos: list = [None] * n
     ious: list[list[float]] = [[] for _ in range(n)]
     starts: list[dict[str, float]] = [{} for _ in range(n)]
+    blind_steps: list[int | None] = [None] * n
     result = EvalResult()
     fresh = [True] * n
     for i, env in enumerate(envs):
@@ -99,13 +107,19 @@ def evaluate(
             batch_size=[len(active)],
         )
         heat = None
+        if gaze is None and with_segmentation:
+            td.update(
+                privileged_observations(
+                    [envs[i] for i in active], batch_infos, False, with_segmentation=True
+                )
+            )
         if gaze is not None:
             td.update(
                 privileged_observations(
                     [envs[i] for i in active],
                     batch_infos,
                     with_mask=True,
-                    with_segmentation=gaze.source.needs_segmentation,
+                    with_segmentation=gaze.source.needs_segmentation or with_segmentation,
                 )
             )
             heat = gaze.annotate(td)
@@ -120,6 +134,10 @@ def evaluate(
                     i, episode_id[i], obs[i], infos[i], None if heat is None else heat[k].numpy()
                 )
         actions = policy(td, batch_infos, active).cpu().numpy()
+        blind = td.get("blind", None)
+        if blind is not None:
+            for k, i in enumerate(active):
+                blind_steps[i] = (blind_steps[i] or 0) + int(blind[k])
         still = []
         for a, i in zip(actions, active, strict=True):
             obs[i], r, term, trunc, infos[i] = envs[i].step(int(a))
@@ -134,6 +152,10 @@ def evaluate(
                 if gaze is not None:
                     episode["gaze_iou"] = float(np.mean(ious[i])) if ious[i] else 0.0
                     ious[i] = []
+                if blind_steps[i] is not None:
+                    episode["blind_steps"] = float(blind_steps[i])
+                    episode["blindness"] = blind_steps[i] / max(1.0, episode["length"])
+                    blind_steps[i] = 0
                 result.episodes.append(episode)
                 done_count[i] += 1
                 episode_id[i] += 1

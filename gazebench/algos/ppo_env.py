@@ -21,16 +21,19 @@ from gazebench.models.frozen import FEATURES_KEY, FrozenFeatures
 
 
 class FrozenFeatureTransform(Transform):
-    """`pixels` -> `features` (float32, (..., out_dim)) through a frozen extractor, once per
-    env step; the pixels are dropped, so the rollout buffer holds features only."""
+    """`pixels` (or the extractor's `input_key`, e.g. `segmentation` for oracle_boxes) ->
+    `features` (float32, (..., out_dim)) through a frozen extractor, once per env step; the
+    pixels (and that input) are dropped, so the rollout buffer holds features only."""
 
     def __init__(self, frozen: FrozenFeatures):
-        super().__init__(in_keys=["pixels"], out_keys=[FEATURES_KEY])
+        super().__init__(in_keys=[frozen.input_key], out_keys=[FEATURES_KEY])
         self.frozen = frozen
+        self._drop = tuple(dict.fromkeys(("pixels", frozen.input_key)))
 
     def _featurize(self, td: TensorDictBase) -> TensorDictBase:
-        td.set(FEATURES_KEY, self.frozen(td["pixels"]))
-        del td["pixels"]
+        td.set(FEATURES_KEY, self.frozen(td[self.frozen.input_key]))
+        for key in self._drop:
+            del td[key]
         return td
 
     def _call(self, next_td: TensorDictBase) -> TensorDictBase:
@@ -50,7 +53,8 @@ class FrozenFeatureTransform(Transform):
         observation_spec[FEATURES_KEY] = Unbounded(
             shape=(*lead, self.frozen.out_dim), dtype=torch.float32, device=pix.device
         )
-        del observation_spec["pixels"]
+        for key in self._drop:
+            del observation_spec[key]
         return observation_spec
 
 
@@ -115,9 +119,12 @@ def make_ppo_env(
     from torchrl.envs import Compose, TransformedEnv
 
     from gazebench.gaze.provider import make_gaze_transform, needs
-    from gazebench.models.factory import is_frozen
+    from gazebench.models.factory import backbone_input, is_frozen
 
-    env = make_vector_env(cfg.env, cfg.reward, seed=seed, **needs(cfg), **overrides)
+    emit = needs(cfg)
+    if backbone_input(cfg) == "segmentation":  # oracle_boxes reads the env's segmentation
+        emit["with_segmentation"] = True
+    env = make_vector_env(cfg.env, cfg.reward, seed=seed, **emit, **overrides)
     transforms: list[Transform] = []
     gaze = make_gaze_transform(cfg, seed, device=device)
     if gaze is not None:

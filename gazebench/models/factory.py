@@ -17,7 +17,7 @@ def validate_fusion(cfg: DictConfig) -> None:
     named by `fusion._target_` checks its own keys (`Fusion.validate_config`)."""
     from hydra.utils import get_class
 
-    from gazebench.models.fusion import Fusion
+    from gazebench.models.fusion import Fusion, NoFusion
 
     target = cfg.fusion._target_
     try:
@@ -34,6 +34,12 @@ def validate_fusion(cfg: DictConfig) -> None:
         raise ConfigError(
             f"backbone.frozen=true computes fixed features before the policy, so fusion={fusion} "
             "has no backbone input to fuse gaze into: use fusion=none (or backbone.frozen=false)"
+        )
+    if not isinstance(frame_resolution(cfg), int) and cls is not NoFusion:
+        h, w = frame_resolution(cfg)
+        raise ConfigError(
+            f"env.width={w}, env.height={h}: fusion={fusion} fuses a square gaze heatmap; wide "
+            "frames take fusion=none (or set env.width=env.height)"
         )
     missing = sorted(cls.requires - backbone.capabilities)
     if missing:
@@ -104,6 +110,20 @@ def backbone_class(cfg: DictConfig) -> type:
 _USE_KEYS = ("frozen", "freeze")
 
 
+def frame_resolution(cfg: DictConfig) -> int | tuple[int, int]:
+    """The frame size the networks see: an int for square frames, (height, width) for wide
+    ones (`env.width`/`env.height`, which default to `env.resolution`)."""
+    res = int(cfg.env.resolution)
+    w = int(OmegaConf.select(cfg, "env.width") or res)
+    h = int(OmegaConf.select(cfg, "env.height") or res)
+    return w if w == h else (h, w)
+
+
+def backbone_input(cfg: DictConfig) -> str:
+    """The observation entry the backbone reads: `pixels`, or `segmentation` (oracle_boxes)."""
+    return str(getattr(backbone_class(cfg), "input_key", "pixels"))
+
+
 def is_frozen(cfg: DictConfig) -> bool:
     return bool(OmegaConf.select(cfg, "backbone.frozen", default=False))
 
@@ -120,9 +140,7 @@ def make_frozen_features(cfg: DictConfig, device: Any = None) -> FrozenFeatures 
     """The frozen feature extractor of a `backbone.frozen=true` config, else None."""
     if not is_frozen(cfg):
         return None
-    frozen = FrozenFeatures(
-        backbone_factory(cfg)(in_channels=3, resolution=int(cfg.env.resolution))
-    )
+    frozen = FrozenFeatures(backbone_factory(cfg)(in_channels=3, resolution=frame_resolution(cfg)))
     return frozen.to(device) if device is not None else frozen
 
 
@@ -137,7 +155,7 @@ def make_actor_critic(
         frozen = frozen if frozen is not None else make_frozen_features(cfg)
     else:
         fusion = instantiate(cfg.fusion)(
-            backbone=backbone_factory(cfg), resolution=int(cfg.env.resolution)
+            backbone=backbone_factory(cfg), resolution=frame_resolution(cfg)
         )
     ac = build_actor_critic(
         fusion,

@@ -19,12 +19,16 @@ FEATURES_KEY = "features"
 
 
 class FrozenFeatures(nn.Module):
-    """uint8 HWC frames (any leading dims) -> float32 features (..., out_dim), never trained."""
+    """uint8 HWC frames (any leading dims) -> float32 features (..., out_dim), never trained.
+
+    A backbone that reads another observation entry (`input_key`: `oracle_boxes` reads the
+    env's `segmentation`, (..., H, W)) gets that entry as it is."""
 
     def __init__(self, backbone: Backbone):
         super().__init__()
         self.backbone = backbone.requires_grad_(False)
         self.out_dim = int(backbone.out_dim)
+        self.input_key = str(getattr(backbone, "input_key", "pixels"))
         self.train(False)
 
     def train(self, mode: bool = True) -> FrozenFeatures:
@@ -32,14 +36,25 @@ class FrozenFeatures(nn.Module):
         return super().train(False)
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
-        lead = pixels.shape[:-3]
         # where the backbone's weights are (an ONNX backbone has none: it runs on the CPU)
         device = next(self.backbone.parameters(), pixels.new_empty(0)).device
+        if self.input_key != "pixels":  # a per-pixel map (B..., H, W), not an image
+            lead = pixels.shape[:-2]
+            with torch.inference_mode():
+                feats = self.backbone(pixels.reshape(-1, *pixels.shape[-2:]).to(device)).float()
+            return feats.clone().reshape(*lead, -1).to(pixels.device)
+        lead = pixels.shape[:-3]
         with torch.inference_mode():
             x = pixels.reshape(-1, *pixels.shape[-3:]).to(device).permute(0, 3, 1, 2)
             feats = self.backbone(x.float().div_(255.0)).float()
         # An inference tensor cannot be saved for the heads' backward pass: a normal copy.
         return feats.clone().reshape(*lead, -1).to(pixels.device)
+
+    def blind(self, features: torch.Tensor) -> torch.Tensor | None:
+        """(B,) bool, frames with no box at all, for a box backbone (detectors, oracle_boxes);
+        None for feature extractors."""
+        blind = getattr(self.backbone, "blind", None)
+        return None if blind is None else blind(features)
 
 
 class FeatureEncoder(nn.Module):

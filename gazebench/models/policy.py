@@ -187,7 +187,7 @@ class ActorCritic:
         and the state keys (B, layers, size), zeros for a new episode."""
         mode = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
         if self.frozen is not None and FEATURES_KEY not in obs.keys():
-            obs = obs.copy().set(FEATURES_KEY, self.frozen(obs["pixels"]))
+            obs = obs.copy().set(FEATURES_KEY, self.frozen(obs[self.frozen.input_key]))
         with set_exploration_type(mode):
             out = self.actor(self.encoder(obs.select(*self.encoder.in_keys)))
         nxt = out["next"].select(*self.state_keys) if self.state_keys else None

@@ -69,6 +69,7 @@ EPISODE_FIELDS = {
     "eval/coverage": "coverage",
     "eval/collisions_per_episode": "collisions",
     "eval/gaze_iou": "gaze_iou",
+    "eval/blindness": "blindness",
 }
 # Keys of the ablate config itself; the CLI passes every other override to the cells.
 OWN_KEYS = (

@@ -18,7 +18,8 @@ from tensordict import TensorDict
 from gazebench.algos.evaluation import PolicyFn, evaluate, oracle_policy, random_policy
 from gazebench.envs.factory import env_kwargs, make_single_env, reward_config, validate_env_config
 from gazebench.gaze.provider import GazeTransform, make_gaze_transform
-from gazebench.models.factory import make_actor_critic
+from gazebench.models.factory import backbone_input, make_actor_critic
+from gazebench.models.frozen import FEATURES_KEY
 from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
@@ -36,7 +37,7 @@ _COLUMNS = {"trained": "trained", "random": "random", "greedy_oracle": "oracle"}
 # The config groups eval offers (`policy` is shared with the train commands).
 GROUP_CHOICES = {"policy": POLICIES}
 # env keys the trained network depends on: eval cannot change them.
-_MODEL_BOUND_ENV_KEYS = ("resolution", "actions", "stop_action")
+_MODEL_BOUND_ENV_KEYS = ("resolution", "width", "height", "actions", "stop_action")
 
 _TABLE = [
     ("success_rate", "success_rate", "{:.3f}"),
@@ -81,9 +82,10 @@ def eval_env_config(cfg: DictConfig, trained: DictConfig | None) -> DictConfig:
     env = OmegaConf.merge(base, cfg.get("env") or {})
     if trained is not None:
         for key in _MODEL_BOUND_ENV_KEYS:
-            if env[key] != trained.env[key]:
+            if env.get(key) != trained.env.get(key):
                 raise ConfigError(
-                    f"env.{key}={env[key]!r}: the checkpoint's policy was trained with {trained.env[key]!r}"
+                    f"env.{key}={env.get(key)!r}: the checkpoint's policy was trained with "
+                    f"{trained.env.get(key)!r}"
                 )
     env.split = cfg.split
     env.curriculum_start_m = None  # the curriculum is a training aid: eval uses every start
@@ -143,6 +145,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         "random": lambda: (random_policy(envs[0].action_space.n, int(cfg.seed)), None),
         "greedy_oracle": lambda: (oracle_policy(envs), None),
     }
+    # oracle_boxes' observations come from the env's segmentation
+    segmentation = (
+        trained is not None and "onnx" not in state and backbone_input(trained) != "pixels"
+    )
     for k, (policy_name, prefix) in enumerate(runs):
         policy, gaze = builders[policy_name]()
         result = evaluate(
@@ -152,6 +158,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             seed=int(cfg.seed),
             on_frame=video.frame if video is not None and k == 0 else None,
             gaze=gaze,
+            with_segmentation=segmentation and policy_name == "trained",
         )
         summary = result.summary()  # eval/<measure>
         metrics.update({f"{prefix}/{key.split('/', 1)[1]}": v for key, v in summary.items()})
@@ -206,8 +213,13 @@ def _trained_policy(cfg: DictConfig, state: dict) -> tuple[PolicyFn, GazeTransfo
     ac.modules().load_state_dict(state["model"])
     ac.rollout_mode()
     memory = RecurrentState(ac) if ac.state_keys else None
+    boxes = ac.frozen is not None and hasattr(ac.frozen.backbone, "blind")
 
     def policy(obs: TensorDict, infos: Any, idx: list[int]) -> torch.Tensor:
+        if boxes:  # box observations: compute them here, and mark the steps with no box
+            feats = ac.frozen(obs[ac.frozen.input_key])
+            obs.set("blind", ac.frozen.blind(feats).cpu())
+            obs = obs.copy().set(FEATURES_KEY, feats)
         if memory is not None:
             obs = memory.into(obs, idx)
         actions, nxt = ac.act_with_state(obs.to(device) if device.type != "cpu" else obs, greedy)
@@ -273,6 +285,8 @@ def print_table(metrics: dict[str, float], columns: list[tuple[str, str]], title
         table.add_row(label, *(cell(f"{prefix}/{key}", fmt) for _, prefix in columns))
     if "eval/gaze_iou" in metrics:
         table.add_row("gaze-object IoU", *(cell(f"{p}/gaze_iou", "{:.3f}") for _, p in columns))
+    if "eval/blindness" in metrics:  # box observations: steps with no box at all
+        table.add_row("blindness", *(cell(f"{p}/blindness", "{:.3f}") for _, p in columns))
     Console().print(table)
     if "eval/success_vs_random" in metrics:
         Console().print(f"success vs random: {cell('eval/success_vs_random', '{:.2f}x')}")

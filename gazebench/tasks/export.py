@@ -122,8 +122,9 @@ def _max_diff(path: Path, feeds: dict[str, torch.Tensor], expected: list[torch.T
 
 
 def _export_policy(checkpoint: Path, out: Path, seed: int) -> tuple[Path, float]:
+    from gazebench.models.backbones import BoxBackbone, frame_hw
     from gazebench.models.backbones.onnx import OnnxBackbone
-    from gazebench.models.factory import make_actor_critic
+    from gazebench.models.factory import frame_resolution, make_actor_critic
     from gazebench.tasks.train_ppo import load_policy_checkpoint
 
     state = load_policy_checkpoint(str(checkpoint))
@@ -136,18 +137,24 @@ def _export_policy(checkpoint: Path, out: Path, seed: int) -> tuple[Path, float]
             f"checkpoint={checkpoint}: a memory policy (policy.memory={ac.memory}); export onnx "
             "writes feed-forward policies only, for now"
         )
+    if ac.frozen is not None and isinstance(ac.frozen.backbone, BoxBackbone):
+        name = config.backbone.get("arch") or "oracle_boxes"
+        raise ConfigError(
+            f"checkpoint={checkpoint}: its observations are boxes ({name}), whose detection "
+            "post-processing (NMS, top-K, or the env's segmentation) export onnx does not trace"
+        )
     if ac.frozen is not None and isinstance(ac.frozen.backbone, OnnxBackbone):
         raise ConfigError(
             f"checkpoint={checkpoint}: its backbone is already an ONNX file "
             f"({ac.frozen.backbone.path}); export runs on PyTorch modules"
         )
     graph = PolicyGraph(ac).eval()
-    res = int(config.env.resolution)
+    h, w = frame_hw(frame_resolution(config))
     g = torch.Generator().manual_seed(seed)
-    pixels = torch.randint(0, 256, (3, res, res, 3), dtype=torch.uint8, generator=g)
+    pixels = torch.randint(0, 256, (3, h, w, 3), dtype=torch.uint8, generator=g)
     feeds = {"pixels": pixels}
     if graph.uses_gaze:
-        feeds["gaze"] = torch.randint(0, 256, (3, 1, res, res), dtype=torch.uint8, generator=g)
+        feeds["gaze"] = torch.randint(0, 256, (3, 1, h, w), dtype=torch.uint8, generator=g)
     path = out / "policy.onnx"
     _export(graph, tuple(feeds.values()), path, list(feeds), ["logits", "value"])
     _add_metadata(

@@ -72,13 +72,18 @@ def validate_gaze(cfg: DictConfig) -> None:
     from hydra.utils import get_class
 
     from gazebench.gaze.provider import SOURCES, make_gaze_source
-    from gazebench.models.factory import validate_fusion
+    from gazebench.models.factory import frame_resolution, validate_fusion
 
     resolve_gaze(cfg)
     source = require_choice(cfg, "gaze.source", SOURCES)
     scale = require_number(cfg, "reward.gaze_scale", low=0.0)
     require_number(cfg, "reward.gaze_threshold", 0.0, 1.0)
     validate_fusion(cfg)
+    if source != "none" and not isinstance(frame_resolution(cfg), int):
+        raise ConfigError(
+            f"gaze={source}: gaze heatmaps are square, and env.width={cfg.env.width}, "
+            f"env.height={cfg.env.height} are not; wide frames take gaze=none"
+        )
     fusion = cfg.fusion._target_.rsplit(".", 1)[-1]
     if get_class(cfg.fusion._target_).uses_gaze and source == "none":
         raise ConfigError(

@@ -74,6 +74,8 @@ _LAYOUT_CACHE_SIZE = 32
 
 _DEFAULTS: dict[str, Any] = {
     "resolution": 84,
+    "width": None,
+    "height": None,
     "fov_deg": 90.0,
     "complexity": "simple",
     "target": "microwave",
@@ -111,6 +113,12 @@ def _one_of(name: str, value: Any, allowed: tuple) -> None:
         raise ValueError(f"env.{name}={value!r}: must be one of {', '.join(map(str, allowed))}")
 
 
+def frame_size(resolution: int, width: int | None, height: int | None) -> tuple[int, int]:
+    """(width, height) of the frames: `env.width`/`env.height` where set (wide frames, e.g.
+    Peek-a-bot's 1024x128 for detectors), `env.resolution` (the square shorthand) otherwise."""
+    return int(width or resolution), int(height or resolution)
+
+
 def validate_kitchen_args(**kwargs: Any) -> dict[str, Any]:
     """Check KitchenSearch constructor arguments; return them completed with defaults.
 
@@ -125,6 +133,12 @@ def validate_kitchen_args(**kwargs: Any) -> dict[str, Any]:
         raise ValueError(f"env.resolution={r!r}: must be a positive integer")
     if r > 2048:
         raise ValueError(f"env.resolution={r!r}: must be at most 2048")
+    for name in ("width", "height"):  # null = env.resolution (square frames)
+        v = a[name]
+        if v is not None and (not _is_int(v) or not 0 < v <= 2048):
+            raise ValueError(
+                f"env.{name}={v!r}: must be null (= env.resolution) or an integer in [1, 2048]"
+            )
     fov = a["fov_deg"]
     if not _is_real(fov) or not 0.0 < float(fov) < 180.0:
         raise ValueError(f"env.fov_deg={fov!r}: must be in (0, 180)")
@@ -197,6 +211,8 @@ class KitchenSearchEnv(gym.Env):
     def __init__(
         self,
         resolution: int = 84,
+        width: int | None = None,
+        height: int | None = None,
         fov_deg: float = 90.0,
         complexity: str = "simple",
         target: str = "microwave",
@@ -219,6 +235,8 @@ class KitchenSearchEnv(gym.Env):
     ) -> None:
         a = validate_kitchen_args(
             resolution=resolution,
+            width=width,
+            height=height,
             fov_deg=fov_deg,
             complexity=complexity,
             target=target,
@@ -240,6 +258,7 @@ class KitchenSearchEnv(gym.Env):
             render_mode=render_mode,
         )
         self.resolution = int(a["resolution"])
+        self.width, self.height = frame_size(a["resolution"], a["width"], a["height"])
         self.fov_deg = float(a["fov_deg"])
         self.stop_action = bool(a["stop_action"])
         self.max_steps = int(a["max_steps"])
@@ -270,8 +289,8 @@ class KitchenSearchEnv(gym.Env):
             ("stop",) if self.stop_action else ()
         )
         self.action_space = spaces.Discrete(len(self.action_names))
-        r = self.resolution
-        self.observation_space = spaces.Box(0, 255, (r, r, 3), np.uint8)
+        h, w = self.height, self.width
+        self.observation_space = spaces.Box(0, 255, (h, w, 3), np.uint8)
 
         self._renderer = None
         self._layouts: OrderedDict[int, Layout] = OrderedDict()
@@ -284,7 +303,7 @@ class KitchenSearchEnv(gym.Env):
         self._steps = 0
         self._last_blocked: int | None = None
         self._prev: StepState | None = None
-        self._last_obs = np.zeros((r, r, 3), dtype=np.uint8)
+        self._last_obs = np.zeros((h, w, 3), dtype=np.uint8)
 
     # ---- public helpers
     @property
@@ -293,7 +312,9 @@ class KitchenSearchEnv(gym.Env):
         if self._renderer is None:
             from .render import KitchenRenderer
 
-            self._renderer = KitchenRenderer(self.resolution, self.fov_deg)
+            self._renderer = KitchenRenderer(
+                self.resolution, self.fov_deg, width=self.width, height=self.height
+            )
         return self._renderer
 
     @property

@@ -66,8 +66,21 @@ _TEXTURES = {
 _current_gl: object | None = None  # the GL context made current last, to skip redundant calls
 
 
-def pooled_spec(resolution: int, fov_deg: float, capacity: dict[str, int]) -> mujoco.MjSpec:
-    """MjSpec of the pooled scene: primitive slots, materials, lights and the agent camera."""
+def vertical_fov_deg(fov_deg: float, width: int, height: int) -> float:
+    """MuJoCo's `fovy` for a horizontal field of view `fov_deg` on a width x height frame
+    (square pixels); `fov_deg` itself on square frames."""
+    if width == height:
+        return float(fov_deg)
+    return math.degrees(2.0 * math.atan(math.tan(math.radians(fov_deg) / 2) * height / width))
+
+
+def pooled_spec(
+    resolution: int, fov_deg: float, capacity: dict[str, int], height: int | None = None
+) -> mujoco.MjSpec:
+    """MjSpec of the pooled scene: primitive slots, materials, lights and the agent camera.
+    Frames are `resolution` wide and `height` (default: `resolution`) high; `fov_deg` is the
+    horizontal field of view."""
+    width, height = int(resolution), int(height or resolution)
     spec = mujoco.MjSpec()
     spec.modelname = "kitchen_search_pool"
     vis = spec.visual
@@ -78,8 +91,8 @@ def pooled_spec(resolution: int, fov_deg: float, capacity: dict[str, int]) -> mu
     vis.quality.numquads = 1
     vis.quality.numslices = 12
     vis.quality.numstacks = 4
-    vis.global_.offwidth = resolution
-    vis.global_.offheight = resolution
+    vis.global_.offwidth = width
+    vis.global_.offheight = height
     vis.headlight.ambient = [0.35, 0.35, 0.35]
     vis.headlight.diffuse = [0.45, 0.45, 0.45]
     vis.headlight.specular = [0.05, 0.05, 0.05]
@@ -127,7 +140,9 @@ def pooled_spec(resolution: int, fov_deg: float, capacity: dict[str, int]) -> mu
             )
     agent = spec.worldbody.add_body(name="agent", mocap=True, pos=[0.0, 0.0, CAMERA_HEIGHT_M])
     # Body x is the view direction; MuJoCo cameras look along their -z with y up.
-    agent.add_camera(name="eye", fovy=fov_deg, xyaxes=[0, -1, 0, 0, 0, 1])
+    agent.add_camera(
+        name="eye", fovy=vertical_fov_deg(fov_deg, width, height), xyaxes=[0, -1, 0, 0, 0, 1]
+    )
     return spec
 
 
@@ -140,14 +155,23 @@ def camera_quat(yaw_deg: float, pitch_deg: float) -> tuple[float, float, float, 
 class KitchenRenderer:
     """One GL context + pooled model per env; renders RGB and the target mask."""
 
-    def __init__(self, resolution: int, fov_deg: float, capacity: dict[str, int] | None = None):
+    def __init__(
+        self,
+        resolution: int,
+        fov_deg: float,
+        capacity: dict[str, int] | None = None,
+        width: int | None = None,
+        height: int | None = None,
+    ):
         self.resolution = int(resolution)
+        # frames are width x height (wide frames: env.width/env.height); fov_deg is horizontal
+        self.width, self.height = int(width or resolution), int(height or resolution)
         self.fov_deg = float(fov_deg)
         self.capacity = dict(DEFAULT_CAPACITY if capacity is None else capacity)
         self._gl = None
         self._con: mujoco.MjrContext | None = None
         try:
-            self._gl = mujoco.GLContext(self.resolution, self.resolution)
+            self._gl = mujoco.GLContext(self.width, self.height)
             self._make_current()
             self._build()
         except Exception as err:
@@ -160,16 +184,17 @@ class KitchenRenderer:
             raise RuntimeError(
                 f"cannot create an offscreen MuJoCo GL context: {err}.{hint}"
             ) from err
-        r = self.resolution
-        self._rect = mujoco.MjrRect(0, 0, r, r)
-        self._rgb = np.empty((r, r, 3), dtype=np.uint8)
-        self._depth = np.empty((r, r), dtype=np.float32)
-        # Per-pixel view-ray slopes (x/z right, y/z up) of the flipped (top row first) image.
+        w, h = self.width, self.height
+        self._rect = mujoco.MjrRect(0, 0, w, h)
+        self._rgb = np.empty((h, w, 3), dtype=np.uint8)
+        self._depth = np.empty((h, w), dtype=np.float32)
+        # Per-pixel view-ray slopes (x/z right, y/z up) of the flipped (top row first) image;
+        # square pixels, so the vertical half-angle's tangent is the horizontal one's * h / w.
         tan_half = math.tan(math.radians(self.fov_deg) / 2)
-        centres = (np.arange(r) + 0.5) / r * 2.0 - 1.0
         self._tan_half = tan_half
-        self._ray_x = (centres * tan_half).astype(np.float32)
-        self._ray_y = (-centres * tan_half).astype(np.float32)
+        self._ray_x = (((np.arange(w) + 0.5) / w * 2.0 - 1.0) * tan_half).astype(np.float32)
+        tan_half_y = tan_half if h == w else tan_half * h / w
+        self._ray_y = (-((np.arange(h) + 0.5) / h * 2.0 - 1.0) * tan_half_y).astype(np.float32)
         self._layout: Layout | None = None
         self._target: list[tuple[str, tuple, np.ndarray, np.ndarray]] = []
         self._target_geoms = np.zeros(0, dtype=np.int64)
@@ -183,7 +208,7 @@ class KitchenRenderer:
             _current_gl = self._gl
 
     def _build(self) -> None:
-        self.model = pooled_spec(self.resolution, self.fov_deg, self.capacity).compile()
+        self.model = pooled_spec(self.width, self.fov_deg, self.capacity, self.height).compile()
         # The compiler marks the identity-posed slots as "same frame as the world body", so
         # kinematics would ignore the quats written later; make every slot use its own frame.
         self.model.geom_sameframe[:] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
@@ -331,18 +356,18 @@ class KitchenRenderer:
         cam_mat = self.data.cam_xmat[self._camid].reshape(3, 3)
         local = (self._target_corners - cam_pos) @ cam_mat  # columns: right, up, back
         depth = -local[:, 2]
-        r = self.resolution
+        w, h = self.width, self.height
         if depth.max() <= self._near:
             return None
         if depth.min() <= self._near:
-            return 0, r, 0, r  # straddles the camera plane: test the whole frame
+            return 0, h, 0, w  # straddles the camera plane: test the whole frame
         px = local[:, 0] / depth
         py = local[:, 1] / depth
-        scale = r / 2 / self._tan_half
-        c0 = max(0, math.floor(px.min() * scale + r / 2))
-        c1 = min(r, math.ceil(px.max() * scale + r / 2))
-        r0 = max(0, math.floor(r / 2 - py.max() * scale))
-        r1 = min(r, math.ceil(r / 2 - py.min() * scale))
+        scale = w / 2 / self._tan_half  # pixels per unit slope, the same on both axes
+        c0 = max(0, math.floor(px.min() * scale + w / 2))
+        c1 = min(w, math.ceil(px.max() * scale + w / 2))
+        r0 = max(0, math.floor(h / 2 - py.max() * scale))
+        r1 = min(h, math.ceil(h / 2 - py.min() * scale))
         if c0 >= c1 or r0 >= r1:
             return None
         return r0, r1, c0, c1
@@ -351,15 +376,15 @@ class KitchenRenderer:
         """RGB frame and boolean target mask (target pixels visible in this frame)."""
         window = self._target_window()
         self._draw()
-        r = self.resolution
-        mask = np.zeros((r, r), dtype=bool)
+        h = self.height
+        mask = np.zeros((h, self.width), dtype=bool)
         if window is None:
             mujoco.mjr_readPixels(self._rgb, None, self._rect, self._con)
             return self._rgb[::-1].copy(), mask
         mujoco.mjr_readPixels(self._rgb, self._depth, self._rect, self._con)
         r0, r1, c0, c1 = window
         # Rows of the GL buffer are bottom-up; the window is in top-down image rows.
-        buf = self._depth[r - r1 : r - r0, c0:c1][::-1]
+        buf = self._depth[h - r1 : h - r0, c0:c1][::-1]
         # Reversed-Z buffer (1 at near, 0 at far) to metric depth along the view axis.
         z = self._depth_num / (buf * self._depth_span + self._near)
         mask[r0:r1, c0:c1] = self._inside_target(z, self._ray_x[c0:c1], self._ray_y[r0:r1])

@@ -12,11 +12,14 @@ from gazebench.models.backbones.base import (
     Backbone,
     ConvStemBackbone,
     Normalise,
+    Resolution,
     SpatialBackbone,
+    frame_hw,
     register,
     supporting,
 )
 from gazebench.models.backbones.cnn import ImpalaCNN, NatureCNN
+from gazebench.models.backbones.detectors import BoxBackbone, DetectorBackbone, OracleBoxes
 from gazebench.models.backbones.onnx import OnnxBackbone
 from gazebench.models.backbones.timm_nets import TimmBackbone
 from gazebench.models.backbones.torchvision_nets import (
@@ -34,18 +37,23 @@ __all__ = [
     "CONV_STEM",
     "SPATIAL",
     "Backbone",
+    "BoxBackbone",
     "ConvStemBackbone",
+    "DetectorBackbone",
     "DinoViT",
     "ImpalaCNN",
     "NatureCNN",
     "Normalise",
+    "Resolution",
     "OnnxBackbone",
+    "OracleBoxes",
     "ResNetBackbone",
     "SpatialBackbone",
     "StagedBackbone",
     "SwAVResNet50",
     "TimmBackbone",
     "ViTBackbone",
+    "frame_hw",
     "load_weights",
     "register",
     "supporting",

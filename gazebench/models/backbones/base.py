@@ -28,6 +28,19 @@ SPATIAL = "spatial_features"
 CONV_STEM = "conv_stem"
 CAPABILITY_NAMES = {SPATIAL: "a spatial feature map", CONV_STEM: "conv1 surgery"}
 
+# A frame size: an int for square frames (`env.resolution`), or (height, width) for wide ones
+# (`env.width`/`env.height`; only fusion=none takes those).
+Resolution = int | tuple[int, int]
+
+
+def frame_hw(resolution: Resolution) -> tuple[int, int]:
+    """(height, width) of `resolution`."""
+    if isinstance(resolution, int):
+        return resolution, resolution
+    h, w = resolution
+    return int(h), int(w)
+
+
 # config name (conf/backbone/<name>.yaml) -> class
 BACKBONES: dict[str, type[Backbone]] = {}
 
@@ -59,7 +72,7 @@ class Backbone(nn.Module, abc.ABC):
     @classmethod
     def check_config(cls, cfg: DictConfig) -> None:
         """Raise ConfigError (one line, naming the key) where `cfg` (the whole run config:
-        `backbone.*`, `env.resolution`) cannot build this backbone."""
+        `backbone.*`, `env.resolution`, `env.width`/`env.height`) cannot build this backbone."""
 
     @abc.abstractmethod
     def forward(self, x: torch.Tensor) -> torch.Tensor: ...

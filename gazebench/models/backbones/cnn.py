@@ -6,7 +6,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from gazebench.models.backbones.base import ConvStemBackbone, register
+from gazebench.models.backbones.base import ConvStemBackbone, Resolution, frame_hw, register
 from gazebench.models.init import orthogonal_
 
 
@@ -19,10 +19,11 @@ class NatureCNN(ConvStemBackbone):
 
     raw_first_conv = True
 
-    def __init__(self, in_channels: int = 3, resolution: int = 84, out_dim: int = 512):
+    def __init__(self, in_channels: int = 3, resolution: Resolution = 84, out_dim: int = 512):
         super().__init__()
         self.in_channels, self.out_dim = in_channels, out_dim
-        pad3 = 1 if resolution < 36 else 0
+        h, w = frame_hw(resolution)
+        pad3 = 1 if min(h, w) < 36 else 0
         self.conv = nn.Sequential(
             orthogonal_(nn.Conv2d(in_channels, 32, 8, stride=4)),
             nn.ReLU(),
@@ -32,7 +33,7 @@ class NatureCNN(ConvStemBackbone):
             nn.ReLU(),
         )
         with torch.no_grad():
-            n = self.conv(torch.zeros(1, in_channels, resolution, resolution)).numel()
+            n = self.conv(torch.zeros(1, in_channels, h, w)).numel()
         self.fc = nn.Sequential(nn.Flatten(), orthogonal_(nn.Linear(n, out_dim)), nn.ReLU())
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
@@ -73,7 +74,7 @@ class ImpalaCNN(ConvStemBackbone):
     def __init__(
         self,
         in_channels: int = 3,
-        resolution: int = 84,
+        resolution: Resolution = 84,
         channels: tuple[int, ...] = (16, 32, 32),
         out_dim: int = 256,
     ):
@@ -93,7 +94,7 @@ class ImpalaCNN(ConvStemBackbone):
             prev = c
         self.stacks = nn.Sequential(*stacks)
         with torch.no_grad():
-            n = self.features(torch.zeros(1, in_channels, resolution, resolution)).numel()
+            n = self.features(torch.zeros(1, in_channels, *frame_hw(resolution))).numel()
         self.fc = nn.Sequential(nn.Flatten(), orthogonal_(nn.Linear(n, out_dim)), nn.ReLU())
 
     def features(self, x: torch.Tensor) -> torch.Tensor:

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from gazebench.models.backbones.base import Backbone, Normalise, register
+from gazebench.models.backbones.base import Backbone, Normalise, Resolution, frame_hw, register
 from gazebench.runtime.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -102,7 +102,7 @@ class OnnxBackbone(Backbone):
         self,
         path: str,
         in_channels: int = 3,
-        resolution: int = 224,
+        resolution: Resolution = 224,
         mean: list[float] | None = None,
         std: list[float] | None = None,
     ):
@@ -113,7 +113,7 @@ class OnnxBackbone(Backbone):
         self.input_name = self.session.get_inputs()[0].name
         self.in_channels = in_channels
         self.normalise = Normalise(tuple(mean), tuple(std)) if mean is not None else None
-        probe = self._run(torch.zeros(1, 3, resolution, resolution))
+        probe = self._run(torch.zeros(1, 3, *frame_hw(resolution)))
         self.out_dim = int(probe.shape[1])
         self.digest = file_digest(self.path)
         log.info("onnx: %s (sha256 %s), %d features", self.path, self.digest[:12], self.out_dim)

@@ -15,6 +15,7 @@ from gazebench.models.backbones.base import (
     Backbone,
     ConvStemBackbone,
     Normalise,
+    frame_hw,
     register,
 )
 from gazebench.models.backbones.weights import check_weights, load_weights
@@ -209,8 +210,15 @@ class StagedBackbone(ConvStemBackbone):
 
 def _check_patches(cfg: DictConfig, patch: int = 16) -> None:
     res = OmegaConf.select(cfg, "env.resolution")
+    name = OmegaConf.select(cfg, "backbone.arch") or "the ViT"
+    w, h = (OmegaConf.select(cfg, f"env.{k}") or res for k in ("width", "height"))
+    if w != h:
+        raise ConfigError(
+            f"env.width={w}, env.height={h}: {name}'s position embedding is square; use square "
+            "frames (env.width=env.height, or env.resolution alone)"
+        )
+    res = w
     if isinstance(res, int) and res % patch:
-        name = OmegaConf.select(cfg, "backbone.arch") or "the ViT"
         raise ConfigError(
             f"env.resolution={res}: {name} cuts the frame into {patch}x{patch} patches; use a "
             f"multiple of {patch} (224 for pretrained weights, as trained)"
@@ -235,6 +243,10 @@ class _ViT(Backbone):
     def _build(self, resolution: int, weights, name: str, tv_arch: str | None, remap, **vit):
         from torchvision.models.vision_transformer import VisionTransformer, interpolate_embeddings
 
+        h, w = frame_hw(resolution)
+        if h != w:
+            raise ConfigError(f"env.width={w}, env.height={h}: {name} needs square frames")
+        resolution = h
         if resolution % 16:
             raise ConfigError(f"env.resolution={resolution}: {name} needs a multiple of 16")
         self.net = VisionTransformer(image_size=resolution, patch_size=16, **vit)
