@@ -127,8 +127,10 @@ def _export(tiny_cfg, checkpoint: Path, sub: str) -> tuple[Path, dict]:
     [
         ["fusion=weighted", "gaze=saliency"],  # feed-forward, with a gaze input
         ["backbone=resnet18", "backbone.frozen=true"],  # the frozen extractor goes in the graph
+        ["policy.memory=lstm", "policy.memory_size=16"],  # state in, state out
+        ["policy.memory=gru", "policy.memory_size=16", "backbone=resnet18", "backbone.frozen=true"],
     ],
-    ids=["weighted", "frozen_resnet18"],
+    ids=["weighted", "frozen_resnet18", "lstm", "frozen_gru"],
 )
 def test_an_exported_policy_runs_in_onnxruntime_as_in_pytorch(tiny_cfg, tmp_path, overrides):
     run = _policy_run(tiny_cfg, tmp_path, overrides)
@@ -148,17 +150,33 @@ def test_an_exported_policy_runs_in_onnxruntime_as_in_pytorch(tiny_cfg, tmp_path
     feeds = {"pixels": torch.randint(0, 256, (6, 32, 32, 3), dtype=torch.uint8, generator=g)}
     if "gaze" in state["inputs"]:
         feeds["gaze"] = torch.randint(0, 256, (6, 1, 32, 32), dtype=torch.uint8, generator=g)
-    logits, value = open_session(path).run(None, {k: v.numpy() for k, v in feeds.items()})
+    keys = tuple(state["state_keys"])
+    assert keys == tuple(ac.state_keys)
+    if keys:  # episodes' first steps (state restarts at zero) beside carried states
+        feeds["is_init"] = torch.tensor([[True], [False], [True], [False], [False], [True]])
+        for key in keys:
+            feeds[key] = torch.randn(6, 1, 16, generator=g)
+    assert list(feeds) == state["inputs"]
+    got = open_session(path).run(None, {k: v.numpy() for k, v in feeds.items()})
+    assert len(got) == 2 + len(keys)
     with torch.no_grad():
-        ref_logits, ref_value = graph(*feeds.values())
-    torch.testing.assert_close(torch.from_numpy(logits), ref_logits, atol=1e-4, rtol=0)
-    torch.testing.assert_close(torch.from_numpy(value), ref_value, atol=1e-4, rtol=0)
-    greedy = ac.act(TensorDict(feeds, [6]), greedy=True)
-    assert torch.equal(torch.from_numpy(logits).argmax(-1), greedy)
+        ref = graph(*feeds.values())
+    for a, b in zip(got, ref, strict=True):
+        torch.testing.assert_close(torch.from_numpy(a), b, atol=1e-4, rtol=0)
+    # and against the policy as training and eval run it (TorchRL's modules, not the graph)
+    greedy, nxt = ac.act_with_state(TensorDict(feeds, [6]), greedy=True)
+    assert torch.equal(torch.from_numpy(got[0]).argmax(-1), greedy)
+    for k, key in enumerate(keys):
+        torch.testing.assert_close(torch.from_numpy(got[2 + k]), nxt[key], atol=1e-4, rtol=0)
 
 
-def test_eval_of_the_export_plays_as_the_checkpoint(tiny_cfg, tmp_path):
-    run = _policy_run(tiny_cfg, tmp_path, ["fusion=weighted", "gaze=saliency"])
+@pytest.mark.parametrize(
+    "overrides",
+    [["fusion=weighted", "gaze=saliency"], ["policy.memory=lstm", "policy.memory_size=16"]],
+    ids=["weighted", "lstm"],
+)
+def test_eval_of_the_export_plays_as_the_checkpoint(tiny_cfg, tmp_path, overrides):
+    run = _policy_run(tiny_cfg, tmp_path, overrides)
     path, _ = _export(tiny_cfg, run, "export")
     results = {}
     for name, ckpt in (("pytorch", run), ("onnx", path)):

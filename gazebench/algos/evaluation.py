@@ -171,6 +171,36 @@ def evaluate(
     return result
 
 
+class RecurrentState:
+    """Each eval env's recurrent state between its steps (the collector's job in training),
+    for a PyTorch memory policy (`of(ac)`) or an exported one: `into` adds the carried state
+    (zeros before an env's first step) to a batch, `keep` stores the next one. The policy
+    itself zeroes it where `is_init` (a new episode)."""
+
+    def __init__(self, keys: tuple[str, ...], size: int):
+        self.keys, self.shape = tuple(keys), (1, int(size))
+        self.states: dict[int, dict[str, torch.Tensor]] = {}
+
+    @classmethod
+    def of(cls, ac) -> RecurrentState:
+        mem = ac.encoder[-1]
+        rnn = mem.lstm if ac.memory == "lstm" else mem.gru
+        return cls(ac.state_keys, int(rnn.hidden_size))
+
+    def into(self, obs: TensorDict, idx: list[int]) -> TensorDict:
+        obs = obs.copy()
+        for key in self.keys:
+            obs[key] = torch.stack(
+                [self.states.get(i, {}).get(key, torch.zeros(self.shape)) for i in idx]
+            )
+        return obs
+
+    def keep(self, nxt, idx: list[int]) -> None:
+        """`nxt`: a mapping (a TensorDict or a dict) of each state key to its (B, ...) batch."""
+        for k, i in enumerate(idx):
+            self.states[i] = {key: nxt[key][k] for key in self.keys}
+
+
 def _episode_start(info: dict) -> dict[str, float]:
     """What identifies an episode's draw: its layout and how far its start is from success."""
     return {k: float(info[k]) for k in ("layout_seed", "shortest_path_m") if k in info}

@@ -15,7 +15,13 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 
-from gazebench.algos.evaluation import PolicyFn, evaluate, oracle_policy, random_policy
+from gazebench.algos.evaluation import (
+    PolicyFn,
+    RecurrentState,
+    evaluate,
+    oracle_policy,
+    random_policy,
+)
 from gazebench.envs.factory import env_kwargs, make_single_env, reward_config, validate_env_config
 from gazebench.gaze.provider import GazeTransform, make_gaze_transform
 from gazebench.models.factory import backbone_input, make_actor_critic
@@ -212,7 +218,7 @@ def _trained_policy(cfg: DictConfig, state: dict) -> tuple[PolicyFn, GazeTransfo
     ac = make_actor_critic(trained, int(state["n_actions"]), device=device)
     ac.modules().load_state_dict(state["model"])
     ac.rollout_mode()
-    memory = RecurrentState(ac) if ac.state_keys else None
+    memory = RecurrentState.of(ac) if ac.state_keys else None
     boxes = ac.frozen is not None and hasattr(ac.frozen.backbone, "blind")
 
     def policy(obs: TensorDict, infos: Any, idx: list[int]) -> torch.Tensor:
@@ -228,32 +234,6 @@ def _trained_policy(cfg: DictConfig, state: dict) -> tuple[PolicyFn, GazeTransfo
         return actions.cpu()
 
     return policy, transform
-
-
-class RecurrentState:
-    """Each eval env's recurrent state between its steps (the collector's job in training);
-    the policy zeroes it where `is_init` (a new episode)."""
-
-    def __init__(self, ac: Any):
-        size = int(
-            ac.encoder[-1].lstm.hidden_size
-            if ac.memory == "lstm"
-            else ac.encoder[-1].gru.hidden_size
-        )
-        self.keys, self.shape = ac.state_keys, (1, size)
-        self.states: dict[int, dict[str, torch.Tensor]] = {}
-
-    def into(self, obs: TensorDict, idx: list[int]) -> TensorDict:
-        obs = obs.copy()
-        for key in self.keys:
-            obs[key] = torch.stack(
-                [self.states.get(i, {}).get(key, torch.zeros(self.shape)) for i in idx]
-            )
-        return obs
-
-    def keep(self, nxt: TensorDict, idx: list[int]) -> None:
-        for k, i in enumerate(idx):
-            self.states[i] = {key: nxt[key][k] for key in self.keys}
 
 
 def task_note(env_cfg: DictConfig) -> str | None:

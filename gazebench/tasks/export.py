@@ -2,7 +2,9 @@
 
 - A train-ppo run (or a checkpoint file) gives `policy.onnx`: its backbone, fusion (and frozen
   extractor) and heads, from `pixels` (uint8, B x H x W x 3) and, where the fusion reads gaze,
-  `gaze` (uint8, B x 1 x H x W) to `logits` (B x actions) and `value` (B x 1). The run's config
+  `gaze` (uint8, B x 1 x H x W) to `logits` (B x actions) and `value` (B x 1); a memory policy
+  also takes `is_init` (B x 1 bool) and its state (B x 1 x size each) and returns the next
+  state (`next_<key>`). The run's config
   rides along in the model's metadata (`gazebench`), so `gazebench eval checkpoint=policy.onnx`
   rebuilds the env and the gaze source around it.
 - A train-gaze run gives `gaze.onnx`: its image model, `image` (float, B x 3 x H x W in [0, 1])
@@ -54,12 +56,22 @@ def _source(cfg: DictConfig) -> tuple[str, Path]:
 
 
 class PolicyGraph(nn.Module):
-    """An ActorCritic as one forward: pixels (+ gaze) -> logits, value."""
+    """An ActorCritic as one forward: pixels (+ gaze) -> logits, value. A memory policy takes
+    `is_init` (B x 1 bool: an episode's first step, where the state restarts from zeros) and
+    its state (`state_keys`, each B x 1 x memory_size) after them, and also returns the next
+    state (`next_<key>`), which the caller feeds back at the env's next step."""
 
     def __init__(self, ac: Any):
         super().__init__()
         self.frozen = ac.frozen
-        self.encoder = ac.encoder.module
+        self.state_keys = tuple(ac.state_keys)
+        self.rnn = None
+        if self.state_keys:  # encoder = TensorDictSequential(encoder net, LSTM/GRU module)
+            mem = ac.encoder[-1]
+            self.rnn = mem.lstm if hasattr(mem, "lstm") else mem.gru
+            self.encoder = ac.encoder[0].module
+        else:
+            self.encoder = ac.encoder.module
         self.actor_net = ac.actor.module[0].module
         self.critic_net = ac.critic.module
         self.uses_gaze = "gaze" in ac.encoder.in_keys
@@ -69,13 +81,34 @@ class PolicyGraph(nn.Module):
             # express; the direct form (weights * rgb, then conv1) is the same function
             fusion.fused_first_conv = False
 
-    def forward(self, pixels: torch.Tensor, gaze: torch.Tensor | None = None):
+    @property
+    def input_names(self) -> list[str]:
+        return ["pixels", *(["gaze"] if self.uses_gaze else []), *self._memory_inputs()]
+
+    @property
+    def output_names(self) -> list[str]:
+        return ["logits", "value", *(f"next_{k}" for k in self.state_keys)]
+
+    def _memory_inputs(self) -> list[str]:
+        return ["is_init", *self.state_keys] if self.state_keys else []
+
+    def forward(self, pixels: torch.Tensor, *rest: torch.Tensor):
+        gaze = rest[0] if self.uses_gaze else None
         if self.frozen is not None:
             x = pixels.permute(0, 3, 1, 2).to(torch.float32) / 255.0
             hidden = self.frozen.backbone(x)
         else:
             hidden = self.encoder(pixels, gaze) if self.uses_gaze else self.encoder(pixels)
-        return self.actor_net(hidden), self.critic_net(hidden)
+        if self.rnn is None:
+            return self.actor_net(hidden), self.critic_net(hidden)
+        is_init, *states = rest[1:] if self.uses_gaze else rest
+        fresh = is_init.reshape(-1, 1, 1)
+        # (B, layers, H) -> (layers, B, H), zeros at an episode's first step (as in training)
+        h0 = [torch.where(fresh, torch.zeros_like(s), s).transpose(0, 1) for s in states]
+        out, nxt = self.rnn(hidden.unsqueeze(1), tuple(h0) if len(h0) == 2 else h0[0])
+        hidden = out.squeeze(1)
+        nxt = nxt if isinstance(nxt, tuple) else (nxt,)
+        return self.actor_net(hidden), self.critic_net(hidden), *(s.transpose(0, 1) for s in nxt)
 
 
 def _export(module: nn.Module, args: tuple, path: Path, inputs: list[str], outputs: list[str]):
@@ -132,11 +165,6 @@ def _export_policy(checkpoint: Path, out: Path, seed: int) -> tuple[Path, float]
     ac = make_actor_critic(config, int(state["n_actions"]))
     ac.modules().load_state_dict(state["model"])
     ac.rollout_mode()
-    if ac.state_keys:
-        raise ConfigError(
-            f"checkpoint={checkpoint}: a memory policy (policy.memory={ac.memory}); export onnx "
-            "writes feed-forward policies only, for now"
-        )
     if ac.frozen is not None and isinstance(ac.frozen.backbone, BoxBackbone):
         name = config.backbone.get("arch") or "oracle_boxes"
         raise ConfigError(
@@ -155,8 +183,15 @@ def _export_policy(checkpoint: Path, out: Path, seed: int) -> tuple[Path, float]
     feeds = {"pixels": pixels}
     if graph.uses_gaze:
         feeds["gaze"] = torch.randint(0, 256, (3, 1, h, w), dtype=torch.uint8, generator=g)
+    memory_size = 0
+    if graph.state_keys:  # a mix of fresh and carried states, so both paths are checked
+        memory_size = int(graph.rnn.hidden_size)
+        feeds["is_init"] = torch.tensor([[True], [False], [False]])
+        for key in graph.state_keys:
+            feeds[key] = torch.randn(3, 1, memory_size, generator=g)
+    assert list(feeds) == graph.input_names
     path = out / "policy.onnx"
-    _export(graph, tuple(feeds.values()), path, list(feeds), ["logits", "value"])
+    _export(graph, tuple(feeds.values()), path, list(feeds), graph.output_names)
     _add_metadata(
         path,
         {
@@ -164,6 +199,8 @@ def _export_policy(checkpoint: Path, out: Path, seed: int) -> tuple[Path, float]
             "config": state["config"],
             "n_actions": int(state["n_actions"]),
             "inputs": list(feeds),
+            "state_keys": list(graph.state_keys),
+            "memory_size": memory_size,
             "source": str(checkpoint),
         },
     )
@@ -237,12 +274,23 @@ def onnx_policy_state(path: str | Path, field: str = "checkpoint") -> dict[str, 
 
 def onnx_policy_fn(state: dict[str, Any], greedy: bool):
     """An eval policy over an exported policy: logits from onnxruntime, then the same
-    Categorical sample (or argmax) that the PyTorch actor takes."""
-    session, inputs = state["session"], list(state["inputs"])
+    Categorical sample (or argmax) that the PyTorch actor takes. A memory policy's state is
+    carried per env between its steps, as the PyTorch path does."""
+    from gazebench.algos.evaluation import RecurrentState
 
-    def policy(obs, *_: Any) -> torch.Tensor:
+    session, inputs = state["session"], list(state["inputs"])
+    keys = tuple(state.get("state_keys") or ())
+    memory = RecurrentState(keys, int(state.get("memory_size") or 0)) if keys else None
+    outputs = ["logits", *(f"next_{k}" for k in keys)]
+
+    def policy(obs, infos: Any, idx: list[int]) -> torch.Tensor:
+        if memory is not None:
+            obs = memory.into(obs, idx)
         feeds = {name: obs[name].numpy() for name in inputs}
-        logits = torch.from_numpy(session.run(["logits"], feeds)[0])
+        out = session.run(outputs, feeds)
+        if memory is not None:
+            memory.keep({k: torch.from_numpy(v) for k, v in zip(keys, out[1:], strict=True)}, idx)
+        logits = torch.from_numpy(out[0])
         if greedy:
             return logits.argmax(-1)
         return torch.distributions.Categorical(logits=logits, validate_args=False).sample()
