@@ -10,7 +10,7 @@ defaults:
   - gaze: none
   - policy: actor_critic
   - algo: ppo
-  - train: default
+  - train: ppo
   - debug: null
   - optional local: default
 

@@ -10,6 +10,7 @@ defaults:
   - env: kitchen          # views of a generated kitchen-gaze set; the image models' resolution
   - model: fast_heatmap   # fast_heatmap | resnet_heatmap | agil | tgaze
   - dataset: salicon      # salicon (image models) | atari_head (agil, tgaze)
+  - train: default        # device, threads, checkpoints kept, logging (every trainer's)
   - experiment: null
   - debug: null
   - optional local: default
@@ -26,11 +27,7 @@ gaze_train:
   lr: 1.0e-3
   weight_decay: 0.0       # L2 on all weights (the difficulty head has its own below)
   hflip: false            # image models: mirror each training image and its map with p = 0.5
-  threads: null           # torch threads; null = all cores
-  device: cpu             # cpu | cuda | cuda:<index> | auto (CUDA if there is one)
-  tensorboard: true
   images: 4               # validation examples shown as frame | prediction | target
-  keep_checkpoints: 3     # per-epoch checkpoints kept under checkpoints/
 difficulty:               # tgaze's difficulty head (TAGIL)
   kl_weight: 0.3          # loss = 0.3*KL + 0.7*FL, TAGIL §3
   focal_weight: 0.7

@@ -11,7 +11,7 @@ defaults:
   - gaze: auto
   - policy: actor_critic
   - algo: ppo
-  - train: default
+  - train: ppo
   - experiment: null
   - debug: null
   - optional local: default

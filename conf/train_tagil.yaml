@@ -9,6 +9,7 @@ defaults:
   - dataset: atari_head
   - demos: atari_head      # deprecated spelling of dataset.* (conf/demos/atari_head.yaml)
   - policy: bc
+  - train: default         # device, threads, checkpoints kept, logging (every trainer's)
   - experiment: null
   - debug: null
   - optional local: default
@@ -40,9 +41,6 @@ bc:
   patience: 5               # epochs without improvement; null: no early stopping
   min_delta: 0.0
   checkpoint_every_epochs: 1
-  keep_checkpoints: 3
-  threads: null             # torch intra-op threads; null = all cores
-  tensorboard: true
 eval:
   rollouts: 0               # N > 0: game score of the cloned policy over N ALE episodes
   max_steps: 27000          # decisions per episode (108k frames at frameskip 4)

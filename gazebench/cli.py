@@ -13,7 +13,12 @@ import sys
 import gazebench  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
 from gazebench.runtime.errors import GazebenchError, one_line
 from gazebench.runtime.paths import CONF_DIR  # re-exported: `gazebench.cli.CONF_DIR` still works
-from gazebench.tasks.registry import RENAMED_OPTIONS, TASKS, Task  # noqa: F401  (`cli.TASKS`, `cli.Task` as before)
+from gazebench.tasks.registry import (  # noqa: F401  (`cli.TASKS`, `cli.Task` as before)
+    RENAMED_OPTIONS,
+    TASKS,
+    Task,
+    renamed_override,
+)
 
 ALIASES = {
     ("train", "ppo"): "train-ppo",
@@ -28,15 +33,9 @@ def _renamed(args: list[str]) -> list[str]:
         if arg.startswith("backbone=timm:"):  # any timm model: backbone=timm:<name>
             out += ["backbone=timm", f"backbone.name={arg.split(':', 1)[1]}"]
             continue
-        key, sep, value = arg.partition("=")
-        renames = RENAMED_OPTIONS.get(key.lstrip("+~")) if sep else None
-        if renames and any(v in renames for v in value.split(",")):
-            new = ",".join(renames.get(v, v) for v in value.split(","))
-            print(
-                f"gazebench: note: {key}={value} is deprecated; it is now {key}={new}",
-                file=sys.stderr,
-            )
-            arg = f"{key}={new}"
+        arg, note = renamed_override(arg)
+        if note:
+            print(f"gazebench: note: {note}", file=sys.stderr)
         out.append(arg)
     return out
 

@@ -18,7 +18,7 @@ if ! "$py" -c "import sys, torch; sys.exit(0 if torch.cuda.is_available() else 1
 fi
 "$py" -c "import torch; print('device-check:', torch.cuda.get_device_name(0), 'torch', torch.__version__)"
 gaze=$("$gb" train-gaze experiment=seed000_full_gaze dataset.generate.n=256 gaze_train.epochs=2 \
-    gaze_train.tensorboard=false | tail -n 1)
+    train.tensorboard=false | tail -n 1)
 ppo=$("$gb" train-ppo experiment=seed000_full "gaze.checkpoint=${gaze#run_dir=}" \
     "train.total_frames=$frames" train.progress=false train.tensorboard=false | tail -n 1)
 "$py" - "${gaze#run_dir=}" "${ppo#run_dir=}" <<'PY'

@@ -152,7 +152,8 @@ def _write_corrupt(path: Path) -> Path:
         (["eval"], "checkpoint is required"),
         (["train-ppo", "no_such_key=1"], "no_such_key"),
         (["train-ppo", "train.device=tpu"], "train.device='tpu': must be one of cpu, cuda"),
-        (["train-gaze", "gaze_train.device=gpu0"], "gaze_train.device='gpu0': must be one of"),
+        (["train-gaze", "train.device=gpu0"], "train.device='gpu0': must be one of"),
+        (["train-tagil", "train.device=gpu0"], "train.device='gpu0': must be one of"),
         (
             ["train-ppo", "fusion=weighted", "gaze=observer", "fusion.upsample=cubic"],
             "fusion.upsample",
@@ -230,6 +231,34 @@ def test_a_renamed_option_still_runs_and_says_its_new_name(old, new, shown, caps
         out = capsys.readouterr()
         assert f"gazebench: note: {old} is deprecated; it is now {new}" in out.err
         assert shown in out.out
+
+
+@pytest.mark.parametrize(
+    "command,old,new",
+    [
+        ("train-gaze", "gaze_train.threads=1", "train.threads=1"),
+        ("train-gaze", "gaze_train.device=cpu", "train.device=cpu"),
+        ("train-tagil", "bc.keep_checkpoints=2", "train.keep_checkpoints=2"),
+        ("train-tagil", "bc.tensorboard=false", "train.tensorboard=false"),
+    ],
+)
+def test_the_trainers_old_plumbing_keys_still_run_as_the_one_train_block(command, old, new, capsys):
+    """One `train:` block for all three trainers: the old per-trainer spellings are rewritten,
+    with one note, on the command line and in an ablation's cells."""
+    from omegaconf import OmegaConf
+
+    from gazebench.tasks.ablate import cell_overrides
+
+    assert cli._renamed([old]) == [new]
+    cli.main([command, old, "--cfg", "job"])
+    out = capsys.readouterr()
+    assert f"gazebench: note: {old} is deprecated; it is now {new}" in out.err
+    key, value = new.split("=")
+    job = OmegaConf.create(out.out)
+    assert str(OmegaConf.select(job, key)).lower() == value
+    assert OmegaConf.select(job, old.split("=")[0]) is None  # the old key is gone
+    ab = OmegaConf.create({"base": [old]})
+    assert cell_overrides(ab, [], {}, 0) == [new, "seed=0"]
 
 
 def test_the_old_option_files_compose_to_the_new_ones(tmp_path):

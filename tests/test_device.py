@@ -1,4 +1,4 @@
-"""`train.device` / `gaze_train.device`: resolution, one-line errors, and the full-size config
+"""`train.device` (every trainer's): resolution, one-line errors, and the full-size config
 (experiment=seed000_full) run tiny on the CPU. The GPU itself is exercised only by
 scripts/device_check.sh on a machine that has one."""
 
@@ -36,8 +36,8 @@ def test_cpu_and_auto_resolve_here(monkeypatch):
 
 def test_cuda_without_a_gpu_is_one_clear_line(monkeypatch):
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
-    with pytest.raises(ConfigError, match="gaze_train.device=cuda: this machine has no CUDA"):
-        resolve_device("cuda", "gaze_train.device")
+    with pytest.raises(ConfigError, match="train.device=cuda: this machine has no CUDA"):
+        resolve_device("cuda", "train.device")
     with pytest.raises(ConfigError, match="must be one of cpu, cuda, cuda:<index>, auto"):
         resolve_device("mps0", "train.device")
 

@@ -81,8 +81,8 @@ def test_default_tgaze_run_learns_to_find_hard_states(tmp_path):
 
     from gazebench.tasks import train_gaze
 
-    overrides = ["model=tgaze", "dataset=atari_head", "gaze_train.threads=1", "dataset.threads=1"]
-    cfg = make_cfg("train_gaze", [*overrides, "gaze_train.tensorboard=false"], tmp_path / "run")
+    overrides = ["model=tgaze", "dataset=atari_head", "train.threads=1", "dataset.threads=1"]
+    cfg = make_cfg("train_gaze", [*overrides, "train.tensorboard=false"], tmp_path / "run")
     train_gaze.validate(cfg)
     metrics = train_gaze.run(cfg)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
@@ -135,8 +135,8 @@ def test_tgaze_head_finds_hard_states_on_a_small_synthetic_set(tmp_path):
         "dataset.synth.frames=300",
         "dataset.threads=1",
         "gaze_train.epochs=4",
-        "gaze_train.threads=1",
-        "gaze_train.tensorboard=false",
+        "train.threads=1",
+        "train.tensorboard=false",
         "gaze_train.images=0",
         "difficulty.min_predicted_hard_ratio=0.25",
     ]

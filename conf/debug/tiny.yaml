@@ -26,15 +26,12 @@ bench:
 bc:
   epochs: 2
   batch_size: 16
-  threads: 1
-  tensorboard: false
 eval:
   max_steps: 20
 # train-gaze: two epochs (so two per-epoch checkpoints) on a few generated images or frames.
 gaze_train:
   epochs: 2
   batch_size: 8
-  threads: 1
   images: 2
 dataset:
   generate:

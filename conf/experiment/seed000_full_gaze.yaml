@@ -6,5 +6,5 @@ defaults:
 name: seed000_full_gaze
 env:
   resolution: 224
-gaze_train:
+train:
   device: auto

@@ -53,6 +53,12 @@ class Batch:
     action: torch.Tensor  # (B,) int64, the demonstrated action
     hard: torch.Tensor  # (B,) bool: reaction time > 60 ms (the label, not the prediction)
 
+    def to(self, device: torch.device) -> Batch:
+        def move(t: torch.Tensor | None) -> torch.Tensor | None:
+            return None if t is None else t.to(device, non_blocking=True)
+
+        return Batch(*(move(getattr(self, f.name)) for f in fields(self)))
+
 
 class Demos:
     """Cached demonstration arrays and the train / validation rows (whole trial chains)."""
@@ -69,6 +75,8 @@ class Demos:
         self.val_rows = np.asarray(val_rows, dtype=np.int64)
         # None: Atari-HEAD's 60 ms (the arrays' default)
         self.hard = arrays.hard() if hard_threshold_ms is None else arrays.hard(hard_threshold_ms)
+        # where batches go (`train.device`: the policy's); the arrays stay memory-mapped on disk
+        self.device = torch.device("cpu")
 
     def batch(self, rows: np.ndarray, motion: bool) -> Batch:
         # Sorted rows read the memory-mapped arrays front to back; the loss is a mean, so the
@@ -79,13 +87,14 @@ class Demos:
         if motion:
             flow = torch.from_numpy(np.asarray(a.flow[rows], dtype=np.float32))
             saliency = torch.from_numpy(np.asarray(a.saliency[rows], dtype=np.float32)[:, None])
-        return Batch(
+        batch = Batch(
             frames=torch.from_numpy(np.ascontiguousarray(a.stacks(rows))),
             flow=flow,
             saliency=saliency,
             action=torch.from_numpy(np.asarray(a.action[rows], dtype=np.int64)),
             hard=torch.from_numpy(self.hard[rows]),
         )
+        return batch if self.device.type == "cpu" else batch.to(self.device)
 
 
 # -- loss ------------------------------------------------------------------------------------
@@ -123,7 +132,7 @@ def bc_loss(
     no prediction (p_hard None) every weight is 1, plain behavioural cloning.
     """
     if p_hard is None:
-        weights = torch.ones(len(actions))
+        weights = torch.ones(len(actions), device=actions.device)
     else:
         weights = hard_state_weights(p_hard.reshape(-1) > PREDICTED_HARD_P, hard_weight)
     return weighted_cross_entropy(logits, actions, weights), weights
@@ -340,6 +349,7 @@ def rollout_scores(
     screen, as the cache computes them.
     """
     policy.eval()
+    device = next(policy.parameters()).device
     env = make_env(
         game,
         frameskip=int(eval_cfg.frameskip),
@@ -361,10 +371,12 @@ def rollout_scores(
                 flow = saliency = None
                 if motion:
                     f = flow_features(farneback_flow(stack[-2], stack[-1]), flow_mode)
-                    flow = torch.from_numpy(f)[None]
+                    flow = torch.from_numpy(f)[None].to(device)
                     rgb = resize_frame(env.unwrapped.ale.getScreenRGB(), resolution)
-                    saliency = torch.from_numpy(itti_koch_saliency(rgb))[None, None]
-                logits, _ = forward(policy, gaze, torch.from_numpy(stack)[None], flow, saliency)
+                    saliency = torch.from_numpy(itti_koch_saliency(rgb))[None, None].to(device)
+                frames = torch.from_numpy(stack)[None].to(device)
+                logits, _ = forward(policy, gaze, frames, flow, saliency)
+                logits = logits.cpu()
                 if greedy:
                     action = int(logits.argmax(dim=1))
                 else:

@@ -114,6 +114,10 @@ class GazePredictor:
         self.in_frames = int(model.init_kwargs["in_frames"])
         self.needs_motion = (self.flow_channels + self.saliency_channels) > 0
 
+    def to(self, device: torch.device | str) -> GazePredictor:
+        self.model.to(device)
+        return self
+
     @torch.no_grad()
     def __call__(
         self,

@@ -1,4 +1,4 @@
-"""`train.device` / `gaze_train.device`: where the networks run (the envs always render on CPU).
+"""`train.device` (every trainer's): where the networks run (the envs always render on CPU).
 
 `cpu` (the default), `cuda`, `cuda:<index>`, or `auto` (the first CUDA device when there is
 one, else the CPU). Asking for CUDA on a machine without it is a one-line config error.

@@ -43,7 +43,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
-from gazebench.tasks.registry import RENAMED_OPTIONS, TASKS
+from gazebench.tasks.registry import RENAMED_OPTIONS, TASKS, renamed_override
 
 log = logging.getLogger(__name__)
 KINDS = ("grid", "ofat")
@@ -55,8 +55,8 @@ COMMANDS = {
 # Each command's torch intra-op thread setting (null = all cores); eval's too.
 THREAD_KEYS = {
     "train-ppo": "train.threads",
-    "train-gaze": "gaze_train.threads",
-    "train-tagil": "bc.threads",
+    "train-gaze": "train.threads",
+    "train-tagil": "train.threads",
     "eval": "threads",
 }
 # eval.json's per-episode field behind each eval/... mean (algos/evaluation.py EvalResult.summary).
@@ -113,7 +113,9 @@ def _fmt(value: Any) -> str:
 def cell_overrides(
     ablation: DictConfig, extra: list[str], cell: dict[str, Any], seed: int
 ) -> list[str]:
-    return [*ablation.base, *extra, *(f"{k}={_fmt(v)}" for k, v in cell.items()), f"seed={seed}"]
+    given = [*ablation.base, *extra, *(f"{k}={_fmt(v)}" for k, v in cell.items())]
+    # old key spellings (gaze_train.threads, bc.threads, ...) in a preset or override still run
+    return [*(renamed_override(str(o))[0] for o in given), f"seed={seed}"]
 
 
 def _studies(ab: DictConfig) -> list[tuple[str, DictConfig]]:

@@ -64,4 +64,33 @@ RENAMED_OPTIONS = {
     "ablation": {"seed000": "fusion"},
 }
 
-__all__ = ["RENAMED_OPTIONS", "TASKS", "Task"]
+# Config keys renamed when the three trainers got one `train:` block (device, threads,
+# checkpoints kept, logging); their own knobs stay under gaze_train / bc / algo.
+RENAMED_KEYS = {
+    f"{trainer}.{key}": f"train.{key}"
+    for trainer, keys in {
+        "gaze_train": ("threads", "device", "tensorboard", "keep_checkpoints"),
+        "bc": ("threads", "tensorboard", "keep_checkpoints"),
+    }.items()
+    for key in keys
+}
+
+
+def renamed_override(arg: str) -> tuple[str, str | None]:
+    """`arg` (a `key=value` override) in today's spelling, and a deprecation note where it
+    used an old option or key name (None where it did not)."""
+    key, sep, value = arg.partition("=")
+    if not sep:
+        return arg, None
+    prefix, bare = key[: len(key) - len(key.lstrip("+~"))], key.lstrip("+~")
+    if bare in RENAMED_KEYS:
+        new = f"{prefix}{RENAMED_KEYS[bare]}={value}"
+        return new, f"{arg} is deprecated; it is now {new}"
+    renames = RENAMED_OPTIONS.get(bare)
+    if renames and any(v in renames for v in value.split(",")):
+        new = f"{key}={','.join(renames.get(v, v) for v in value.split(','))}"
+        return new, f"{arg} is deprecated; it is now {new}"
+    return arg, None
+
+
+__all__ = ["RENAMED_KEYS", "RENAMED_OPTIONS", "TASKS", "Task", "renamed_override"]

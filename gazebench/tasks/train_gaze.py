@@ -112,7 +112,7 @@ def _normalise_game(cfg: DictConfig) -> None:
 
 
 def validate(cfg: DictConfig) -> None:
-    resolve_device(cfg.gaze_train.get("device"), "gaze_train.device")
+    resolve_device(cfg.train.get("device"), "train.device")
     name = require_choice(cfg, "model.name", GAZE_MODELS)
     cls = _model_class(cfg)
     if cls.model_name != name:
@@ -143,11 +143,11 @@ def validate(cfg: DictConfig) -> None:
     require_number(cfg, "gaze_train.lr", low=0.0, low_inclusive=False)
     require_number(cfg, "gaze_train.weight_decay", low=0.0)
     require_int(cfg, "gaze_train.images", minimum=0)
-    require_int(cfg, "gaze_train.keep_checkpoints", minimum=1)
-    require_bool(cfg, "gaze_train.tensorboard")
+    require_int(cfg, "train.keep_checkpoints", minimum=1)
+    require_bool(cfg, "train.tensorboard")
     require_bool(cfg, "gaze_train.hflip")
-    if OmegaConf.select(cfg, "gaze_train.threads") is not None:
-        require_int(cfg, "gaze_train.threads", minimum=1)
+    if OmegaConf.select(cfg, "train.threads") is not None:
+        require_int(cfg, "train.threads", minimum=1)
     if cls.has_difficulty:
         for key in ("kl_weight", "focal_weight", "focal_gamma", "weight_decay"):
             require_number(cfg, f"difficulty.{key}", low=0.0)
@@ -292,11 +292,11 @@ def _build_model(cfg: DictConfig) -> GazeModel:
 def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir = Path(cfg.paths.output_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(int(cfg.gaze_train.threads or os.cpu_count() or 1))
+    torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     seed_everything(int(cfg.seed))
     cls = _model_class(cfg)
     started = time.perf_counter()
-    device = resolve_device(cfg.gaze_train.get("device"), "gaze_train.device")
+    device = resolve_device(cfg.train.get("device"), "train.device")
     model = _build_model(cfg)  # first: a bad model.weights fails before any data is written
     model.to(device)
     with _dataset_errors():
@@ -330,14 +330,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         }
 
     ckpt_dir = run_dir / CHECKPOINT_DIR
-    keep = int(cfg.gaze_train.keep_checkpoints)
+    keep = int(cfg.train.keep_checkpoints)
 
     def on_epoch(epoch: int, metrics: dict[str, float]) -> None:
         save_checkpoint(ckpt_dir / f"epoch_{epoch:03d}.pt", payload(epoch, metrics))
         prune_checkpoints(ckpt_dir, "epoch_*.pt", keep)
 
     log.info("gaze model: %s (%s), data: %s", cls.model_name, cls.kind, data_info)
-    logger = MetricLogger(run_dir, tensorboard=bool(cfg.gaze_train.tensorboard))
+    logger = MetricLogger(run_dir, tensorboard=bool(cfg.train.tensorboard))
     try:
         with _dataset_errors():
             if cls.kind == IMAGE_KIND:

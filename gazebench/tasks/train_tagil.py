@@ -37,6 +37,7 @@ from gazebench.runtime.checkpoint import (
     prune_checkpoints,
     save_checkpoint,
 )
+from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import CheckpointError, ConfigError, GazebenchError
 from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
@@ -54,6 +55,11 @@ _RESUME_FREE_KEYS = (
     "name",
     "bc.epochs",
     "bc.checkpoint_every_epochs",
+    "train.keep_checkpoints",
+    "train.threads",
+    "train.tensorboard",
+    "train.device",
+    # their names before the one train: block (a run saved then still resumes)
     "bc.keep_checkpoints",
     "bc.threads",
     "bc.tensorboard",
@@ -129,7 +135,8 @@ def validate(cfg: DictConfig) -> None:
         require_int(cfg, "bc.patience", minimum=1)
     require_number(cfg, "bc.min_delta", low=0.0)
     require_int(cfg, "bc.checkpoint_every_epochs", minimum=1)
-    require_int(cfg, "bc.keep_checkpoints", minimum=1)
+    require_int(cfg, "train.keep_checkpoints", minimum=1)
+    resolve_device(cfg.train.get("device"), "train.device")
     require_number(cfg, "bc.optimizer.lr", low=0.0, low_inclusive=False)
     require_number(cfg, "policy.hard_weight", low=0.0, low_inclusive=False)
     require_int(cfg, "policy.net.hidden_dim", minimum=1)
@@ -238,7 +245,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     validate(cfg)
     run_dir = Path(cfg.paths.output_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(int(cfg.bc.threads or os.cpu_count() or 1))
+    torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     seed_everything(int(cfg.seed))
     resume = (
         load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND) if cfg.resume else None
@@ -247,12 +254,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if resume is not None:
         check_resume_config(cfg.resume, resume["config"], cfg, _RESUME_FREE_KEYS)
 
+    device = resolve_device(cfg.train.get("device"), "train.device")
     gaze = load_gaze(cfg)
+    if gaze is not None:
+        gaze.to(device)
     demos, data_info = load_demos(cfg)
+    demos.device = device
     resolution, frame_stack = int(cfg.dataset.resolution), int(cfg.dataset.frame_stack)
     policy = instantiate(cfg.policy.net)(
         in_frames=frame_stack, resolution=resolution, n_actions=NUM_ALE_ACTIONS
-    )
+    ).to(device)
     optimizer = instantiate(cfg.bc.optimizer)(policy.parameters())
     generator = torch.Generator().manual_seed(int(cfg.seed))
     state = bc.BCState()
@@ -293,12 +304,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         }
         path = save_checkpoint(ckpt_dir / f"epoch_{s.epoch:05d}.pt", payload)
         point_latest(path)
-        prune_checkpoints(ckpt_dir, "epoch_*.pt", int(cfg.bc.keep_checkpoints))
+        prune_checkpoints(ckpt_dir, "epoch_*.pt", int(cfg.train.keep_checkpoints))
 
     started = time.perf_counter()
     logger = MetricLogger(
         run_dir,
-        tensorboard=bool(cfg.bc.tensorboard),
+        tensorboard=bool(cfg.train.tensorboard),
         purge_step=state.epoch + 1 if resume else None,
     )
     try:
