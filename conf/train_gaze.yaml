@@ -18,6 +18,10 @@ defaults:
 task_name: train-gaze
 name: ${model.name}
 seed: 0
+# A previous train-gaze run dir (or one of its checkpoints/epoch_*.pt) to continue, in a new run
+# dir; the config must match that run's, except gaze_train.epochs (to extend it), checkpointing,
+# logging, threads and the device.
+resume: null
 loss: ${model.default_loss}  # image models: mse (the seed's) | kl; agil and tgaze: kl
 # tgaze: temporal (its default) | feature | none (see gazebench/gaze/train.py); others: none
 smote: ${oc.select:model.default_smote,none}

@@ -112,10 +112,12 @@ def test_tiny_image_run_validation_loss_falls(image_run):
     assert summary["kind"] == "image" and summary["model"] == "fast_heatmap"
     assert summary["metrics"]["eval/loss"] == pytest.approx(rows[-1]["eval/loss"])
     assert summary["dataset"]["generated"] and summary["dataset"]["images"]["val"] > 0
-    # Checkpoints each epoch (debug=tiny writes at least two), TensorBoard pictures.
+    # Checkpoints each epoch (debug=tiny writes at least two; latest.pt names the newest, for
+    # resume=<run dir>), TensorBoard pictures.
     assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == [
         "epoch_001.pt",
         "epoch_002.pt",
+        "latest.pt",
     ]
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -460,3 +462,48 @@ def gaze_train_loss(record: list):
         return kl(pred, target)
 
     return loss
+
+
+def _weights(run_dir: Path) -> dict[str, torch.Tensor]:
+    return load_checkpoint(run_dir / "gaze.pt")["state_dict"]
+
+
+def _resumed_equals_uninterrupted(make, overrides: list[str], epochs: int, stop: int):
+    """A run stopped after `stop` epochs and resumed (`resume=<run dir>`) to `epochs` ends
+    bitwise where an uninterrupted run of `epochs` does: weights, metrics and the log."""
+    full, _, full_rows = _run(make([*overrides, f"gaze_train.epochs={epochs}"], "full"))
+    part, _, _ = _run(make([*overrides, f"gaze_train.epochs={stop}"], "part"))
+    cont, summary, cont_rows = _run(
+        make([*overrides, f"gaze_train.epochs={epochs}", f"resume={part}"], "cont")
+    )
+    a, b = _weights(full), _weights(cont)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    strip = ("time/",)  # wall-clock figures differ
+
+    def clean(rows):
+        return [{k: v for k, v in r.items() if not k.startswith(strip)} for r in rows]
+
+    assert clean(cont_rows) == clean(full_rows)
+    assert [r["step"] for r in cont_rows] == list(range(epochs + 1))
+    return summary
+
+
+def test_an_image_run_resumed_from_an_epoch_checkpoint_equals_an_uninterrupted_one(gaze_cfg):
+    # mirrored views draw from their own stream, and the shuffle from the loader's
+    _resumed_equals_uninterrupted(gaze_cfg, ["gaze_train.hflip=true"], epochs=3, stop=1)
+
+
+def test_a_tgaze_run_with_smote_resumes_exactly(tmp_path_factory, atari):
+    def make(overrides, sub):
+        return _atari_cfg(tmp_path_factory, atari, ["model=tgaze", *overrides])
+
+    summary = _resumed_equals_uninterrupted(make, [], epochs=3, stop=2)
+    assert summary["smote"] == "temporal"  # its draws come from the resumed numpy stream
+
+
+def test_resume_is_refused_for_another_config_or_a_finished_model(gaze_cfg):
+    part, _, _ = _run(gaze_cfg(["gaze_train.epochs=1"], "part"))
+    with pytest.raises(ConfigError, match=r"resume=.*different config \(gaze_train.lr"):
+        train_gaze.validate(gaze_cfg(["gaze_train.lr=0.5", f"resume={part}"], "b"))
+    with pytest.raises(ConfigError, match="not a train-gaze epoch checkpoint"):
+        train_gaze.validate(gaze_cfg([f"resume={part / 'gaze.pt'}"], "c"))

@@ -25,6 +25,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from gazebench.models.backbones import ResNetBackbone
+from gazebench.runtime.checkpoint import safe_globals
 from gazebench.runtime.errors import CheckpointError, ConfigError
 
 CHECKPOINT_FORMAT = "gazebench.gaze_model"
@@ -468,7 +469,10 @@ def _read_file(path: str, mtime_ns: int, size: int) -> Any:
     """A gaze.pt read once per process for each version of the file (keyed by its mtime and
     size): train-ppo's pre-flight check, its env and a gaze reward all build their model from
     the one read. Models copy the tensors in `load_state_dict`, so sharing them is safe."""
-    return torch.load(path, map_location="cpu", weights_only=True)
+    # epoch checkpoints also hold the trainer's RNG states (numpy arrays): checkpoint.py's
+    # allow-list, and nothing more
+    with torch.serialization.safe_globals(list(safe_globals())):
+        return torch.load(path, map_location="cpu", weights_only=True)
 
 
 __all__ = [

@@ -46,6 +46,7 @@ from gazebench.gaze.metrics import IOU_THRESHOLD, all_metrics
 from gazebench.gaze.models import GazeModel, TGaze
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.numerics import optimizer_step
+from gazebench.runtime.seeding import rng_state, set_rng_state
 
 IMAGE_LOSSES = ("mse", "kl")
 SMOTE_MODES = ("none", "feature", "temporal")
@@ -56,7 +57,43 @@ TAGIL_IOU_TARGET_THRESHOLD = 0.3
 # lam of temporal SMOTE is drawn from U(0, this): nearer the hard frame than its neighbour.
 TEMPORAL_LAMBDA_MAX = 0.5
 
-EpochHook = Callable[[int, dict[str, float]], None]
+# (epoch, its metrics, the trainer's state after it: what `resume` takes to continue exactly)
+EpochHook = Callable[[int, dict[str, float], dict[str, Any]], None]
+
+
+def _trainer_state(
+    epoch: int,
+    optimizer: torch.optim.Optimizer,
+    generators: dict[str, torch.Generator],
+    np_rng: np.random.Generator | None = None,
+) -> dict[str, Any]:
+    """Plain data (weights_only loading reads it): the epoch, the optimizer, every random
+    stream the loop draws from, and the process-wide ones (dropout draws from torch's)."""
+    return {
+        "epoch": int(epoch),
+        "optimizer": optimizer.state_dict(),
+        "generators": {k: g.get_state() for k, g in generators.items()},
+        "np_rng": None if np_rng is None else np_rng.bit_generator.state,
+        "rng": rng_state(),
+    }
+
+
+def _restore(
+    resume: dict[str, Any] | None,
+    optimizer: torch.optim.Optimizer,
+    generators: dict[str, torch.Generator],
+    np_rng: np.random.Generator | None = None,
+) -> int:
+    """Put a `_trainer_state` back; return the epoch it was taken after (0 without one)."""
+    if resume is None:
+        return 0
+    optimizer.load_state_dict(resume["optimizer"])
+    for k, g in generators.items():
+        g.set_state(resume["generators"][k])
+    if np_rng is not None:
+        np_rng.bit_generator.state = resume["np_rng"]
+    set_rng_state(resume["rng"])
+    return int(resume["epoch"])
 
 
 @dataclass(frozen=True)
@@ -194,9 +231,12 @@ def train_image_model(
     logger: MetricLogger,
     on_epoch: EpochHook | None = None,
     reference: dict[str, float] | None = None,
+    resume: dict[str, Any] | None = None,
 ) -> dict[str, float]:
     """Train an image heatmap model; returns the last epoch's train and eval metrics.
-    `reference`: fixed scores logged beside every validation (the observer's ceiling)."""
+    `reference`: fixed scores logged beside every validation (the observer's ceiling).
+    `resume`: the trainer state of an epoch checkpoint (`on_epoch`'s third argument), from
+    which training goes on exactly as if it had not stopped."""
     loss_fn = image_loss(loss_name)
     generator = torch.Generator().manual_seed(settings.seed)
     train_loader = DataLoader(
@@ -213,9 +253,12 @@ def train_image_model(
         )
         return {**_log_picture(logger, result, epoch), **(reference or {})}
 
-    metrics = validate(0)
-    logger.log(0, metrics)
-    for epoch in range(1, settings.epochs + 1):
+    streams = {"shuffle": generator, "flips": flips}
+    start = _restore(resume, optimizer, streams)
+    metrics = dict(resume["metrics"]) if resume is not None else validate(0)
+    if resume is None:
+        logger.log(0, metrics)
+    for epoch in range(start + 1, settings.epochs + 1):
         # train
         model.train()
         t0, total, seen = time.perf_counter(), 0.0, 0
@@ -240,7 +283,7 @@ def train_image_model(
         }
         logger.log(epoch, metrics)
         if on_epoch is not None:
-            on_epoch(epoch, metrics)
+            on_epoch(epoch, metrics, _trainer_state(epoch, optimizer, streams))
     return metrics
 
 
@@ -506,9 +549,10 @@ def train_atari_model(
     diff: DifficultySettings | None,
     logger: MetricLogger,
     on_epoch: EpochHook | None = None,
+    resume: dict[str, Any] | None = None,
 ) -> dict[str, float]:
     """Train AGIL (KL) or T-Gaze (weighted KL + focal loss, optional SMOTE); returns the last
-    epoch's train and eval metrics."""
+    epoch's train and eval metrics. `resume`: as in `train_image_model`."""
     rng = np.random.default_rng(settings.seed)
     optimizer = _optimizer(model, settings, diff.weight_decay if diff else None)
     real = _Samples(
@@ -526,9 +570,11 @@ def train_atari_model(
         )
         return _log_picture(logger, result, epoch)
 
-    metrics = validate(0)
-    logger.log(0, metrics)
-    for epoch in range(1, settings.epochs + 1):
+    start = _restore(resume, optimizer, {}, rng)
+    metrics = dict(resume["metrics"]) if resume is not None else validate(0)
+    if resume is None:
+        logger.log(0, metrics)
+    for epoch in range(start + 1, settings.epochs + 1):
         t0 = time.perf_counter()
         # oversample hard states
         samples = real
@@ -606,7 +652,7 @@ def train_atari_model(
         )
         logger.log(epoch, metrics)
         if on_epoch is not None:
-            on_epoch(epoch, metrics)
+            on_epoch(epoch, metrics, _trainer_state(epoch, optimizer, {}, rng))
     return metrics
 
 

@@ -72,7 +72,7 @@ def load_checkpoint(path: str | Path, field: str = "checkpoint", kind: str | Non
     """Load a checkpoint written by save_checkpoint; a torn or foreign file is a CheckpointError."""
     p = resolve_checkpoint(path, field)
     try:
-        with torch.serialization.safe_globals(list(_safe_globals())):
+        with torch.serialization.safe_globals(list(safe_globals())):
             state = torch.load(p, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
         if "Weights only load failed" not in str(e):
@@ -99,7 +99,7 @@ def load_checkpoint(path: str | Path, field: str = "checkpoint", kind: str | Non
 
 
 @functools.cache
-def _safe_globals() -> tuple:
+def safe_globals() -> tuple:
     """What weights_only loading may build beyond torch's own: numpy arrays (RNG states, env
     state). Everything else a gazebench checkpoint holds is tensors and plain data."""
     import numpy as np
@@ -113,7 +113,7 @@ def _safe_globals() -> tuple:
 
 
 def _unsafe_globals(path: Path) -> list[str]:
-    allowed = {f"{g.__module__}.{g.__qualname__}" for g in _safe_globals()}
+    allowed = {f"{g.__module__}.{g.__qualname__}" for g in safe_globals()}
     try:
         names = torch.serialization.get_unsafe_globals_in_checkpoint(path)
     except Exception:  # the names are a courtesy; the refusal stands without them

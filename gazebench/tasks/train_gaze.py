@@ -40,11 +40,19 @@ from gazebench.gaze.train import (
     train_atari_model,
     train_image_model,
 )
-from gazebench.runtime.checkpoint import CHECKPOINT_DIR, prune_checkpoints, save_checkpoint
+from gazebench.runtime.checkpoint import (
+    CHECKPOINT_DIR,
+    check_resume_config,
+    config_for_resume,
+    load_checkpoint,
+    point_latest,
+    prune_checkpoints,
+    save_checkpoint,
+)
 from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import ConfigError, GazebenchError
 from gazebench.runtime.hydra_entry import write_summary
-from gazebench.runtime.metrics_log import MetricLogger
+from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
 from gazebench.runtime.seeding import seed_everything
 from gazebench.runtime.validate import require_bool, require_choice, require_int, require_number
 
@@ -111,8 +119,40 @@ def _normalise_game(cfg: DictConfig) -> None:
         cfg.dataset.game = ale_game_name(str(cfg.dataset.game))
 
 
+# Keys a resumption may change: the run's length, checkpointing, logging, speed, the device.
+_RESUME_FREE_KEYS = (
+    "resume",
+    "name",
+    "gaze_train.epochs",
+    "gaze_train.images",
+    "train.keep_checkpoints",
+    "train.threads",
+    "train.tensorboard",
+    "train.device",
+    "dataset.threads",
+    "dataset.cache_dir",
+)
+
+
+def _load_resume(cfg: DictConfig) -> dict[str, Any] | None:
+    """The epoch checkpoint `resume=` names (a run dir: its latest), checked against `cfg`."""
+    if not cfg.get("resume"):
+        return None
+    saved = load_checkpoint(cfg.resume, field="resume")
+    if "trainer" not in saved or "resume_config" not in saved:
+        raise ConfigError(
+            f"resume={cfg.resume}: not a train-gaze epoch checkpoint (checkpoints/epoch_*.pt "
+            "of a run dir); a gaze.pt is a finished model"
+        )
+    if _model_class(cfg).kind == ATARI_KIND:
+        _normalise_game(cfg)  # as the saved config has it
+    check_resume_config(cfg.resume, saved["resume_config"], cfg, _RESUME_FREE_KEYS)
+    return saved
+
+
 def validate(cfg: DictConfig) -> None:
     resolve_device(cfg.train.get("device"), "train.device")
+    _load_resume(cfg)
     name = require_choice(cfg, "model.name", GAZE_MODELS)
     cls = _model_class(cfg)
     if cls.model_name != name:
@@ -297,7 +337,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     cls = _model_class(cfg)
     started = time.perf_counter()
     device = resolve_device(cfg.train.get("device"), "train.device")
+    saved = _load_resume(cfg)  # a bad resume= fails before anything is written
     model = _build_model(cfg)  # first: a bad model.weights fails before any data is written
+    resume = None
+    if saved is not None:
+        model.load_state_dict(saved["state_dict"])
+        resume = {**saved["trainer"], "metrics": saved["metrics"]}
+        copy_metrics_until(
+            Path(saved["run_dir"]) / "metrics.jsonl", run_dir / "metrics.jsonl", saved["epoch"]
+        )
+        log.info("resuming %s after epoch %d", cfg.resume, saved["epoch"])
     model.to(device)
     with _dataset_errors():
         if cls.kind == IMAGE_KIND:
@@ -320,6 +369,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     config.pop("paths", None)
     resolution = int(cfg.dataset.resolution)
 
+    resume_config = config_for_resume(cfg)
+
     def payload(epoch: int, metrics: dict[str, float]) -> dict[str, Any]:
         return {
             **to_checkpoint(model),
@@ -332,17 +383,34 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ckpt_dir = run_dir / CHECKPOINT_DIR
     keep = int(cfg.train.keep_checkpoints)
 
-    def on_epoch(epoch: int, metrics: dict[str, float]) -> None:
-        save_checkpoint(ckpt_dir / f"epoch_{epoch:03d}.pt", payload(epoch, metrics))
+    def on_epoch(epoch: int, metrics: dict[str, float], trainer: dict[str, Any]) -> None:
+        # an epoch checkpoint also holds what `resume=` needs to go on exactly
+        extra = {"trainer": trainer, "resume_config": resume_config, "run_dir": str(run_dir)}
+        path = save_checkpoint(
+            ckpt_dir / f"epoch_{epoch:03d}.pt", {**payload(epoch, metrics), **extra}
+        )
+        point_latest(path)
         prune_checkpoints(ckpt_dir, "epoch_*.pt", keep)
 
     log.info("gaze model: %s (%s), data: %s", cls.model_name, cls.kind, data_info)
-    logger = MetricLogger(run_dir, tensorboard=bool(cfg.train.tensorboard))
+    logger = MetricLogger(
+        run_dir,
+        tensorboard=bool(cfg.train.tensorboard),
+        purge_step=int(saved["epoch"]) + 1 if saved is not None else None,
+    )
     try:
         with _dataset_errors():
             if cls.kind == IMAGE_KIND:
                 metrics = train_image_model(
-                    model, train_set, val_set, str(cfg.loss), settings, logger, on_epoch, ceiling
+                    model,
+                    train_set,
+                    val_set,
+                    str(cfg.loss),
+                    settings,
+                    logger,
+                    on_epoch,
+                    ceiling,
+                    resume=resume,
                 )
             else:
                 diff = None
@@ -359,7 +427,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                         smote_increase=float(d.smote_increase),
                         smote_k_neighbors=int(d.smote_k_neighbors),
                     )
-                metrics = train_atari_model(model, atari, settings, diff, logger, on_epoch)
+                metrics = train_atari_model(
+                    model, atari, settings, diff, logger, on_epoch, resume=resume
+                )
     finally:
         logger.close()
     if "eval/predicted_hard_fraction" in metrics:
