@@ -48,3 +48,6 @@ studies:
       hard_recall: eval/hard_recall
       predicted_hard: eval/predicted_hard_fraction
       true_hard: eval/hard_fraction
+    compare:                    # Table 1's question: does T-Gaze predict gaze better than AGIL's net?
+      - {factor: model, a: tgaze, b: agil, metric: iou_tagil}
+      - {factor: model, a: tgaze, b: agil, metric: kl}
