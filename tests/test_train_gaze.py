@@ -505,5 +505,5 @@ def test_resume_is_refused_for_another_config_or_a_finished_model(gaze_cfg):
     part, _, _ = _run(gaze_cfg(["gaze_train.epochs=1"], "part"))
     with pytest.raises(ConfigError, match=r"resume=.*different config \(gaze_train.lr"):
         train_gaze.validate(gaze_cfg(["gaze_train.lr=0.5", f"resume={part}"], "b"))
-    with pytest.raises(ConfigError, match="not a train-gaze epoch checkpoint"):
+    with pytest.raises(CheckpointError, match="not a train-gaze epoch checkpoint"):
         train_gaze.validate(gaze_cfg([f"resume={part / 'gaze.pt'}"], "c"))

@@ -16,6 +16,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from gazebench.runtime.errors import CheckpointError, CheckpointWriteError, ConfigError
+from gazebench.runtime.metrics_log import copy_metrics_until
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST = "latest.pt"
@@ -178,3 +179,46 @@ def check_resume_config(
         raise ConfigError(
             f"resume={resume_arg}: that run had a different config ({'; '.join(diffs[:3])})"
         )
+
+
+class Checkpointer:
+    """One trainer's checkpoints, done the same way for train-ppo, train-gaze and train-tagil:
+    `load_resume` (the checkpoint `resume=` names, with its config checked against the run's),
+    `copy_metrics` (the resumed run's log up to where it stopped) and `save` (an atomic write,
+    `latest.pt` pointed at it, the oldest pruned beyond `keep`)."""
+
+    def __init__(self, run_dir: str | Path, name: str, keep: int):
+        """`name`: the numbered file name, e.g. `update_{:06d}.pt`."""
+        self.dir = Path(run_dir) / CHECKPOINT_DIR
+        self.name, self.keep = name, int(keep)
+        self.pattern = name.split("{", 1)[0] + "*" + Path(name).suffix
+
+    @staticmethod
+    def load_resume(
+        cfg: DictConfig,
+        free_keys: Sequence[str],
+        kind: str | None = None,
+        config_key: str = "config",
+        what: str = "a checkpoint of this command",
+    ) -> dict | None:
+        """The checkpoint `cfg.resume` names (a run dir: its latest.pt), or None without one.
+        Its recorded config (`config_key`) must match `cfg` but for `free_keys`."""
+        if not cfg.get("resume"):
+            return None
+        state = load_checkpoint(cfg.resume, field="resume", kind=kind)
+        if config_key not in state:
+            raise CheckpointError(f"resume={cfg.resume}: not {what}")
+        check_resume_config(cfg.resume, state[config_key], cfg, free_keys)
+        return state
+
+    @staticmethod
+    def copy_metrics(state: dict, run_dir: str | Path, step: int) -> None:
+        """The resumed run's metrics.jsonl rows up to `step` into this run's."""
+        src = Path(state["run_dir"]) / "metrics.jsonl"
+        copy_metrics_until(src, Path(run_dir) / "metrics.jsonl", step)
+
+    def save(self, step: int, payload: dict[str, Any]) -> Path:
+        path = save_checkpoint(self.dir / self.name.format(step), payload)
+        point_latest(path)
+        prune_checkpoints(self.dir, self.pattern, self.keep)
+        return path

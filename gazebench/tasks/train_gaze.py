@@ -41,18 +41,14 @@ from gazebench.gaze.train import (
     train_image_model,
 )
 from gazebench.runtime.checkpoint import (
-    CHECKPOINT_DIR,
-    check_resume_config,
+    Checkpointer,
     config_for_resume,
-    load_checkpoint,
-    point_latest,
-    prune_checkpoints,
     save_checkpoint,
 )
 from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import ConfigError, GazebenchError
 from gazebench.runtime.hydra_entry import write_summary
-from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
+from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.seeding import seed_everything
 from gazebench.runtime.validate import require_bool, require_choice, require_int, require_number
 
@@ -138,16 +134,15 @@ def _load_resume(cfg: DictConfig) -> dict[str, Any] | None:
     """The epoch checkpoint `resume=` names (a run dir: its latest), checked against `cfg`."""
     if not cfg.get("resume"):
         return None
-    saved = load_checkpoint(cfg.resume, field="resume")
-    if "trainer" not in saved or "resume_config" not in saved:
-        raise ConfigError(
-            f"resume={cfg.resume}: not a train-gaze epoch checkpoint (checkpoints/epoch_*.pt "
-            "of a run dir); a gaze.pt is a finished model"
-        )
     if _model_class(cfg).kind == ATARI_KIND:
         _normalise_game(cfg)  # as the saved config has it
-    check_resume_config(cfg.resume, saved["resume_config"], cfg, _RESUME_FREE_KEYS)
-    return saved
+    return Checkpointer.load_resume(
+        cfg,
+        _RESUME_FREE_KEYS,
+        config_key="resume_config",
+        what="a train-gaze epoch checkpoint (checkpoints/epoch_*.pt of a run dir); a gaze.pt "
+        "is a finished model",
+    )
 
 
 def validate(cfg: DictConfig) -> None:
@@ -343,9 +338,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if saved is not None:
         model.load_state_dict(saved["state_dict"])
         resume = {**saved["trainer"], "metrics": saved["metrics"]}
-        copy_metrics_until(
-            Path(saved["run_dir"]) / "metrics.jsonl", run_dir / "metrics.jsonl", saved["epoch"]
-        )
+        Checkpointer.copy_metrics(saved, run_dir, saved["epoch"])
         log.info("resuming %s after epoch %d", cfg.resume, saved["epoch"])
     model.to(device)
     with _dataset_errors():
@@ -380,17 +373,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "config": config,
         }
 
-    ckpt_dir = run_dir / CHECKPOINT_DIR
-    keep = int(cfg.train.keep_checkpoints)
+    checkpoints = Checkpointer(run_dir, "epoch_{:03d}.pt", int(cfg.train.keep_checkpoints))
 
     def on_epoch(epoch: int, metrics: dict[str, float], trainer: dict[str, Any]) -> None:
         # an epoch checkpoint also holds what `resume=` needs to go on exactly
         extra = {"trainer": trainer, "resume_config": resume_config, "run_dir": str(run_dir)}
-        path = save_checkpoint(
-            ckpt_dir / f"epoch_{epoch:03d}.pt", {**payload(epoch, metrics), **extra}
-        )
-        point_latest(path)
-        prune_checkpoints(ckpt_dir, "epoch_*.pt", keep)
+        checkpoints.save(epoch, {**payload(epoch, metrics), **extra})
 
     log.info("gaze model: %s (%s), data: %s", cls.model_name, cls.kind, data_info)
     logger = MetricLogger(

@@ -18,19 +18,15 @@ from gazebench.gaze.provider import resolve_gaze
 from gazebench.models.factory import make_actor_critic, make_frozen_features
 from gazebench.models.policy import PRECISIONS
 from gazebench.runtime.checkpoint import (
-    CHECKPOINT_DIR,
     LATEST,
-    check_resume_config,
+    Checkpointer,
     config_for_resume,
     load_checkpoint,
-    point_latest,
-    prune_checkpoints,
-    save_checkpoint,
 )
 from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import CheckpointError, ConfigError
 from gazebench.runtime.hydra_entry import write_summary
-from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
+from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.plots import plot_learning_curve
 from gazebench.runtime.progress import TrainProgress
 from gazebench.runtime.seeding import rng_state, seed_everything
@@ -63,8 +59,7 @@ def validate(cfg: DictConfig) -> None:
     resolve_device(cfg.train.get("device"), "train.device")
     ppo.validate_algo(cfg)
     validate_gaze(cfg)
-    if cfg.resume:
-        load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND)
+    Checkpointer.load_resume(cfg, _RESUME_FREE_KEYS, kind=CHECKPOINT_KIND)
 
 
 def validate_gaze(cfg: DictConfig) -> None:
@@ -105,11 +100,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     seed_everything(int(cfg.seed))
     resolve_gaze(cfg)  # a no-op after validate: the config already names the gaze.pt
-    resume = (
-        load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND) if cfg.resume else None
-    )
-    if resume is not None:
-        check_resume_config(cfg.resume, resume["config"], cfg, _RESUME_FREE_KEYS)
+    resume = Checkpointer.load_resume(cfg, _RESUME_FREE_KEYS, kind=CHECKPOINT_KIND)
 
     device = resolve_device(cfg.train.get("device"), "train.device")
     frozen = make_frozen_features(cfg, device=device)  # None unless backbone.frozen=true
@@ -133,11 +124,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         rng = resume["rng"]
         if resume.get("env_state") is not None and hasattr(env, "load_state"):
             env.load_state(resume["env_state"])
-        src_metrics = Path(resume["run_dir"]) / "metrics.jsonl"
-        copy_metrics_until(src_metrics, run_dir / "metrics.jsonl", state.frames)
+        Checkpointer.copy_metrics(resume, run_dir, state.frames)
         log.info("resuming %s at update %d (%d frames)", cfg.resume, state.update, state.frames)
 
-    ckpt_dir = run_dir / CHECKPOINT_DIR
+    checkpoints = Checkpointer(run_dir, "update_{:06d}.pt", int(cfg.train.keep_checkpoints))
     config_dict = config_for_resume(cfg)
 
     def checkpoint(s: ppo.PPOState) -> None:
@@ -152,9 +142,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "env_state": env.get_state() if hasattr(env, "get_state") else None,
             "n_actions": n_actions,
         }
-        path = save_checkpoint(ckpt_dir / f"update_{s.update:06d}.pt", payload)
-        point_latest(path)
-        prune_checkpoints(ckpt_dir, "update_*.pt", int(cfg.train.keep_checkpoints))
+        checkpoints.save(s.update, payload)
 
     progress = TrainProgress(
         int(cfg.train.total_frames), enabled=bool(cfg.train.progress), start=state.frames
@@ -198,7 +186,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         time_split=time_split(state),
         session_wall_s=time.perf_counter() - started,
         resumed_from=str(cfg.resume) if cfg.resume else None,
-        checkpoint=str(ckpt_dir / LATEST),
+        checkpoint=str(checkpoints.dir / LATEST),
     )
     return metrics
 

@@ -28,19 +28,15 @@ from gazebench.gaze.data import DatasetError
 from gazebench.gaze.models import ATARI_KIND, from_checkpoint
 from gazebench.models.bc_policy import MIN_RESOLUTION, GazePredictor
 from gazebench.runtime.checkpoint import (
-    CHECKPOINT_DIR,
     LATEST,
-    check_resume_config,
+    Checkpointer,
     config_for_resume,
-    load_checkpoint,
-    point_latest,
-    prune_checkpoints,
     save_checkpoint,
 )
 from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import CheckpointError, ConfigError, GazebenchError
 from gazebench.runtime.hydra_entry import write_summary
-from gazebench.runtime.metrics_log import MetricLogger, copy_metrics_until
+from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.seeding import rng_state, seed_everything, set_rng_state
 from gazebench.runtime.validate import require_choice, require_int, require_number
 
@@ -151,8 +147,7 @@ def validate(cfg: DictConfig) -> None:
 
         check_atari_env(str(cfg.dataset.game), field=f"eval.rollouts={rollouts}")
     load_gaze(cfg)
-    if cfg.resume:
-        load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND)
+    Checkpointer.load_resume(cfg, _RESUME_FREE_KEYS, kind=CHECKPOINT_KIND)
 
 
 @contextmanager
@@ -247,12 +242,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     seed_everything(int(cfg.seed))
-    resume = (
-        load_checkpoint(cfg.resume, field="resume", kind=CHECKPOINT_KIND) if cfg.resume else None
-    )
+    resume = Checkpointer.load_resume(cfg, _RESUME_FREE_KEYS, kind=CHECKPOINT_KIND)
     config_dict = config_for_resume(cfg)
-    if resume is not None:
-        check_resume_config(cfg.resume, resume["config"], cfg, _RESUME_FREE_KEYS)
 
     device = resolve_device(cfg.train.get("device"), "train.device")
     gaze = load_gaze(cfg)
@@ -273,12 +264,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         generator.set_state(resume["generator"])
         state = bc.BCState.from_checkpoint(resume["bc_state"])
         set_rng_state(resume["rng"])
-        copy_metrics_until(
-            Path(resume["run_dir"]) / "metrics.jsonl", run_dir / "metrics.jsonl", state.epoch
-        )
+        Checkpointer.copy_metrics(resume, run_dir, state.epoch)
         log.info("resuming %s at epoch %d", cfg.resume, state.epoch)
 
-    ckpt_dir = run_dir / CHECKPOINT_DIR
+    checkpoints = Checkpointer(run_dir, "epoch_{:05d}.pt", int(cfg.train.keep_checkpoints))
     gaze_path = gaze.source if gaze is not None else None
 
     # what rebuilds the policy for evaluation: net config, input shape, gaze net
@@ -302,9 +291,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "bc_state": s.to_checkpoint(),
             "rng": rng_state(),
         }
-        path = save_checkpoint(ckpt_dir / f"epoch_{s.epoch:05d}.pt", payload)
-        point_latest(path)
-        prune_checkpoints(ckpt_dir, "epoch_*.pt", int(cfg.train.keep_checkpoints))
+        checkpoints.save(s.epoch, payload)
 
     started = time.perf_counter()
     logger = MetricLogger(
@@ -376,7 +363,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         data=data_info,
         gaze_checkpoint=gaze_path,
         resumed_from=str(cfg.resume) if cfg.resume else None,
-        checkpoint=str(ckpt_dir / LATEST),
+        checkpoint=str(checkpoints.dir / LATEST),
         best_checkpoint=str(best_path),
     )
     return metrics
