@@ -11,7 +11,7 @@ export MUJOCO_GL ?= egl
 SHELL := /bin/bash
 
 .DEFAULT_GOAL := help
-.PHONY: help setup setup-browser test test-slow test-all demo bench device-check lint format clean-runs
+.PHONY: help setup setup-browser test test-slow test-all demo bench results device-check lint format clean-runs
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-11s %s\n", $$1, $$2}'
@@ -49,6 +49,9 @@ demo: setup ## the main job: a gaze model, then PPO with weighted gaze fusion, t
 
 bench: setup ## throughput figures: env vs raw render, PPO vs Stable-Baselines3
 	$(BIN)/gazebench bench all
+
+results: setup ## rerun every experiment behind docs/results/ (resumable; about 8 h on 2 cores; ONLY="gaze bench" for some)
+	$(BIN)/python scripts/make_results.py $(if $(ONLY),--only $(ONLY),)
 
 device-check: setup ## on a CUDA machine: train experiment=seed000_full (224 px, ResNet18) briefly, print frames/s
 	GAZEBENCH=$(BIN)/gazebench scripts/device_check.sh

@@ -245,6 +245,8 @@ def _validate_study(name: str, ab: DictConfig, cfg: DictConfig, compose) -> None
             sub = compose(
                 config_name, cell_overrides(ab, list(cfg.overrides), cell, int(cfg.seed) + seed)
             )
+            with open_dict(sub):  # `auto` look-ups under the ablation's runs dir, as in the run
+                sub.paths.runs_dir = cfg.paths.runs_dir
             if not depends:  # a checkpoint another study has yet to write cannot be checked now
                 module.validate(sub)
 

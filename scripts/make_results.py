@@ -1,0 +1,298 @@
+#!/usr/bin/env python3
+"""`make results`: rerun every experiment behind docs/results/ and write its tables, plots and
+JSON summaries there again.
+
+Each step runs its commands into its own runs dir (`runs/results/<step>/`) and then copies the
+files the commands wrote (ablation tables and plots, run summaries, bench output) into its
+docs/results folder, with `make_results.json` beside them: the commit, the machine and the
+wall time. The READMEs there are not rewritten: they hold the analysis, and say which commit
+their numbers come from; compare them with the regenerated tables.
+
+Resumable: a step whose ablation stopped is resumed (`ablate resume=<dir>`), a train-gaze run
+that finished is kept, and a step that finished is skipped (`--force` reruns it).
+
+    scripts/make_results.py                      # everything: about 8 h on 2 cores
+    scripts/make_results.py --only gaze bench    # some steps
+    scripts/make_results.py --dry-run            # the commands and each step's estimated time
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+GAZEBENCH = [sys.executable, "-m", "gazebench.cli"]
+TAGIL_GAZE_BASE = (
+    "ablation.studies.gaze.base=['dataset=atari_head','difficulty.min_predicted_hard_ratio=0.25',"
+    "'train.threads=1']"
+)
+
+
+def _tagil_base(*extra: str) -> str:
+    return (
+        "ablation.base=["
+        + ",".join(f"'{o}'" for o in ("experiment=tagil_paper", "train.threads=1", *extra))
+        + "]"
+    )
+
+
+@dataclass
+class Command:
+    """One gazebench command of a step. `kind`: gaze (a train-gaze run named `name`), ablate
+    (an ablation named `name`, resumed where it stopped) or plain (run every time)."""
+
+    args: list[str]
+    kind: str = "plain"
+    name: str = ""
+    out: str = ""  # the docs/results sub-folder its files go to ("" = the step's folder)
+
+
+@dataclass
+class Step:
+    folder: str  # under docs/results/
+    hours: float  # measured on the 2-core Intel Xeon (docs/results READMEs)
+    commands: list[Command] = field(default_factory=list)
+    script: list[str] | None = None  # a script run instead of commands (it writes its own files)
+
+
+def _gaze(name: str, *overrides: str) -> Command:
+    return Command(["train-gaze", f"name={name}", "train.threads=1", *overrides], "gaze", name)
+
+
+def _ablate(name: str, out: str, *overrides: str) -> Command:
+    return Command(["ablate", f"name={name}", *overrides], "ablate", name, out)
+
+
+STEPS: dict[str, Step] = {
+    "gaze": Step(
+        "gaze",
+        0.4,
+        [
+            _gaze("default_kl"),
+            _gaze("old_default_mse", "loss=mse", "gaze_train.epochs=10", "dataset.generate.n=200"),
+            _gaze("kl_40_epochs", "gaze_train.epochs=40"),
+            _gaze(
+                "resnet_hflip",
+                "model=resnet_heatmap",
+                "loss=kl",
+                "gaze_train.epochs=20",
+                "gaze_train.hflip=true",
+            ),
+        ],
+    ),
+    "learning": Step(
+        "learning/curve",
+        1.5,
+        script=["scripts/learning_results.py", "--seeds", "0", "1", "2", "--jobs", "2"],
+    ),
+    "fusion": Step(
+        "fusion",
+        0.5,
+        [
+            _gaze("demo", "experiment=demo"),
+            _ablate(
+                "fusion_demo",
+                "",
+                "ablation=fusion",
+                "ablation.base=['gaze=learned','experiment=demo']",
+                "ablation.grid.fusion=[none,weighted]",
+                "ablation.seeds=3",
+                "ablation.eval_episodes=50",
+                "ablation.compare=[{factor: fusion, a: weighted, b: none},"
+                "{factor: reward.gaze_scale, a: 0.5, b: 0.0}]",
+            ),
+        ],
+    ),
+    "fusion_complexity": Step(
+        "fusion_complexity",
+        2.5,
+        [_gaze("default"), _ablate("fusion_complexity", "", "ablation=fusion_complexity")],
+    ),
+    "tagil": Step(
+        "tagil",
+        3.0,
+        [
+            # Table 1 at 10 seeds: the gaze study; its policy grid cut to one BC epoch
+            _ablate(
+                "tagil_breakout",
+                "table1_breakout",
+                "ablation=tagil",
+                "ablation.grid.policy=[bc]",
+                "~ablation.checkpoint_from",
+                "~ablation.ttest",
+                "dataset.game=Breakout",
+                _tagil_base("bc.epochs=1"),
+                TAGIL_GAZE_BASE,
+            ),
+            _ablate(
+                "tagil_breakout3",
+                "table2_breakout_3seeds",
+                "ablation=tagil",
+                "ablation.seeds=3",
+                "dataset.game=Breakout",
+                _tagil_base("bc.epochs=80"),
+                TAGIL_GAZE_BASE,
+            ),
+        ],
+    ),
+    "bench": Step("bench/data", 0.2, [Command(["bench", "suite=all"])]),
+}
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+        ).stdout.strip()
+    except OSError:
+        return "unknown"
+
+
+def machine() -> dict:
+    sys.path.insert(0, str(ROOT))
+    from gazebench.runtime.machine import machine_info
+
+    return machine_info()
+
+
+def run_gazebench(args: list[str], log: Path, env: dict) -> str:
+    """Run one gazebench command (its output to `log`); return its run dir."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("a") as f:
+        f.write(f"\n$ gazebench {' '.join(args)}\n")
+        f.flush()
+        p = subprocess.run([*GAZEBENCH, *args], stdout=subprocess.PIPE, stderr=f, text=True,
+                           cwd=ROOT, env=env)  # fmt: skip
+        f.write(p.stdout)
+    if p.returncode:
+        raise SystemExit(
+            f"make results: failed ({p.returncode}): gazebench {' '.join(args)}; see {log}"
+        )
+    last = [ln for ln in p.stdout.splitlines() if ln.startswith("run_dir=")]
+    return last[-1].removeprefix("run_dir=") if last else ""
+
+
+def _named(runs: Path, command: str, name: str) -> list[Path]:
+    base = runs / command
+    return sorted(base.glob(f"*_{name}")) if base.exists() else []
+
+
+def run_command(cmd: Command, runs: Path, log: Path, env: dict, extra: list[str]) -> Path | None:
+    args = [*cmd.args, f"paths.runs_dir={runs}", *extra]
+    if cmd.kind == "gaze":
+        done = [d for d in _named(runs, "train-gaze", cmd.name) if (d / "gaze.pt").exists()]
+        if done:
+            return done[-1]
+    if cmd.kind == "ablate":
+        dirs = _named(runs, "ablate", cmd.name)
+        if dirs and (dirs[-1] / "summary.json").exists():
+            return dirs[-1]
+        if dirs:  # stopped: finish it (its finished runs are kept)
+            args = ["ablate", f"resume={dirs[-1]}", f"paths.runs_dir={runs}"]
+    out = run_gazebench(args, log, env)
+    return Path(out) if out else None
+
+
+_ABLATE_FILES = ("ablation*.md", "ablation*.csv", "ablation*.png", "runs*.csv", "ablate.json")
+
+
+def copy_outputs(cmd: Command, run_dir: Path | None, dest: Path) -> list[str]:
+    """The small files of a finished command into `dest` (created); their names."""
+    if run_dir is None:
+        return []
+    target = dest / cmd.out if cmd.out else dest
+    target.mkdir(parents=True, exist_ok=True)
+    copied = []
+    if cmd.kind == "ablate":
+        for pattern in _ABLATE_FILES:
+            for f in sorted(run_dir.glob(pattern)):
+                shutil.copy2(f, target / f.name)
+                copied.append(str(target / f.name))
+        src, name = run_dir / "summary.json", "ablate_summary.json"
+    else:
+        label = cmd.name or cmd.args[0]
+        src, name = run_dir / "summary.json", f"{label}_summary.json"
+    if src.exists():
+        shutil.copy2(src, target / name)
+        copied.append(str(target / name))
+    return copied
+
+
+def run_step(name: str, step: Step, work: Path, docs: Path, extra: list[str], force: bool):
+    dest = docs / step.folder
+    marker = work / name / "done.json"
+    if marker.exists() and not force:
+        print(f"make results: {name}: done before ({marker}); --force reruns it")
+        return
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    runs, log = work / name / "runs", work / name / "log.txt"
+    started = time.time()
+    copied: list[str] = []
+    if step.script is not None:
+        dest.mkdir(parents=True, exist_ok=True)
+        args = [sys.executable, str(ROOT / step.script[0]), *step.script[1:]]
+        args += ["--work", str(work / name), "--out", str(dest), *extra]
+        log.parent.mkdir(parents=True, exist_ok=True)
+        with log.open("a") as f:
+            if subprocess.run(args, stdout=f, stderr=f, cwd=ROOT, env=env).returncode:
+                raise SystemExit(f"make results: {name} failed; see {log}")
+        copied = sorted(str(p) for p in dest.iterdir() if p.is_file())
+    else:
+        for cmd in step.commands:
+            print(f"make results: {name}: gazebench {' '.join(cmd.args)}", flush=True)
+            copied += copy_outputs(cmd, run_command(cmd, runs, log, env, extra), dest)
+    record = {
+        "step": name,
+        "commit": git_commit(),
+        "machine": machine(),
+        "wall_s": round(time.time() - started, 1),
+        "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "commands": [["gazebench", *c.args] for c in step.commands] or [step.script],
+        "extra_overrides": extra,
+        "files": copied,
+    }
+    dest.mkdir(parents=True, exist_ok=True)
+    (dest / "make_results.json").write_text(json.dumps(record, indent=2) + "\n")
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    marker.write_text(json.dumps(record, indent=2) + "\n")
+    print(f"make results: {name}: {record['wall_s']:.0f} s, {len(copied)} files in {dest}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", nargs="+", choices=sorted(STEPS), help="these steps only")
+    ap.add_argument("--dry-run", action="store_true", help="print the commands and estimates")
+    ap.add_argument("--force", action="store_true", help="rerun steps that finished before")
+    ap.add_argument("--work", type=Path, default=ROOT / "runs" / "results")
+    ap.add_argument("--docs", type=Path, default=ROOT / "docs" / "results")
+    ap.add_argument(
+        "overrides", nargs="*", help="extra overrides for every command (e.g. debug=tiny)"
+    )
+    args = ap.parse_args(argv)
+    names = args.only or list(STEPS)
+    if args.dry_run:
+        for name in names:
+            step = STEPS[name]
+            print(f"{name} -> docs/results/{step.folder} (about {step.hours:g} h on 2 cores)")
+            for cmd in step.commands:
+                print(f"  gazebench {' '.join(cmd.args)} {' '.join(args.overrides)}".rstrip())
+            if step.script:
+                print(f"  {' '.join(step.script)} {' '.join(args.overrides)}".rstrip())
+        total = sum(STEPS[n].hours for n in names)
+        print(f"total: about {total:g} h on 2 cores (Intel Xeon @ 2.00GHz)")
+        return 0
+    for name in names:
+        run_step(name, STEPS[name], args.work, args.docs, list(args.overrides), args.force)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

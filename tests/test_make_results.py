@@ -1,0 +1,49 @@
+"""`make results` (issue 8 §4): every docs/results folder has a step that regenerates it, and a
+step runs its commands into its own runs dir, copies their tables and summaries into docs, and
+is skipped when rerun."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("make_results", ROOT / "scripts" / "make_results.py")
+make_results = importlib.util.module_from_spec(spec)
+sys.modules["make_results"] = make_results  # dataclasses look their module up there
+spec.loader.exec_module(make_results)
+
+
+def test_every_results_folder_has_a_step_and_the_dry_run_prints_its_commands(capsys):
+    folders = {p.name for p in (ROOT / "docs" / "results").iterdir() if p.is_dir()}
+    covered = {step.folder.split("/")[0] for step in make_results.STEPS.values()}
+    assert folders <= covered, f"no make results step for {sorted(folders - covered)}"
+    assert make_results.main(["--dry-run"]) == 0
+    out = capsys.readouterr().out
+    for name, step in make_results.STEPS.items():
+        assert f"{name} -> docs/results/{step.folder}" in out
+    assert "gazebench ablate name=fusion_complexity ablation=fusion_complexity" in out
+    assert "total: about" in out
+
+
+@pytest.mark.slow  # a train-gaze run and a 24-cell ablation at debug=tiny: about a minute
+def test_a_step_runs_copies_its_tables_and_is_skipped_when_rerun(tmp_path, capsys):
+    args = ["--only", "fusion_complexity", "--work", str(tmp_path / "work")]
+    args += ["--docs", str(tmp_path / "docs"), "debug=tiny"]
+    assert make_results.main(args) == 0
+    out = tmp_path / "docs" / "fusion_complexity"
+    for name in ("ablation.md", "ablation.csv", "ablation_tests.csv", "runs.csv"):
+        assert (out / name).is_file(), name
+    assert (out / "default_summary.json").is_file()  # the train-gaze run's
+    record = json.loads((out / "make_results.json").read_text())
+    assert record["extra_overrides"] == ["debug=tiny"] and record["wall_s"] > 0
+    assert record["machine"]["cpu_model"]
+    summary = json.loads((out / "ablate_summary.json").read_text())
+    assert summary["runs_this_session"] == 24
+    capsys.readouterr()
+    assert make_results.main(args) == 0
+    assert "done before" in capsys.readouterr().out
