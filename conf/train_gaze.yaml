@@ -1,14 +1,14 @@
 # gazebench train-gaze: a gaze model on fixation data. Image heatmap models train on SALICON-
 # layout data, the Atari nets (AGIL, T-Gaze) on Atari-HEAD:
 #   gazebench train-gaze                                    # fast_heatmap on a generated kitchen-gaze set
-#   gazebench train-gaze model=resnet_heatmap dataset.root=data/salicon loss=kl
-#   gazebench train-gaze model=tgaze dataset=atari_head dataset.root=data/atari_head dataset.game=breakout
+#   gazebench train-gaze gaze_model=resnet_heatmap dataset.root=data/salicon loss=kl
+#   gazebench train-gaze gaze_model=tgaze dataset=atari_head dataset.root=data/atari_head dataset.game=breakout
 defaults:
   - _self_
   - hydra: default
   - paths: default
   - env: kitchen          # views of a generated kitchen-gaze set; the image models' resolution
-  - model: fast_heatmap   # fast_heatmap | resnet_heatmap | agil | tgaze
+  - gaze_model: fast_heatmap  # fast_heatmap | resnet_heatmap | agil | tgaze
   - dataset: salicon      # salicon (image models) | atari_head (agil, tgaze)
   - train: default        # device, threads, checkpoints kept, logging (every trainer's)
   - experiment: null
@@ -16,17 +16,17 @@ defaults:
   - optional local: default
 
 task_name: train-gaze
-name: ${model.name}
+name: ${gaze_model.name}
 seed: 0
 # A previous train-gaze run dir (or one of its checkpoints/epoch_*.pt) to continue, in a new run
 # dir; the config must match that run's, except gaze_train.epochs (to extend it), checkpointing,
 # logging, threads and the device.
 resume: null
-loss: ${model.default_loss}  # image models: mse (the seed's) | kl; agil and tgaze: kl
+loss: ${gaze_model.default_loss}  # image models: mse (the seed's) | kl; agil and tgaze: kl
 # tgaze: temporal (its default) | feature | none (see gazebench/gaze/train.py); others: none
-smote: ${oc.select:model.default_smote,none}
+smote: ${oc.select:gaze_model.default_smote,none}
 gaze_train:
-  epochs: ${oc.select:model.default_epochs,10}  # the model may set its own (fast_heatmap: 20)
+  epochs: ${oc.select:gaze_model.default_epochs,10}  # the model may set its own (fast_heatmap: 20)
   batch_size: 32
   lr: 1.0e-3
   weight_decay: 0.0       # L2 on all weights (the difficulty head has its own below)

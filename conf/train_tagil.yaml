@@ -22,7 +22,7 @@ seed: 0
 resume: null
 gaze:
   # The frozen gaze net of policy=agil|tagil: a gaze.pt, a train-gaze run dir, or `auto` (the
-  # newest train-gaze run). tagil needs a T-Gaze one (model=tgaze: it has the difficulty head).
+  # newest train-gaze run). tagil needs a T-Gaze one (gaze_model=tgaze: it has the difficulty head).
   checkpoint: null
 bc:
   epochs: 30

@@ -81,7 +81,7 @@ STEPS: dict[str, Step] = {
             _gaze("kl_40_epochs", "gaze_train.epochs=40"),
             _gaze(
                 "resnet_hflip",
-                "model=resnet_heatmap",
+                "gaze_model=resnet_heatmap",
                 "loss=kl",
                 "gaze_train.epochs=20",
                 "gaze_train.hflip=true",

@@ -43,9 +43,9 @@ def test_tiny_tagil_ablation_on_a_download_writes_both_tables(tiny_cfg, tmp_path
     assert result["runs"] == 2 * 2 + 3 * 2
     table1 = (run_dir / "ablation_gaze.md").read_text()
     assert "agil" in table1 and "tgaze" in table1
-    header = next(line for line in table1.splitlines() if line.startswith("| model |"))
+    header = next(line for line in table1.splitlines() if line.startswith("| gaze_model |"))
     assert (
-        header.startswith("| model | iou_tagil mean ± std |") and "| iou@0.3 mean ± std |" in header
+        header.startswith("| gaze_model | iou_tagil mean ± std |") and "| iou@0.3 mean ± std |" in header
     )
     assert "predicted_hard mean" in header and "true_hard mean" in header
     table2 = (run_dir / "ablation.md").read_text()
@@ -116,34 +116,34 @@ def _checkpoint_from(**src) -> OmegaConf:
 
 def test_checkpoint_from_maps_each_policy_to_its_gaze_cell():
     ab = _checkpoint_from(
-        factor="policy", cells={"agil": {"model": "agil"}, "tagil": {"model": "tgaze"}}
+        factor="policy", cells={"agil": {"gaze_model": "agil"}, "tagil": {"gaze_model": "tgaze"}}
     )
     ablate._validate_checkpoint_from(ab)
     got = {p: ablate._source_cell(ab, {"policy": p}) for p in ("bc", "agil", "tagil")}
-    assert got["bc"] is None and dict(got["agil"]) == {"model": "agil"}
-    assert dict(got["tagil"]) == {"model": "tgaze"}
-    one = _checkpoint_from(cell={"model": "tgaze"})  # the older form: one cell for all
+    assert got["bc"] is None and dict(got["agil"]) == {"gaze_model": "agil"}
+    assert dict(got["tagil"]) == {"gaze_model": "tgaze"}
+    one = _checkpoint_from(cell={"gaze_model": "tgaze"})  # the older form: one cell for all
     ablate._validate_checkpoint_from(one)
-    assert dict(ablate._source_cell(one, {"policy": "bc"})) == {"model": "tgaze"}
+    assert dict(ablate._source_cell(one, {"policy": "bc"})) == {"gaze_model": "tgaze"}
 
 
 @pytest.mark.parametrize(
     ("src", "needle"),
     [
         (
-            {"factor": "policy", "cells": {"agill": {"model": "agil"}}},
+            {"factor": "policy", "cells": {"agill": {"gaze_model": "agil"}}},
             "cells.agill: not a value of policy",
         ),
         (
-            {"factor": "polcy", "cells": {"agil": {"model": "agil"}}},
+            {"factor": "polcy", "cells": {"agil": {"gaze_model": "agil"}}},
             "factor='polcy': must be a factor",
         ),
         (
-            {"factor": "policy", "cells": {"agil": {"model": "resnet"}}},
-            "model=resnet is not a cell of study gaze",
+            {"factor": "policy", "cells": {"agil": {"gaze_model": "resnet"}}},
+            "gaze_model=resnet is not a cell of study gaze",
         ),
         (
-            {"study": "gazes", "cell": {"model": "agil"}},
+            {"study": "gazes", "cell": {"gaze_model": "agil"}},
             "study='gazes': must be one of the studies",
         ),
         ({}, "needs cell:"),

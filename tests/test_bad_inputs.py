@@ -87,11 +87,21 @@ ROWS = [
     (["train-gaze", "dataset.root={bad}/nope"], "dataset.root"),
     (["train-gaze", "dataset.root={bad}/salicon_empty"], "salicon_empty"),
     (
-        ["train-gaze", "model=tgaze", "dataset=atari_head", "dataset.root={bad}/atari_bad_meta"],
+        [
+            "train-gaze",
+            "gaze_model=tgaze",
+            "dataset=atari_head",
+            "dataset.root={bad}/atari_bad_meta",
+        ],
         "meta_data.csv",
     ),
     (
-        ["train-gaze", "model=tgaze", "dataset=atari_head", "dataset.root={bad}/atari_no_meta"],
+        [
+            "train-gaze",
+            "gaze_model=tgaze",
+            "dataset=atari_head",
+            "dataset.root={bad}/atari_no_meta",
+        ],
         "meta_data.csv",
     ),
     (["train-tagil", "dataset.root={bad}/atari_bad_meta"], "meta_data.csv"),

@@ -240,6 +240,8 @@ def test_a_renamed_option_still_runs_and_says_its_new_name(old, new, shown, caps
         ("train-gaze", "gaze_train.device=cpu", "train.device=cpu"),
         ("train-tagil", "bc.keep_checkpoints=2", "train.keep_checkpoints=2"),
         ("train-tagil", "bc.tensorboard=false", "train.tensorboard=false"),
+        ("train-gaze", "model=tgaze", "gaze_model=tgaze"),  # the group is conf/gaze_model/
+        ("train-gaze", "model.width=8", "gaze_model.width=8"),
     ],
 )
 def test_the_trainers_old_plumbing_keys_still_run_as_the_one_train_block(command, old, new, capsys):
@@ -255,7 +257,9 @@ def test_the_trainers_old_plumbing_keys_still_run_as_the_one_train_block(command
     assert f"gazebench: note: {old} is deprecated; it is now {new}" in out.err
     key, value = new.split("=")
     job = OmegaConf.create(out.out)
-    assert str(OmegaConf.select(job, key)).lower() == value
+    got = OmegaConf.select(job, key)
+    got = got.name if OmegaConf.is_dict(got) else got  # a group: the option's name
+    assert str(got).lower() == value
     assert OmegaConf.select(job, old.split("=")[0]) is None  # the old key is gone
     ab = OmegaConf.create({"base": [old]})
     assert cell_overrides(ab, [], {}, 0) == [new, "seed=0"]

@@ -266,8 +266,8 @@ def test_resume_with_a_different_config_is_refused(cfg_for):
 @pytest.mark.parametrize(
     ("policy", "command"),
     [
-        ("agil", "gazebench train-gaze model=agil dataset=atari_head"),
-        ("tagil", "gazebench train-gaze model=tgaze dataset=atari_head"),
+        ("agil", "gazebench train-gaze gaze_model=agil dataset=atari_head"),
+        ("tagil", "gazebench train-gaze gaze_model=tgaze dataset=atari_head"),
     ],
 )
 def test_gaze_policy_without_a_gaze_checkpoint_names_the_command(cfg_for, policy, command):
@@ -277,7 +277,7 @@ def test_gaze_policy_without_a_gaze_checkpoint_names_the_command(cfg_for, policy
 
 
 def test_tagil_refuses_a_gaze_net_without_difficulty_head(cfg_for, shared):
-    with pytest.raises(CheckpointError, match="difficulty head.*model=tgaze"):
+    with pytest.raises(CheckpointError, match="difficulty head.*gaze_model=tgaze"):
         train_tagil.validate(cfg_for(["policy=tagil", f"gaze.checkpoint={shared / 'agil.pt'}"]))
     with pytest.raises(CheckpointError, match="gaze.checkpoint.*image"):
         train_tagil.validate(cfg_for(["policy=agil", f"gaze.checkpoint={shared / 'image.pt'}"]))
@@ -349,9 +349,9 @@ def test_deprecated_demos_keys_still_work_and_say_so(cfg_for, caplog, monkeypatc
     ("argv", "needle"),
     [
         (["train-tagil", "dataset.game=Pongg"], "dataset.game='Pongg': unknown Atari game"),
-        (["train-gaze", "model=agil", "dataset=atari_head", "dataset.game=pongg"], "'pongg'"),
+        (["train-gaze", "gaze_model=agil", "dataset=atari_head", "dataset.game=pongg"], "'pongg'"),
         (
-            ["train-gaze", "model=tgaze", "dataset=atari_head", "smote=smite"],
+            ["train-gaze", "gaze_model=tgaze", "dataset=atari_head", "smote=smite"],
             "smote='smite': must be one of none, feature, temporal",
         ),
         (["train-tagil", "bc.monitor=f1"], "bc.monitor='f1': must be one of loss, accuracy"),

@@ -74,14 +74,14 @@ def test_tagil_target_masks_match_the_reference_construction():
 
 @pytest.mark.heavy  # the default set (3,000 frames at 84 px) and 10 epochs: minutes on one thread
 def test_default_tgaze_run_learns_to_find_hard_states(tmp_path):
-    """`gazebench train-gaze model=tgaze dataset=atari_head` on its defaults: a synthetic set
+    """`gazebench train-gaze gaze_model=tgaze dataset=atari_head` on its defaults: a synthetic set
     with over 100 hard training states and more training than validation frames, on which
     the difficulty head finds half the hard validation states and does not collapse."""
     from conftest import make_cfg
 
     from gazebench.tasks import train_gaze
 
-    overrides = ["model=tgaze", "dataset=atari_head", "train.threads=1", "dataset.threads=1"]
+    overrides = ["gaze_model=tgaze", "dataset=atari_head", "train.threads=1", "dataset.threads=1"]
     cfg = make_cfg("train_gaze", [*overrides, "train.tensorboard=false"], tmp_path / "run")
     train_gaze.validate(cfg)
     metrics = train_gaze.run(cfg)
@@ -104,7 +104,7 @@ def test_the_default_synthetic_set_has_enough_hard_states_to_learn_from(tmp_path
     from gazebench.gaze.data.atari_head import AtariHeadDataset, split_trials
     from gazebench.gaze.data.atari_synth import synthetic_root
 
-    cfg = make_cfg("train_gaze", ["model=tgaze", "dataset=atari_head"], tmp_path / "run")
+    cfg = make_cfg("train_gaze", ["gaze_model=tgaze", "dataset=atari_head"], tmp_path / "run")
     d = cfg.dataset
     root = synthetic_root(d.synth, int(d.synth.seed), tmp_path / "cache")
     with AtariHeadDataset(root, str(d.game)) as ds:
@@ -128,7 +128,7 @@ def test_tgaze_head_finds_hard_states_on_a_small_synthetic_set(tmp_path):
     from gazebench.tasks import train_gaze
 
     overrides = [
-        "model=tgaze",
+        "gaze_model=tgaze",
         "dataset=atari_head",
         "dataset.resolution=48",
         "dataset.synth.trials=4",
@@ -162,7 +162,7 @@ def test_a_collapsed_difficulty_head_fails_the_run_in_one_line(capsys, runs_dir)
         except SystemExit as e:  # an error found while running, not in the precheck
             return int(e.code)
 
-    argv = ["train-gaze", "debug=tiny", "model=tgaze", "dataset=atari_head"]
+    argv = ["train-gaze", "debug=tiny", "gaze_model=tgaze", "dataset=atari_head"]
     argv += ["dataset.synth.frames=120", "gaze_train.epochs=1"]
     assert exit_code([*argv, "difficulty.min_predicted_hard_ratio=1000"]) == 2
     err = capsys.readouterr().err.strip()

@@ -98,7 +98,7 @@ def _atari_cfg(tmp_path_factory, atari: Path, overrides: list[str]) -> DictConfi
 
 @pytest.fixture(scope="module")
 def tgaze_run(tmp_path_factory, atari):
-    cfg = _atari_cfg(tmp_path_factory, atari, ["model=tgaze", "gaze_train.epochs=3"])
+    cfg = _atari_cfg(tmp_path_factory, atari, ["gaze_model=tgaze", "gaze_train.epochs=3"])
     return (*_run(cfg),)
 
 
@@ -233,18 +233,20 @@ def test_feature_smote_none_and_agil_runs(tmp_path_factory, atari):
         _atari_cfg(
             tmp_path_factory,
             atari,
-            ["model=tgaze", "smote=feature", "difficulty.smote_increase=2"],
+            ["gaze_model=tgaze", "smote=feature", "difficulty.smote_increase=2"],
         )
     )
     assert rows[-1]["train/hard_fraction"] == pytest.approx(_smoted_fraction(summary, 2))
     _, summary, rows = _run(
-        _atari_cfg(tmp_path_factory, atari, ["model=tgaze", "smote=none", "gaze_train.epochs=1"])
+        _atari_cfg(
+            tmp_path_factory, atari, ["gaze_model=tgaze", "smote=none", "gaze_train.epochs=1"]
+        )
     )
     assert rows[-1]["train/hard_fraction"] == pytest.approx(
         summary["dataset"]["hard_fraction"]["train"]
     )
     _, summary, rows = _run(
-        _atari_cfg(tmp_path_factory, atari, ["model=agil", "gaze_train.epochs=1"])
+        _atari_cfg(tmp_path_factory, atari, ["gaze_model=agil", "gaze_train.epochs=1"])
     )
     assert summary["model"] == "agil" and "eval/difficulty_accuracy" not in rows[-1]
     assert summary["smote"] == "none"
@@ -335,7 +337,7 @@ def test_atari_set_with_one_chain_has_an_empty_val_split(gaze_cfg, tmp_path):
     write_atari_head_synth(tmp_path / "one", game="Breakout", trials=2, frames=4, seed=0)
     cfg = gaze_cfg(
         [
-            "model=agil",
+            "gaze_model=agil",
             "dataset=atari_head",
             f"dataset.root={tmp_path / 'one'}",
             f"dataset.cache_dir={tmp_path / 'cache'}",
@@ -349,10 +351,10 @@ def test_atari_set_with_one_chain_has_an_empty_val_split(gaze_cfg, tmp_path):
 @pytest.mark.parametrize(
     ("overrides", "needles"),
     [
-        (["model=agil"], ("model=agil", "dataset=salicon", "dataset=atari_head")),
-        (["model=tgaze"], ("model=tgaze", "dataset=salicon")),
-        (["dataset=atari_head"], ("model=fast_heatmap", "dataset=atari_head", "agil")),
-        (["model=resnet_heatmap", "dataset=atari_head"], ("model=resnet_heatmap",)),
+        (["gaze_model=agil"], ("gaze_model=agil", "dataset=salicon", "dataset=atari_head")),
+        (["gaze_model=tgaze"], ("gaze_model=tgaze", "dataset=salicon")),
+        (["dataset=atari_head"], ("gaze_model=fast_heatmap", "dataset=atari_head", "agil")),
+        (["gaze_model=resnet_heatmap", "dataset=atari_head"], ("gaze_model=resnet_heatmap",)),
     ],
 )
 def test_model_dataset_mismatch_names_both(gaze_cfg, overrides, needles):
@@ -366,19 +368,25 @@ def test_model_dataset_mismatch_names_both(gaze_cfg, overrides, needles):
     ("overrides", "needle"),
     [
         (["loss=huber"], "loss='huber'"),
-        (["model=tgaze", "dataset=atari_head", "loss=mse"], "loss=mse"),
+        (["gaze_model=tgaze", "dataset=atari_head", "loss=mse"], "loss=mse"),
         (["smote=feature"], "smote=feature"),
-        (["model=agil", "dataset=atari_head", "smote=temporal"], "smote=temporal"),
+        (["gaze_model=agil", "dataset=atari_head", "smote=temporal"], "smote=temporal"),
         (["smote=random"], "smote='random'"),
         (
-            ["model=tgaze", "dataset=atari_head", "dataset.flow_mode=magnitude"],
-            "model.flow_channels",
+            ["gaze_model=tgaze", "dataset=atari_head", "dataset.flow_mode=magnitude"],
+            "gaze_model.flow_channels",
         ),
-        (["model=tgaze", "dataset=atari_head", "dataset.synth.trials=2"], "dataset.synth.trials=2"),
-        (["model=agil", "dataset=atari_head", "dataset.game=pong"], "dataset.game='pong'"),
-        (["model=agil", "dataset=atari_head", "dataset.resolution=32"], "dataset.resolution=32"),
         (
-            ["model=tgaze", "dataset=atari_head", "difficulty.focal_alpha=2"],
+            ["gaze_model=tgaze", "dataset=atari_head", "dataset.synth.trials=2"],
+            "dataset.synth.trials=2",
+        ),
+        (["gaze_model=agil", "dataset=atari_head", "dataset.game=pong"], "dataset.game='pong'"),
+        (
+            ["gaze_model=agil", "dataset=atari_head", "dataset.resolution=32"],
+            "dataset.resolution=32",
+        ),
+        (
+            ["gaze_model=tgaze", "dataset=atari_head", "difficulty.focal_alpha=2"],
             "difficulty.focal_alpha",
         ),
         (["gaze_train.epochs=0"], "gaze_train.epochs=0"),
@@ -395,8 +403,8 @@ def test_bad_values_are_one_line_config_errors(gaze_cfg, overrides, needle):
 
 
 def test_bad_model_weights_fail_before_any_data_is_written(gaze_cfg):
-    cfg = gaze_cfg(["model=resnet_heatmap", "model.weights=/no/such/weights.pt"])
-    with pytest.raises(ConfigError, match="model.weights"):
+    cfg = gaze_cfg(["gaze_model=resnet_heatmap", "gaze_model.weights=/no/such/weights.pt"])
+    with pytest.raises(ConfigError, match="gaze_model.weights"):
         train_gaze.run(cfg)
     assert not (Path(cfg.paths.output_dir) / "kitchen_gaze").exists()
 
@@ -495,7 +503,7 @@ def test_an_image_run_resumed_from_an_epoch_checkpoint_equals_an_uninterrupted_o
 
 def test_a_tgaze_run_with_smote_resumes_exactly(tmp_path_factory, atari):
     def make(overrides, sub):
-        return _atari_cfg(tmp_path_factory, atari, ["model=tgaze", *overrides])
+        return _atari_cfg(tmp_path_factory, atari, ["gaze_model=tgaze", *overrides])
 
     summary = _resumed_equals_uninterrupted(make, [], epochs=3, stop=2)
     assert summary["smote"] == "temporal"  # its draws come from the resumed numpy stream

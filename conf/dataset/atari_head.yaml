@@ -1,4 +1,4 @@
-# Atari-HEAD (gazebench/gaze/data/atari_head.py), read by train-gaze (model=agil|tgaze) and
+# Atari-HEAD (gazebench/gaze/data/atari_head.py), read by train-gaze (gaze_model=agil|tgaze) and
 # train-tagil alike: meta_data.csv and <game>/ or <game>.zip as downloaded (a partial download
 # loads the trials present). Preprocessed once into a cache (frames, flow, saliency, gaze maps,
 # reaction times).
@@ -15,7 +15,7 @@ on_error: raise           # raise | skip (count malformed rows and missing frame
 val_fraction: 0.2
 split_seed: 0
 resolution: 84            # frames resized to resolution x resolution grayscale (>= 36)
-frame_stack: ${oc.select:model.in_frames,4}
+frame_stack: ${oc.select:gaze_model.in_frames,4}
 flow_mode: dxdy           # dxdy | magnitude
 gaze_sigma_px: null       # null = one visual degree, as in AGIL
 hard_threshold_ms: 60.0   # reaction time above which a state is hard (TAGIL)

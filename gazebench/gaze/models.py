@@ -100,7 +100,7 @@ class ResNetHeatmap(GazeModel):
             self.backbone = ResNetBackbone("resnet18", 3, resolution, weights=weights)
         except ConfigError as e:
             # The backbone names its own config field; here the value came from model.weights.
-            raise ConfigError(str(e).replace("backbone.weights", "model.weights", 1)) from e
+            raise ConfigError(str(e).replace("backbone.weights", "gaze_model.weights", 1)) from e
         channels = self.backbone.out_dim
         self.head = nn.Sequential(
             nn.Conv2d(channels, 128, 3, padding=1),

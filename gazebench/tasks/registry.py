@@ -76,6 +76,10 @@ RENAMED_KEYS = {
 }
 
 
+# Config groups renamed ({old: new}): `old=<option>` and `old.<key>=...` still run.
+RENAMED_GROUPS = {"model": "gaze_model"}  # train-gaze's gaze networks (conf/gaze_model/)
+
+
 def renamed_override(arg: str) -> tuple[str, str | None]:
     """`arg` (a `key=value` override) in today's spelling, and a deprecation note where it
     used an old option or key name (None where it did not)."""
@@ -86,6 +90,10 @@ def renamed_override(arg: str) -> tuple[str, str | None]:
     if bare in RENAMED_KEYS:
         new = f"{prefix}{RENAMED_KEYS[bare]}={value}"
         return new, f"{arg} is deprecated; it is now {new}"
+    group, dot, rest = bare.partition(".")
+    if group in RENAMED_GROUPS:
+        new = f"{prefix}{RENAMED_GROUPS[group]}{dot}{rest}={value}"
+        return new, f"{arg} is deprecated; it is now {new}"
     renames = RENAMED_OPTIONS.get(bare)
     if renames and any(v in renames for v in value.split(",")):
         new = f"{key}={','.join(renames.get(v, v) for v in value.split(','))}"
@@ -93,4 +101,4 @@ def renamed_override(arg: str) -> tuple[str, str | None]:
     return arg, None
 
 
-__all__ = ["RENAMED_KEYS", "RENAMED_OPTIONS", "TASKS", "Task", "renamed_override"]
+__all__ = ["RENAMED_GROUPS", "RENAMED_KEYS", "RENAMED_OPTIONS", "TASKS", "Task", "renamed_override"]

@@ -1,9 +1,9 @@
 """`gazebench train-gaze`: train a gaze model. `run(cfg)` is callable in-process by tests.
 
-- Image heatmap models (`model=fast_heatmap|resnet_heatmap`) train on SALICON-layout data
+- Image heatmap models (`gaze_model=fast_heatmap|resnet_heatmap`) train on SALICON-layout data
   (`dataset=salicon dataset.root=...`); with `dataset.root=null` a kitchen-gaze set is written
   into the run dir first, so the command works offline out of the box.
-- Atari gaze nets (`model=agil|tgaze`) train on Atari-HEAD (`dataset=atari_head
+- Atari gaze nets (`gaze_model=agil|tgaze`) train on Atari-HEAD (`dataset=atari_head
   dataset.root=... dataset.game=breakout`), split by load_trial chains (`dataset.split_seed`)
   and preprocessed into a cache; with `dataset.root=null` a synthetic set is written once under
   `dataset.cache_dir`, the same one train-tagil reads.
@@ -63,14 +63,14 @@ _FLOW_CHANNELS = {"dxdy": 2, "magnitude": 1}
 
 
 def _model_class(cfg: DictConfig) -> type[GazeModel]:
-    target = OmegaConf.select(cfg, "model._target_")
+    target = OmegaConf.select(cfg, "gaze_model._target_")
     try:
         cls = get_class(str(target))
     except Exception as e:  # hydra raises ImportError or ValueError wrapped variously
-        raise ConfigError(f"model._target_={target!r}: cannot be imported") from e
+        raise ConfigError(f"gaze_model._target_={target!r}: cannot be imported") from e
     if cls not in GAZE_MODELS.values():
         raise ConfigError(
-            f"model._target_={target!r}: not a gaze model; known: {', '.join(GAZE_MODELS)}"
+            f"gaze_model._target_={target!r}: not a gaze model; known: {', '.join(GAZE_MODELS)}"
         )
     return cls
 
@@ -97,14 +97,14 @@ def _validate_atari_dataset(cfg: DictConfig, cls: type[GazeModel]) -> None:
     with _dataset_errors():
         validate_atari_head_config(cfg, cls.min_resolution)
     flow_mode = str(cfg.dataset.flow_mode)
-    if "flow_channels" in cfg.model:  # both Atari nets have flow and saliency branches
-        flow = require_int(cfg, "model.flow_channels", minimum=0)
+    if "flow_channels" in cfg.gaze_model:  # both Atari nets have flow and saliency branches
+        flow = require_int(cfg, "gaze_model.flow_channels", minimum=0)
         if flow not in (0, _FLOW_CHANNELS[flow_mode]):
             raise ConfigError(
-                f"model.flow_channels={flow}: dataset.flow_mode={flow_mode} gives "
+                f"gaze_model.flow_channels={flow}: dataset.flow_mode={flow_mode} gives "
                 f"{_FLOW_CHANNELS[flow_mode]} flow channels (or use 0 to drop the branch)"
             )
-        require_choice(cfg, "model.saliency_channels", (0, 1))
+        require_choice(cfg, "gaze_model.saliency_channels", (0, 1))
 
 
 def _normalise_game(cfg: DictConfig) -> None:
@@ -148,29 +148,29 @@ def _load_resume(cfg: DictConfig) -> dict[str, Any] | None:
 def validate(cfg: DictConfig) -> None:
     resolve_device(cfg.train.get("device"), "train.device")
     _load_resume(cfg)
-    name = require_choice(cfg, "model.name", GAZE_MODELS)
+    name = require_choice(cfg, "gaze_model.name", GAZE_MODELS)
     cls = _model_class(cfg)
     if cls.model_name != name:
-        raise ConfigError(f"model.name={name!r}: model._target_ builds {cls.model_name}")
+        raise ConfigError(f"gaze_model.name={name!r}: gaze_model._target_ builds {cls.model_name}")
     dataset = require_choice(cfg, "dataset.name", DATASET_KINDS)
     if cls.kind != DATASET_KINDS[dataset]:
         fits = [d for d, k in DATASET_KINDS.items() if k == cls.kind]
         models = [m for m, c in GAZE_MODELS.items() if c.kind == DATASET_KINDS[dataset]]
         raise ConfigError(
-            f"model={name} is an {cls.kind} gaze model and cannot train on dataset={dataset} "
+            f"gaze_model={name} is an {cls.kind} gaze model and cannot train on dataset={dataset} "
             f"({DATASET_KINDS[dataset]} data); use dataset={'|'.join(fits)} or "
-            f"model={'|'.join(models)}"
+            f"gaze_model={'|'.join(models)}"
         )
     loss = require_choice(cfg, "loss", IMAGE_LOSSES)
     if cls.kind == ATARI_KIND and loss != "kl":
         raise ConfigError(
-            f"loss={loss}: model={name} predicts a spatial log-softmax and trains with loss=kl"
+            f"loss={loss}: gaze_model={name} predicts a spatial log-softmax and trains with loss=kl"
         )
     smote = require_choice(cfg, "smote", SMOTE_MODES)
     if smote != "none" and not cls.has_difficulty:
         with_head = [m for m, c in GAZE_MODELS.items() if c.has_difficulty]
         raise ConfigError(
-            f"smote={smote}: only model={'|'.join(with_head)} has a difficulty head to "
+            f"smote={smote}: only gaze_model={'|'.join(with_head)} has a difficulty head to "
             "oversample hard states for"
         )
     require_int(cfg, "gaze_train.epochs", minimum=1)
@@ -313,7 +313,7 @@ def _check_difficulty_head(metrics: dict[str, float], min_ratio: float | None) -
 def _build_model(cfg: DictConfig) -> GazeModel:
     from hydra.errors import InstantiationException
 
-    kwargs = OmegaConf.to_container(cfg.model, resolve=True)
+    kwargs = OmegaConf.to_container(cfg.gaze_model, resolve=True)
     for key in _MODEL_META_KEYS:
         kwargs.pop(key, None)
     try:

@@ -86,8 +86,8 @@ _DEMOS_ALIAS = {
 MONITORS = ("loss", "accuracy")
 _DEPRECATIONS_SAID: set[str] = set()
 _MAKE_GAZE = {
-    "tgaze": "gazebench train-gaze model=tgaze dataset=atari_head",
-    "agil": "gazebench train-gaze model=agil dataset=atari_head",
+    "tgaze": "gazebench train-gaze gaze_model=tgaze dataset=atari_head",
+    "agil": "gazebench train-gaze gaze_model=agil dataset=atari_head",
 }
 
 
