@@ -45,7 +45,8 @@ def test_tiny_tagil_ablation_on_a_download_writes_both_tables(tiny_cfg, tmp_path
     assert "agil" in table1 and "tgaze" in table1
     header = next(line for line in table1.splitlines() if line.startswith("| gaze_model |"))
     assert (
-        header.startswith("| gaze_model | iou_tagil mean ± std |") and "| iou@0.3 mean ± std |" in header
+        header.startswith("| gaze_model | iou_tagil mean ± std |")
+        and "| iou@0.3 mean ± std |" in header
     )
     assert "predicted_hard mean" in header and "true_hard mean" in header
     table2 = (run_dir / "ablation.md").read_text()
