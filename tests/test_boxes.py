@@ -153,6 +153,10 @@ def test_oracle_boxes_train_on_wide_frames_and_eval_reports_blindness(tiny_cfg):
     assert make_frozen_features(cfg).input_key == "segmentation"
     train_ppo.run(cfg)
     run = Path(cfg.paths.output_dir)
+    # training logs the rollout's share of box-less frames, as eval does
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    assert all(0.0 <= r["train/blindness"] <= 1.0 for r in rows)
+    assert 0.0 < np.mean([r["train/blindness"] for r in rows]) < 1.0
     from gazebench.tasks.train_ppo import load_policy_checkpoint
 
     assert load_policy_checkpoint(str(run))["config"]["env"]["width"] == 64

@@ -24,7 +24,7 @@ from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
-from gazebench.algos.ppo_env import memory_carry_of
+from gazebench.algos.ppo_env import BLIND_KEY, memory_carry_of
 from gazebench.envs.subproc import WorkerDied
 from gazebench.models.policy import ActorCritic
 from gazebench.runtime.errors import ConfigError
@@ -393,6 +393,8 @@ def train(
             last = summarise(state, stats)
             if restartable:
                 last["train/worker_restarts"] = float(state.worker_restarts)
+            if ("next", BLIND_KEY) in batch.keys(include_nested=True):  # box observations
+                last["train/blindness"] = float(batch["next", BLIND_KEY].float().mean())
             last.update(
                 {
                     "train/lr": lr,

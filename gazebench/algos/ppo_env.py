@@ -13,11 +13,14 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
-from torchrl.data import Composite, Unbounded
+from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase, Transform
 
 from gazebench.envs.factory import make_vector_env
 from gazebench.models.frozen import FEATURES_KEY, FrozenFeatures
+
+# (..., ) bool beside box features: the frame had no box at all (train/blindness, per rollout)
+BLIND_KEY = "blind"
 
 
 class FrozenFeatureTransform(Transform):
@@ -26,12 +29,20 @@ class FrozenFeatureTransform(Transform):
     pixels (and that input) are dropped, so the rollout buffer holds features only."""
 
     def __init__(self, frozen: FrozenFeatures):
-        super().__init__(in_keys=[frozen.input_key], out_keys=[FEATURES_KEY])
+        self.boxes = hasattr(frozen.backbone, "blind")  # a detector or oracle_boxes
+        out = [FEATURES_KEY, *([BLIND_KEY] if self.boxes else [])]
+        super().__init__(in_keys=[frozen.input_key], out_keys=out)
         self.frozen = frozen
         self._drop = tuple(dict.fromkeys(("pixels", frozen.input_key)))
 
     def _featurize(self, td: TensorDictBase) -> TensorDictBase:
-        td.set(FEATURES_KEY, self.frozen(td[self.frozen.input_key]))
+        feats = self.frozen(td[self.frozen.input_key])
+        td.set(FEATURES_KEY, feats)
+        if self.boxes:
+            td.set(
+                BLIND_KEY,
+                self.frozen.blind(feats.reshape(-1, feats.shape[-1])).reshape(feats.shape[:-1]),
+            )
         for key in self._drop:
             del td[key]
         return td
@@ -53,6 +64,10 @@ class FrozenFeatureTransform(Transform):
         observation_spec[FEATURES_KEY] = Unbounded(
             shape=(*lead, self.frozen.out_dim), dtype=torch.float32, device=pix.device
         )
+        if self.boxes:
+            observation_spec[BLIND_KEY] = Categorical(
+                2, shape=tuple(lead), dtype=torch.bool, device=pix.device
+            )
         for key in self._drop:
             del observation_spec[key]
         return observation_spec
