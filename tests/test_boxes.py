@@ -168,3 +168,9 @@ def test_oracle_boxes_train_on_wide_frames_and_eval_reports_blindness(tiny_cfg):
     assert b == pytest.approx(np.mean([e["blind_steps"] / e["length"] for e in eps]))
     assert 0.0 < b < 1.0  # some views show objects, some (a wall, close up) none
     assert all(0 <= e["blind_steps"] <= e["length"] for e in eps)
+    # export onnx refuses it in one line: detection post-processing is not traced
+    from gazebench.runtime.errors import ConfigError
+    from gazebench.tasks import export
+
+    with pytest.raises(ConfigError, match=r"its observations are boxes \(oracle_boxes\)"):
+        export.run(tiny_cfg([f"checkpoint={run}"], "export", "export"))
