@@ -193,11 +193,19 @@ def _sweep_args(rest: list[str]) -> tuple[str, list[str]] | int:
     return target, ["--multirun", *[a for a in rest if a not in ("-m", "--multirun")]]
 
 
+def _open_env_override(arg: str) -> str:
+    """eval's `env:` starts empty (it overrides the checkpoint's env, or env_defaults), so Hydra
+    would refuse `env.complexity=complex` as a new key: it is set with `++` (add or override)."""
+    return f"++{arg}" if arg.startswith("env.") and "=" in arg else arg
+
+
 def _run_hydra(command: str, args: list[str]) -> int:
     task = TASKS[command]
     if not CONF_DIR.is_dir():
         return _fail(f"config dir {CONF_DIR} not found; set GAZEBENCH_CONF_DIR to the repo's conf/")
     args = _renamed(args)
+    if task.config_name == "eval":
+        args = [_open_env_override(a) for a in args]
     overrides, flags = _overrides_and_flags(args)
     from gazebench.runtime.hydra_entry import hydra_main, precheck
 

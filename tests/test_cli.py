@@ -292,3 +292,14 @@ def test_algo_values_are_checked_once_before_anything_runs(argv, needle, capsys,
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and needle in err, err
     assert run_dirs(runs_dir) == []
+
+
+def test_eval_takes_env_overrides_on_the_command_line(capsys):
+    """eval's `env:` is empty until overridden (it sits over the checkpoint's env): the README's
+    `gazebench eval policy=random env.complexity=complex` must not need Hydra's `+`."""
+    from omegaconf import OmegaConf
+
+    assert cli.main(["eval", "policy=random", "env.complexity=complex", "--cfg", "job"]) == 0
+    job = OmegaConf.create(capsys.readouterr().out)
+    assert job.env.complexity == "complex"
+    assert cli._open_env_override("+env.fov_deg=60") == "+env.fov_deg=60"
