@@ -21,6 +21,7 @@ metrics:
   success_rate: eval/success_rate
   spl: eval/spl
   episode_length: eval/episode_length
+  gaze_iou: eval/gaze_iou   # gaze-object alignment of the policy's views (every cell has the gaze model)
 compare:                  # within each complexity: Welch t-test + CI of the difference, Holm-corrected
   - {factor: fusion, a: weighted, b: none}
   - {factor: reward.gaze_scale, a: 0.05, b: 0.0}
