@@ -136,6 +136,22 @@ def test_layout_is_a_function_of_the_seed(complexity):
     assert [a.parts[k].kind for k in a.target_parts] == ["target"] * len(a.target_parts)
 
 
+def test_a_stove_run_of_exactly_the_minimum_length_builds():
+    """Complex layout 695 has a counter run of exactly stove_w + 0.6 m, whose stove range came
+    out a rounding error below zero wide, and crashed every env that drew it ("high - low < 0",
+    4 of the 12 complex runs of the fusion_complexity grid)."""
+    layout = generate_layout(695, LayoutConfig(complexity="complex"))
+    assert any(p.kind == "stove" for p in layout.parts)
+
+
+@pytest.mark.slow  # 1,000 layouts of each complexity: about a minute
+@pytest.mark.parametrize("complexity", ["simple", "cluttered", "complex"])
+def test_a_thousand_layouts_of_each_complexity_build(complexity):
+    lo, _ = seed_range("train")
+    for seed in range(1000):
+        generate_layout(lo + seed, LayoutConfig(complexity=complexity))
+
+
 def test_complex_layouts_use_both_multi_room_plans():
     plans = {generate_layout(s, LayoutConfig(complexity="complex")).plan for s in range(8)}
     assert plans == {"L", "two_room"}

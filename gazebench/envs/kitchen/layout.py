@@ -241,6 +241,13 @@ class _KitchenBuilder:
 
     # ---- primitives
     def u(self, lo: float, hi: float) -> float:
+        # A range its caller checked to be non-empty can come out a rounding error below zero
+        # wide (a run of exactly stove_w + 0.6 m): draw from the point, not raise. Valid ranges
+        # draw exactly as before, so no existing layout changes.
+        if hi < lo:
+            if lo - hi > 1e-6:
+                raise ValueError(f"layout: empty range [{lo}, {hi}]")
+            hi = lo
         return float(self.rng.uniform(lo, hi))
 
     def choice(self, seq):
