@@ -144,7 +144,7 @@ def test_a_stove_run_of_exactly_the_minimum_length_builds():
     assert any(p.kind == "stove" for p in layout.parts)
 
 
-@pytest.mark.slow  # 1,000 layouts of each complexity: about a minute
+@pytest.mark.slow  # 1,000 layouts of each complexity: about 30 s
 @pytest.mark.parametrize("complexity", ["simple", "cluttered", "complex"])
 def test_a_thousand_layouts_of_each_complexity_build(complexity):
     lo, _ = seed_range("train")
