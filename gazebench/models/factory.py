@@ -35,8 +35,9 @@ def validate_fusion(cfg: DictConfig) -> None:
             f"backbone.frozen=true computes fixed features before the policy, so fusion={fusion} "
             "has no backbone input to fuse gaze into: use fusion=none (or backbone.frozen=false)"
         )
-    if not isinstance(frame_resolution(cfg), int) and cls is not NoFusion:
-        h, w = frame_resolution(cfg)
+    frame = frame_resolution(cfg)
+    if not isinstance(frame, int) and cls is not NoFusion:
+        h, w = frame
         raise ConfigError(
             f"env.width={w}, env.height={h}: fusion={fusion} fuses a square gaze heatmap; wide "
             "frames take fusion=none (or set env.width=env.height)"

@@ -37,19 +37,20 @@ log = logging.getLogger(__name__)
 BOX_FIELDS = 5  # x, y, w, h, score; then the class one-hot
 COCO_CLASSES = 91  # torchvision's COCO category indices (0 = background, some N/A)
 # torchvision builder -> the keyword names of its score threshold, NMS IoU and top-K
+_FASTER_RCNN_KEYS = ("box_score_thresh", "box_nms_thresh", "box_detections_per_img")
 _DETECTORS = {
-    "fasterrcnn_mobilenet_v3_large_fpn": (
-        "box_score_thresh",
-        "box_nms_thresh",
-        "box_detections_per_img",
-    ),
-    "fasterrcnn_mobilenet_v3_large_320_fpn": (
-        "box_score_thresh",
-        "box_nms_thresh",
-        "box_detections_per_img",
-    ),
+    "fasterrcnn_mobilenet_v3_large_fpn": _FASTER_RCNN_KEYS,
+    "fasterrcnn_mobilenet_v3_large_320_fpn": _FASTER_RCNN_KEYS,
     "retinanet_resnet50_fpn": ("score_thresh", "nms_thresh", "detections_per_img"),
 }
+
+
+def _detector_keys(arch: str) -> tuple[str, str, str]:
+    if arch not in _DETECTORS:
+        raise ConfigError(f"backbone.arch={arch!r}: must be one of {', '.join(_DETECTORS)}")
+    return _DETECTORS[arch]
+
+
 # Structure is not an object: the oracle boxes everything else it sees.
 _NOT_OBJECTS = ("floor", "ceiling", "wall")
 
@@ -117,8 +118,7 @@ class DetectorBackbone(BoxBackbone):
     def check_config(cls, cfg: DictConfig) -> None:
         super().check_config(cfg)
         arch = OmegaConf.select(cfg, "backbone.arch")
-        if arch not in _DETECTORS:
-            raise ConfigError(f"backbone.arch={arch!r}: must be one of {', '.join(_DETECTORS)}")
+        _detector_keys(arch)
         for key, low, high in (("score_threshold", 0.0, 1.0), ("nms_iou", 0.0, 1.0)):
             v = OmegaConf.select(cfg, f"backbone.{key}")
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not low <= v <= high:
@@ -138,10 +138,8 @@ class DetectorBackbone(BoxBackbone):
         super().__init__()
         from torchvision.models import detection
 
-        if arch not in _DETECTORS:
-            raise ConfigError(f"backbone.arch={arch!r}: must be one of {', '.join(_DETECTORS)}")
         self.height, self.width = frame_hw(resolution)
-        score_key, nms_key, top_key = _DETECTORS[arch]
+        score_key, nms_key, top_key = _detector_keys(arch)
         # At the frame's own size: torchvision's transform would resize to 800 px otherwise.
         self.net = getattr(detection, arch)(
             weights=None,
