@@ -11,7 +11,7 @@ their numbers come from; compare them with the regenerated tables.
 Resumable: a step whose ablation stopped is resumed (`ablate resume=<dir>`), a train-gaze run
 that finished is kept, and a step that finished is skipped (`--force` reruns it).
 
-    scripts/make_results.py                      # everything: about 8 h on 2 cores
+    scripts/make_results.py                      # everything: about 9 h on 2 cores
     scripts/make_results.py --only gaze bench    # some steps
     scripts/make_results.py --dry-run            # the commands and each step's estimated time
 """
@@ -113,8 +113,13 @@ STEPS: dict[str, Step] = {
     ),
     "fusion_complexity": Step(
         "fusion_complexity",
-        2.5,
-        [_gaze("default"), _ablate("fusion_complexity", "", "ablation=fusion_complexity")],
+        3.7,
+        [
+            _gaze("default"),
+            _ablate("fusion_complexity", "", "ablation=fusion_complexity"),
+            # channel and bottleneck fusion in complex kitchens, same gaze model
+            _ablate("fusion_complexity_conv", "conv", "ablation=fusion_complexity_conv"),
+        ],
     ),
     "tagil": Step(
         "tagil",

@@ -80,6 +80,7 @@ REFUSED = {
     ("ablate", "ablation=complexity"): NO_GAZE_RUN,
     ("ablate", "ablation=fusion"): NO_GAZE_RUN,
     ("ablate", "ablation=fusion_complexity"): NO_GAZE_RUN,
+    ("ablate", "ablation=fusion_complexity_conv"): NO_GAZE_RUN,
     # train=default is the block every trainer shares; train-ppo's own keys are train=ppo's
     ("train-ppo", "train=default"): "train.precision is required but missing",
     ("ablate", "ablation=seed000"): NO_GAZE_RUN,
