@@ -7,7 +7,7 @@ defaults:
   - hydra: default
   - paths: default
   - ablation: fusion
-  - debug: null
+  - debug: none            # none | tiny
   - optional local: default
 
 task_name: ablate

@@ -11,7 +11,8 @@ defaults:
   - policy: actor_critic
   - algo: ppo
   - train: ppo
-  - debug: null
+  - debug: none            # none | tiny
+  - optional debug/bench@_global_: ${debug}   # conf/debug/bench/<debug>.yaml
   - optional local: default
 
 task_name: bench

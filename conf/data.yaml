@@ -9,7 +9,8 @@ defaults:
   - paths: default
   - env: kitchen
   - action: ???           # preview-env | kitchen-gaze | atari-head-synth
-  - debug: null
+  - debug: none            # none | tiny
+  - optional debug/data@_global_: ${debug}   # conf/debug/data/<debug>.yaml
   - optional local: default
 
 task_name: data

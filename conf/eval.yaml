@@ -8,7 +8,8 @@ defaults:
   - paths: default
   - env@env_defaults: kitchen   # the env of policy=random|greedy_oracle (no checkpoint)
   - policy: trained             # trained | random | greedy_oracle
-  - debug: null
+  - debug: none            # none | tiny
+  - optional debug/eval@_global_: ${debug}   # conf/debug/eval/<debug>.yaml
   - optional local: default
 
 task_name: eval

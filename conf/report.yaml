@@ -3,7 +3,7 @@ defaults:
   - _self_
   - hydra: default
   - paths: default
-  - debug: null
+  - debug: none            # none | tiny
   - optional local: default
 
 task_name: report

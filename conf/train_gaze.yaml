@@ -12,7 +12,8 @@ defaults:
   - dataset: salicon      # salicon (image models) | atari_head (agil, tgaze)
   - train: default        # device, threads, checkpoints kept, logging (every trainer's)
   - experiment: null
-  - debug: null
+  - debug: none            # none | tiny
+  - optional debug/train_gaze@_global_: ${debug}   # conf/debug/train_gaze/<debug>.yaml
   - optional local: default
 
 task_name: train-gaze

@@ -13,7 +13,8 @@ defaults:
   - algo: ppo
   - train: ppo
   - experiment: null
-  - debug: null
+  - debug: none            # none | tiny
+  - optional debug/train_ppo@_global_: ${debug}   # conf/debug/train_ppo/<debug>.yaml
   - optional local: default
 
 task_name: train-ppo

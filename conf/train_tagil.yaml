@@ -1,6 +1,6 @@
 # gazebench train-tagil: behavioural cloning from Atari-HEAD-format demonstrations.
-#   gazebench train-tagil                                   # policy=bc on synthetic Breakout
-#   gazebench train-tagil policy=tagil gaze.checkpoint=<train-gaze run> dataset.root=<Atari-HEAD> dataset.game=breakout
+#   gazebench train-tagil                                   # imitation=bc on synthetic Breakout
+#   gazebench train-tagil imitation=tagil gaze.checkpoint=<train-gaze run> dataset.root=<Atari-HEAD> dataset.game=breakout
 # The demonstrations are the `dataset:` group train-gaze reads (conf/dataset/atari_head.yaml).
 defaults:
   - _self_
@@ -8,20 +8,21 @@ defaults:
   - paths: default
   - dataset: atari_head
   - demos: atari_head      # deprecated spelling of dataset.* (conf/demos/atari_head.yaml)
-  - policy: bc
+  - imitation: bc         # bc | agil | tagil (conf/imitation/; policy= is the old spelling)
   - train: default         # device, threads, checkpoints kept, logging (every trainer's)
   - experiment: null
-  - debug: null
+  - debug: none            # none | tiny
+  - optional debug/train_tagil@_global_: ${debug}   # conf/debug/train_tagil/<debug>.yaml
   - optional local: default
 
 task_name: train-tagil
-name: ${policy.name}
+name: ${imitation.name}
 seed: 0
 # A previous run dir (or checkpoint file) to continue; the config must match that run's,
 # except bc.epochs (to extend it), checkpointing, logging, threads and eval.
 resume: null
 gaze:
-  # The frozen gaze net of policy=agil|tagil: a gaze.pt, a train-gaze run dir, or `auto` (the
+  # The frozen gaze net of imitation=agil|tagil: a gaze.pt, a train-gaze run dir, or `auto` (the
   # newest train-gaze run). tagil needs a T-Gaze one (gaze_model=tgaze: it has the difficulty head).
   checkpoint: null
 bc:

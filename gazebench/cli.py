@@ -27,13 +27,13 @@ ALIASES = {
 }
 
 
-def _renamed(args: list[str]) -> list[str]:
+def _renamed(args: list[str], command: str) -> list[str]:
     out = []
     for arg in args:
         if arg.startswith("backbone=timm:"):  # any timm model: backbone=timm:<name>
             out += ["backbone=timm", f"backbone.name={arg.split(':', 1)[1]}"]
             continue
-        arg, note = renamed_override(arg)
+        arg, note = renamed_override(arg, command)
         if note:
             print(f"gazebench: note: {note}", file=sys.stderr)
         out.append(arg)
@@ -203,7 +203,7 @@ def _run_hydra(command: str, args: list[str]) -> int:
     task = TASKS[command]
     if not CONF_DIR.is_dir():
         return _fail(f"config dir {CONF_DIR} not found; set GAZEBENCH_CONF_DIR to the repo's conf/")
-    args = _renamed(args)
+    args = _renamed(args, command)
     if task.config_name == "eval":
         args = [_open_env_override(a) for a in args]
     overrides, flags = _overrides_and_flags(args)

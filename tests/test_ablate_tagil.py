@@ -78,9 +78,9 @@ def test_the_preset_trains_as_the_paper_and_rolls_out_10_episodes(tiny_cfg):
     from conftest import make_cfg
 
     cfg = tiny_cfg(["ablation=tagil"], sub="ab", config_name="ablate")
-    cell = make_cfg("train_tagil", [*cfg.ablation.base, "policy=tagil"], Path("unused"))
+    cell = make_cfg("train_tagil", [*cfg.ablation.base, "imitation=tagil"], Path("unused"))
     assert (cell.bc.epochs, cell.bc.monitor, cell.bc.patience) == (1000, "loss", 40)
-    assert cell.eval.rollouts == 10 and cell.policy.hard_weight == 2.0
+    assert cell.eval.rollouts == 10 and cell.imitation.hard_weight == 2.0
 
 
 @pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
@@ -117,30 +117,30 @@ def _checkpoint_from(**src) -> OmegaConf:
 
 def test_checkpoint_from_maps_each_policy_to_its_gaze_cell():
     ab = _checkpoint_from(
-        factor="policy", cells={"agil": {"gaze_model": "agil"}, "tagil": {"gaze_model": "tgaze"}}
+        factor="imitation", cells={"agil": {"gaze_model": "agil"}, "tagil": {"gaze_model": "tgaze"}}
     )
     ablate._validate_checkpoint_from(ab)
-    got = {p: ablate._source_cell(ab, {"policy": p}) for p in ("bc", "agil", "tagil")}
+    got = {p: ablate._source_cell(ab, {"imitation": p}) for p in ("bc", "agil", "tagil")}
     assert got["bc"] is None and dict(got["agil"]) == {"gaze_model": "agil"}
     assert dict(got["tagil"]) == {"gaze_model": "tgaze"}
     one = _checkpoint_from(cell={"gaze_model": "tgaze"})  # the older form: one cell for all
     ablate._validate_checkpoint_from(one)
-    assert dict(ablate._source_cell(one, {"policy": "bc"})) == {"gaze_model": "tgaze"}
+    assert dict(ablate._source_cell(one, {"imitation": "bc"})) == {"gaze_model": "tgaze"}
 
 
 @pytest.mark.parametrize(
     ("src", "needle"),
     [
         (
-            {"factor": "policy", "cells": {"agill": {"gaze_model": "agil"}}},
-            "cells.agill: not a value of policy",
+            {"factor": "imitation", "cells": {"agill": {"gaze_model": "agil"}}},
+            "cells.agill: not a value of imitation",
         ),
         (
             {"factor": "polcy", "cells": {"agil": {"gaze_model": "agil"}}},
             "factor='polcy': must be a factor",
         ),
         (
-            {"factor": "policy", "cells": {"agil": {"gaze_model": "resnet"}}},
+            {"factor": "imitation", "cells": {"agil": {"gaze_model": "resnet"}}},
             "gaze_model=resnet is not a cell of study gaze",
         ),
         (

@@ -254,7 +254,7 @@ def test_any_timm_model_runs_frozen_and_fine_tuned_and_timm_colon_is_the_shortha
     from gazebench.cli import _renamed
     from gazebench.tasks import train_ppo
 
-    assert _renamed(["backbone=timm:resnet10t", "seed=1"]) == [
+    assert _renamed(["backbone=timm:resnet10t", "seed=1"], "train-ppo") == [
         "backbone=timm",
         "backbone.name=resnet10t",
         "seed=1",

@@ -81,7 +81,7 @@ ROWS = [
         ["train-ppo", "gaze=learned", "fusion=weighted", "gaze.checkpoint={bad}/nope"],
         "gaze.checkpoint",
     ),
-    (["train-tagil", "policy=agil", "gaze.checkpoint={bad}/foreign.pt"], "foreign.pt"),
+    (["train-tagil", "imitation=agil", "gaze.checkpoint={bad}/foreign.pt"], "foreign.pt"),
     (["train-tagil", "resume={bad}/pickled.pt"], "resume="),
     # datasets
     (["train-gaze", "dataset.root={bad}/nope"], "dataset.root"),

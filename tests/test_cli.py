@@ -225,7 +225,7 @@ def test_ablate_passes_other_overrides_to_every_cell():
 def test_a_renamed_option_still_runs_and_says_its_new_name(old, new, shown, capsys):
     """The seed-000 names read as "RNG seed 0": renamed, the old spelling kept as an alias."""
     args = ["train-ppo", old, "--cfg", "job"] if shown else ["train-ppo", old]
-    assert cli._renamed(args[1:2]) == [new]
+    assert cli._renamed(args[1:2], "train-ppo") == [new]
     if shown:
         cli.main(args)
         out = capsys.readouterr()
@@ -242,6 +242,8 @@ def test_a_renamed_option_still_runs_and_says_its_new_name(old, new, shown, caps
         ("train-tagil", "bc.tensorboard=false", "train.tensorboard=false"),
         ("train-gaze", "model=tgaze", "gaze_model=tgaze"),  # the group is conf/gaze_model/
         ("train-gaze", "model.width=8", "gaze_model.width=8"),
+        ("train-tagil", "policy=tagil", "imitation=tagil"),  # its nets are conf/imitation/
+        ("train-tagil", "policy.hard_weight=3.0", "imitation.hard_weight=3.0"),
     ],
 )
 def test_the_trainers_old_plumbing_keys_still_run_as_the_one_train_block(command, old, new, capsys):
@@ -251,7 +253,7 @@ def test_the_trainers_old_plumbing_keys_still_run_as_the_one_train_block(command
 
     from gazebench.tasks.ablate import cell_overrides
 
-    assert cli._renamed([old]) == [new]
+    assert cli._renamed([old], command) == [new]
     cli.main([command, old, "--cfg", "job"])
     out = capsys.readouterr()
     assert f"gazebench: note: {old} is deprecated; it is now {new}" in out.err
@@ -261,8 +263,14 @@ def test_the_trainers_old_plumbing_keys_still_run_as_the_one_train_block(command
     got = got.name if OmegaConf.is_dict(got) else got  # a group: the option's name
     assert str(got).lower() == value
     assert OmegaConf.select(job, old.split("=")[0]) is None  # the old key is gone
-    ab = OmegaConf.create({"base": [old]})
+    ab = OmegaConf.create({"base": [old], "command": command})
     assert cell_overrides(ab, [], {}, 0) == [new, "seed=0"]
+
+
+def test_policy_stays_the_ppo_heads_and_evals_policy_outside_train_tagil():
+    for command in ("train-ppo", "eval", "bench", "ablate"):
+        assert cli._renamed(["policy.memory=lstm"], command) == ["policy.memory=lstm"]
+    assert cli._renamed(["policy=random"], "eval") == ["policy=random"]
 
 
 def test_the_old_option_files_compose_to_the_new_ones(tmp_path):

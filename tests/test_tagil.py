@@ -61,7 +61,7 @@ def _summary(cfg) -> dict:
     ("policy", "gaze"), [("bc", None), ("agil", "agil.pt"), ("tagil", "tgaze.pt")]
 )
 def test_tiny_run_of_each_policy(cfg_for, shared, policy, gaze):
-    overrides = [f"policy={policy}"]
+    overrides = [f"imitation={policy}"]
     if gaze:
         overrides.append(f"gaze.checkpoint={shared / gaze}")
     if policy == "tagil":  # one short ALE rollout, through the T-Gaze flow + saliency path
@@ -232,7 +232,7 @@ def test_gaze_stream_reads_frames_times_the_gaze_mask():
 
 # -- resume -----------------------------------------------------------------------------------
 def test_resume_matches_uninterrupted_run(cfg_for):
-    common = ["policy.net.dropout=0.5"]  # dropout draws from the global RNG, which must resume
+    common = ["imitation.net.dropout=0.5"]  # dropout draws from the global RNG, which must resume
     full = cfg_for([*common, "bc.epochs=4"], sub="full")
     full_metrics = train_tagil.run(full)
     first = cfg_for([*common, "bc.epochs=2"], sub="first")
@@ -254,6 +254,20 @@ def test_resume_matches_uninterrupted_run(cfg_for):
     assert [r["train/loss"] for r in rows] == [r["train/loss"] for r in full_rows]
 
 
+def test_a_run_from_before_the_imitation_group_resumes(cfg_for):
+    """Runs made while the imitation nets were conf/policy/ recorded them as `policy`."""
+    from gazebench.runtime.checkpoint import save_checkpoint
+
+    first = cfg_for(["bc.epochs=1"], sub="first")
+    train_tagil.run(first)
+    latest = Path(first.paths.output_dir) / "checkpoints" / "latest.pt"
+    state = load_checkpoint(latest)
+    state["config"]["policy"] = state["config"].pop("imitation")
+    save_checkpoint(latest.resolve(), state)
+    resumed = cfg_for(["bc.epochs=2", f"resume={first.paths.output_dir}"], sub="resumed")
+    assert train_tagil.run(resumed)["train/epochs"] == 2
+
+
 def test_resume_with_a_different_config_is_refused(cfg_for):
     first = cfg_for(["bc.epochs=1"], sub="first")
     train_tagil.run(first)
@@ -272,15 +286,15 @@ def test_resume_with_a_different_config_is_refused(cfg_for):
 )
 def test_gaze_policy_without_a_gaze_checkpoint_names_the_command(cfg_for, policy, command):
     with pytest.raises(ConfigError) as e:
-        train_tagil.validate(cfg_for([f"policy={policy}"]))
-    assert f"policy={policy} needs gaze.checkpoint=" in str(e.value) and command in str(e.value)
+        train_tagil.validate(cfg_for([f"imitation={policy}"]))
+    assert f"imitation={policy} needs gaze.checkpoint=" in str(e.value) and command in str(e.value)
 
 
 def test_tagil_refuses_a_gaze_net_without_difficulty_head(cfg_for, shared):
     with pytest.raises(CheckpointError, match="difficulty head.*gaze_model=tgaze"):
-        train_tagil.validate(cfg_for(["policy=tagil", f"gaze.checkpoint={shared / 'agil.pt'}"]))
+        train_tagil.validate(cfg_for(["imitation=tagil", f"gaze.checkpoint={shared / 'agil.pt'}"]))
     with pytest.raises(CheckpointError, match="gaze.checkpoint.*image"):
-        train_tagil.validate(cfg_for(["policy=agil", f"gaze.checkpoint={shared / 'image.pt'}"]))
+        train_tagil.validate(cfg_for(["imitation=agil", f"gaze.checkpoint={shared / 'image.pt'}"]))
 
 
 def test_game_without_a_demonstrator_is_refused(cfg_for):
@@ -402,7 +416,13 @@ def test_mean_std_table_groups_in_order_of_appearance():
 # -- benchmark --------------------------------------------------------------------------------
 def test_bench_tagil_reports_samples_per_second():
     params = OmegaConf.create(
-        {"policy": "tagil", "batch_size": 16, "resolution": 48, "frames": 32, "seconds": 0.1}
+        {
+            "policy": "tagil",
+            "batch_size": 16,
+            "resolution": 48,
+            "frames": 32,
+            "seconds": 0.1,
+        }
     )
     params.threads, params.seed = 1, 0
     rate = bc.bench_tagil(params)

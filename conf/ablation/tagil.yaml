@@ -16,21 +16,21 @@ command: train-tagil
 kind: grid
 base: [experiment=tagil_paper]
 grid:
-  policy: [bc, agil, tagil]
+  imitation: [bc, agil, tagil]
 seeds: 10
 eval_episodes: 0
 metrics:
   accuracy: eval/accuracy
   score: eval/score_mean
 ttest:
-  factor: policy
+  factor: imitation
   a: tagil
   b: agil
   metric: accuracy
 checkpoint_from:          # where a cell's gaze.checkpoint comes from
   key: gaze.checkpoint
   study: gaze
-  factor: policy          # the cell's policy -> the gaze study's cell of the same seed
+  factor: imitation       # the cell's imitation net -> the gaze study's cell of the same seed
   cells:                  # (bc is not listed: it reads no gaze net)
     agil: {gaze_model: agil}
     tagil: {gaze_model: tgaze}

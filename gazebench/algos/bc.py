@@ -35,6 +35,7 @@ from gazebench.gaze.losses import hard_state_weights, weighted_cross_entropy
 from gazebench.gaze.saliency import itti_koch_saliency
 from gazebench.models.bc_policy import GazePredictor, ImitationPolicy
 from gazebench.runtime.errors import ConfigError
+from gazebench.runtime.hydra_entry import composer
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.numerics import optimizer_step
 
@@ -405,7 +406,7 @@ _BENCH_KEYS = ("policy", "batch_size", "resolution", "frames", "seconds", "threa
 def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
     """train-tagil samples/s on the CPU: full training steps on a cached synthetic set.
 
-    `params` holds `policy` (bc | agil | tagil, or a policy config node as in conf/policy/),
+    `params` holds `policy` (an imitation net: bc | agil | tagil, conf/imitation/),
     `batch_size`, `resolution`, `frames` (synthetic Atari-HEAD frames to write, untimed),
     `seconds` (the least time to measure), `threads` and `seed`. A step is what
     `train_epoch` does per batch: gather stacks (and flow, saliency) from the memory-mapped
@@ -416,7 +417,6 @@ def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
     from gazebench.gaze.data.atari_head import AtariHeadDataset
     from gazebench.gaze.data.atari_synth import write_atari_head_synth
     from gazebench.gaze.models import AGILGazeNet, TGaze
-    from gazebench.runtime.paths import CONF_DIR
 
     p = OmegaConf.create(dict(params) if not isinstance(params, DictConfig) else params)
     missing = [k for k in _BENCH_KEYS if OmegaConf.select(p, k) is None]
@@ -424,12 +424,10 @@ def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
         raise ConfigError(
             f"bench_tagil: missing {', '.join(missing)} (needs {', '.join(_BENCH_KEYS)})"
         )
-    policy_cfg = p.policy
-    if isinstance(policy_cfg, str):
-        path = Path(CONF_DIR) / "policy" / f"{policy_cfg}.yaml"
-        if not path.is_file():
-            raise ConfigError(f"bench_tagil: policy={policy_cfg!r}: no {path}")
-        policy_cfg = OmegaConf.load(path)
+    # train-tagil's own config for that net: the net, its loss weight and the optimiser
+    with composer() as compose:
+        tagil_cfg = compose("train_tagil", [f"imitation={p.policy}"])
+    policy_cfg = tagil_cfg.imitation
     resolution, batch_size = int(p.resolution), int(p.batch_size)
     torch.set_num_threads(int(p.threads))
     torch.manual_seed(int(p.seed))
@@ -438,9 +436,8 @@ def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
     policy = instantiate(policy_cfg.net)(
         in_frames=4, resolution=resolution, n_actions=NUM_ALE_ACTIONS
     )
-    # The optimiser of train-tagil's config; its settings do not change the step's cost.
-    optimizer_cfg = OmegaConf.load(Path(CONF_DIR) / "train_tagil.yaml").bc.optimizer
-    optimizer = instantiate(optimizer_cfg)(policy.parameters())
+    # the optimiser of train-tagil's config; its settings do not change the step's cost
+    optimizer = instantiate(tagil_cfg.bc.optimizer)(policy.parameters())
     with tempfile.TemporaryDirectory(prefix="gazebench-bench-tagil-") as tmp:
         root = Path(tmp) / "data"
         write_atari_head_synth(

@@ -31,13 +31,19 @@ from gazebench.envs.factory import (
     validate_env_config,
 )
 from gazebench.runtime.errors import ConfigError
-from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
+from gazebench.runtime.hydra_entry import (
+    composed_node,
+    group_options,
+    write_json_atomic,
+    write_summary,
+)
 from gazebench.runtime.machine import machine_info
+from gazebench.runtime.paths import CONF_DIR
 from gazebench.runtime.validate import require_choice, require_int, require_number
 
 log = logging.getLogger(__name__)
 SUITES = ("env", "ppo", "gaze", "frozen", "data", "all")
-# conf/policy is shared with eval and train-tagil; bench times PPO's actor-critic only.
+# conf/policy is shared with eval (the policy it plays); bench times PPO's actor-critic only.
 GROUP_CHOICES = {"policy": ("actor_critic",)}
 
 
@@ -49,6 +55,13 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "bench.frames", minimum=1)
     require_int(cfg, "bench.train_frames", minimum=1)
     require_int(cfg, "bench.workers", minimum=1)
+    nets = group_options(CONF_DIR, "imitation")
+    for name in cfg.bench.data.tagil_policies:
+        if name not in nets:
+            raise ConfigError(
+                f"bench.data.tagil_policies: {name!r} is not an imitation net; "
+                f"choose from {', '.join(nets)}"
+            )
     from gazebench.algos.ppo import validate_algo
     from gazebench.models.factory import validate_fusion
 
@@ -173,7 +186,6 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     """Training frames/s with fusion=weighted gaze=learned vs fusion=none, same run."""
     from gazebench.gaze.models import FastHeatmap, to_checkpoint
     from gazebench.gaze.provider import resolve_gaze_checkpoint
-    from gazebench.runtime.paths import CONF_DIR
 
     frames = max(int(cfg.bench.frames), int(cfg.env.num_envs) * int(cfg.algo.rollout_steps))
     res = int(cfg.env.resolution)
@@ -202,7 +214,7 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     ):
         with open_dict(cfg):
             v = cfg.copy()
-            v.fusion = OmegaConf.load(CONF_DIR / "fusion" / f"{fusion}.yaml")
+            v.fusion = composed_node("bench", "fusion", [f"fusion={fusion}"])
             v.gaze = OmegaConf.create(gaze)
         configs[name] = v
     variants = _interleaved_ppo(
@@ -257,16 +269,15 @@ def bench_frozen(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     """Training frames/s with `backbone=resnet18 backbone.frozen=true` (Peek-a-bot: the heads
     train on features the env computes once per step) vs the same backbone fine-tuned end to
     end, interleaved `bench.repeats` times, same run."""
-    from gazebench.runtime.paths import CONF_DIR
-
     frames = max(int(cfg.bench.frames), int(cfg.env.num_envs) * int(cfg.algo.rollout_steps))
     configs = {}
     for name, frozen in (("finetune", False), ("frozen", True)):
         with open_dict(cfg):
             v = cfg.copy()
-            v.backbone = OmegaConf.load(CONF_DIR / "backbone" / "resnet18.yaml")
-            v.backbone.frozen = frozen
-            v.fusion = OmegaConf.load(CONF_DIR / "fusion" / "none.yaml")
+            v.backbone = composed_node(
+                "bench", "backbone", ["backbone=resnet18", f"backbone.frozen={frozen}"]
+            )
+            v.fusion = composed_node("bench", "fusion", ["fusion=none"])
             v.gaze = OmegaConf.create({"source": "none"})
         configs[name] = v
     res = int(cfg.env.resolution)
@@ -313,13 +324,12 @@ def bench_data(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     )
     out = {f"bench/{k}": float(v) for k, v in r.items() if isinstance(v, int | float)}
     for policy in d.tagil_policies:
-        sps = bench_tagil(
-            {
-                **OmegaConf.to_container(d.tagil, resolve=True),
-                "policy": policy,
-                "seconds": float(cfg.bench.seconds),
-            }
-        )
+        params = {
+            **OmegaConf.to_container(d.tagil, resolve=True),
+            "policy": policy,
+            "seconds": float(cfg.bench.seconds),
+        }
+        sps = bench_tagil(params)
         _say(f"data: train-tagil policy={policy:<6} (CPU)      {sps:8.1f} samples/s")
         out[f"bench/tagil_{policy}_samples_per_s"] = sps
     _say(f"preprocess_cold_fps={r['preprocess_cold_fps']:.1f}")

@@ -1,4 +1,4 @@
-"""Imitation policies for Atari (`train-tagil policy=bc|agil|tagil`) and their frozen gaze input.
+"""Imitation policies for Atari (`train-tagil imitation=bc|agil|tagil`) and their frozen gaze input.
 
 All three share one shape, so an ablation changes one thing at a time:
 

@@ -8,7 +8,7 @@ import pickle
 import shutil
 import tempfile
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -200,15 +200,21 @@ class Checkpointer:
         kind: str | None = None,
         config_key: str = "config",
         what: str = "a checkpoint of this command",
+        renamed: Mapping[str, str] | None = None,
     ) -> dict | None:
         """The checkpoint `cfg.resume` names (a run dir: its latest.pt), or None without one.
-        Its recorded config (`config_key`) must match `cfg` but for `free_keys`."""
+        Its recorded config (`config_key`) must match `cfg` but for `free_keys`; `renamed`
+        ({old: new} top-level groups) reads a run made before a group was renamed."""
         if not cfg.get("resume"):
             return None
         state = load_checkpoint(cfg.resume, field="resume", kind=kind)
         if config_key not in state:
             raise CheckpointError(f"resume={cfg.resume}: not {what}")
-        check_resume_config(cfg.resume, state[config_key], cfg, free_keys)
+        saved = state[config_key]
+        if renamed and isinstance(saved, dict):
+            new = {k: n for k, n in renamed.items() if k in saved and n not in saved}
+            saved = {new.get(k, k): v for k, v in saved.items()}
+        check_resume_config(cfg.resume, saved, cfg, free_keys)
         return state
 
     @staticmethod

@@ -11,7 +11,8 @@ import json
 import os
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,43 @@ _NOT_GROUPS = {"hydra", "local"}
 def group_options(conf_dir: Path, group: str) -> list[str]:
     d = Path(conf_dir) / group
     return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
+
+
+@contextmanager
+def composer() -> Iterator[Callable[[str, list[str]], DictConfig]]:
+    """`compose(config_name, overrides)` on the project's conf/: inside a running Hydra app
+    (its config search path), or with its own config dir where none runs (tests, scripts).
+    Library code reaches configs this way, never by building a YAML file's path."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from gazebench.runtime.paths import CONF_DIR
+
+    def _compose(name: str, overrides: list[str]) -> DictConfig:
+        try:
+            return compose(name, overrides=overrides)
+        except Exception as e:  # Hydra/OmegaConf composition errors
+            raise compose_error(e) from e
+
+    if GlobalHydra.instance().is_initialized():
+        yield _compose
+    else:
+        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+            yield _compose
+
+
+def composed_node(
+    config_name: str, key: str, overrides: list[str], resolve: bool = False
+) -> DictConfig:
+    """The node at `key` (e.g. `fusion`) of `config_name` composed with `overrides` (e.g.
+    `fusion=weighted`), detached: its interpolations resolve where it is put (or, with
+    `resolve`, now, against the config it was composed in)."""
+    with composer() as compose:
+        cfg = compose(config_name, overrides)
+    node = OmegaConf.select(cfg, key)
+    if node is None:
+        raise ConfigError(f"{config_name} with {' '.join(overrides)} has no {key}")
+    return OmegaConf.create(OmegaConf.to_container(node, resolve=resolve))
 
 
 def _check_group_values(

@@ -42,7 +42,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.runtime.errors import ConfigError
-from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
+from gazebench.runtime.hydra_entry import composer, write_json_atomic, write_summary
 from gazebench.tasks.registry import RENAMED_OPTIONS, TASKS, renamed_override
 
 log = logging.getLogger(__name__)
@@ -115,7 +115,8 @@ def cell_overrides(
 ) -> list[str]:
     given = [*ablation.base, *extra, *(f"{k}={_fmt(v)}" for k, v in cell.items())]
     # old key spellings (gaze_train.threads, bc.threads, ...) in a preset or override still run
-    return [*(renamed_override(str(o))[0] for o in given), f"seed={seed}"]
+    command = str(ablation.command)
+    return [*(renamed_override(str(o), command)[0] for o in given), f"seed={seed}"]
 
 
 def _studies(ab: DictConfig) -> list[tuple[str, DictConfig]]:
@@ -274,7 +275,7 @@ def validate(cfg: DictConfig) -> None:
             )
     ab = cfg.ablation
     _validate_checkpoint_from(ab)
-    with _composer() as compose:
+    with composer() as compose:
         for name, study in _studies(ab):
             _validate_study(name, study, cfg, compose)
 
@@ -410,28 +411,6 @@ def resume_args(args: list[str]) -> list[str]:
     return [*kept, *args, f"hydra.run.dir='{quoted}'", "hydra.output_subdir=.hydra_resume"]
 
 
-@contextmanager
-def _composer():
-    """compose() inside a running Hydra app, or with its own config dir in tests."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    from gazebench.runtime.hydra_entry import compose_error
-    from gazebench.runtime.paths import CONF_DIR
-
-    def _compose(name: str, overrides: list[str]) -> DictConfig:
-        try:
-            return compose(name, overrides=overrides)
-        except Exception as e:  # Hydra/OmegaConf composition errors
-            raise compose_error(e) from e
-
-    if GlobalHydra.instance().is_initialized():
-        yield _compose
-    else:
-        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-            yield _compose
-
-
 # -- running -------------------------------------------------------------------------------------
 def run(cfg: DictConfig) -> dict[str, Any]:
     from gazebench.runtime.machine import machine_info
@@ -465,7 +444,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             flush=True,
         )
 
-    with _composer() as compose:
+    with composer() as compose:
         estimate = _estimate(cfg, plan, pending, compose, width, threads) if opts.estimate else None
         start_record = _write_start(run_dir, cfg, estimate, resumed, git_commit(), machine_info())
         summary: dict[str, Any] = {}

@@ -62,6 +62,7 @@ TASKS: dict[str, Task] = {
 RENAMED_OPTIONS = {
     "reward": {"seed000": "gaze_search"},
     "ablation": {"seed000": "fusion"},
+    "debug": {"null": "none"},  # the per-command profiles pick conf/debug/<config>/${debug}
 }
 
 # Config keys renamed when the three trainers got one `train:` block (device, threads,
@@ -79,10 +80,15 @@ RENAMED_KEYS = {
 # Config groups renamed ({old: new}): `old=<option>` and `old.<key>=...` still run.
 RENAMED_GROUPS = {"model": "gaze_model"}  # train-gaze's gaze networks (conf/gaze_model/)
 
+# Groups renamed for one command only ({command: {old: new}}): `policy` stays the PPO heads
+# (train-ppo, bench) and the policy eval plays, but train-tagil's imitation nets (bc, agil,
+# tagil) are conf/imitation/.
+RENAMED_GROUPS_OF = {"train-tagil": {"policy": "imitation"}}
 
-def renamed_override(arg: str) -> tuple[str, str | None]:
-    """`arg` (a `key=value` override) in today's spelling, and a deprecation note where it
-    used an old option or key name (None where it did not)."""
+
+def renamed_override(arg: str, command: str | None = None) -> tuple[str, str | None]:
+    """`arg` (a `key=value` override of `command`, where given) in today's spelling, and a
+    deprecation note where it used an old option or key name (None where it did not)."""
     key, sep, value = arg.partition("=")
     if not sep:
         return arg, None
@@ -91,8 +97,9 @@ def renamed_override(arg: str) -> tuple[str, str | None]:
         new = f"{prefix}{RENAMED_KEYS[bare]}={value}"
         return new, f"{arg} is deprecated; it is now {new}"
     group, dot, rest = bare.partition(".")
-    if group in RENAMED_GROUPS:
-        new = f"{prefix}{RENAMED_GROUPS[group]}{dot}{rest}={value}"
+    groups = {**RENAMED_GROUPS, **RENAMED_GROUPS_OF.get(command or "", {})}
+    if group in groups:
+        new = f"{prefix}{groups[group]}{dot}{rest}={value}"
         return new, f"{arg} is deprecated; it is now {new}"
     renames = RENAMED_OPTIONS.get(bare)
     if renames and any(v in renames for v in value.split(",")):
@@ -101,4 +108,12 @@ def renamed_override(arg: str) -> tuple[str, str | None]:
     return arg, None
 
 
-__all__ = ["RENAMED_GROUPS", "RENAMED_KEYS", "RENAMED_OPTIONS", "TASKS", "Task", "renamed_override"]
+__all__ = [
+    "RENAMED_GROUPS",
+    "RENAMED_GROUPS_OF",
+    "RENAMED_KEYS",
+    "RENAMED_OPTIONS",
+    "TASKS",
+    "Task",
+    "renamed_override",
+]

@@ -51,6 +51,7 @@ from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.seeding import seed_everything
 from gazebench.runtime.validate import require_bool, require_choice, require_int, require_number
+from gazebench.tasks.registry import RENAMED_GROUPS
 
 log = logging.getLogger(__name__)
 GAZE_FILE = "gaze.pt"
@@ -142,6 +143,7 @@ def _load_resume(cfg: DictConfig) -> dict[str, Any] | None:
         config_key="resume_config",
         what="a train-gaze epoch checkpoint (checkpoints/epoch_*.pt of a run dir); a gaze.pt "
         "is a finished model",
+        renamed=RENAMED_GROUPS,  # a run made before conf/model/ became conf/gaze_model/
     )
 
 

@@ -34,7 +34,7 @@ from gazebench.runtime.validate import require_choice, require_int, require_numb
 
 log = logging.getLogger(__name__)
 CHECKPOINT_KIND = "ppo"
-# conf/policy is shared with eval and train-tagil; PPO takes only its actor-critic heads.
+# conf/policy is shared with eval (the policy it plays); PPO takes only its actor-critic heads.
 GROUP_CHOICES = {"policy": ("actor_critic",)}
 # Keys that may differ between a run and its resumption (total_frames: to extend a run).
 _RESUME_FREE_KEYS = (

@@ -39,12 +39,11 @@ from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.seeding import rng_state, seed_everything, set_rng_state
 from gazebench.runtime.validate import require_choice, require_int, require_number
+from gazebench.tasks.registry import RENAMED_GROUPS_OF
 
 log = logging.getLogger(__name__)
 CHECKPOINT_KIND = "bc_policy"
 POLICY_FILE = "policy.pt"  # the best epoch's weights, the run's result
-# conf/policy is shared with train-ppo and eval; behavioural cloning takes these.
-GROUP_CHOICES = {"policy": ("bc", "agil", "tagil")}
 # Keys a resumption may change: the run's length, checkpointing, logging, speed, evaluation.
 _RESUME_FREE_KEYS = (
     "resume",
@@ -134,9 +133,9 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "train.keep_checkpoints", minimum=1)
     resolve_device(cfg.train.get("device"), "train.device")
     require_number(cfg, "bc.optimizer.lr", low=0.0, low_inclusive=False)
-    require_number(cfg, "policy.hard_weight", low=0.0, low_inclusive=False)
-    require_int(cfg, "policy.net.hidden_dim", minimum=1)
-    require_number(cfg, "policy.net.dropout", 0.0, 1.0, high_inclusive=False)
+    require_number(cfg, "imitation.hard_weight", low=0.0, low_inclusive=False)
+    require_int(cfg, "imitation.net.hidden_dim", minimum=1)
+    require_number(cfg, "imitation.net.dropout", 0.0, 1.0, high_inclusive=False)
     rollouts = require_int(cfg, "eval.rollouts", minimum=0)
     require_int(cfg, "eval.max_steps", minimum=1)
     require_int(cfg, "eval.frameskip", minimum=1)
@@ -147,7 +146,7 @@ def validate(cfg: DictConfig) -> None:
 
         check_atari_env(str(cfg.dataset.game), field=f"eval.rollouts={rollouts}")
     load_gaze(cfg)
-    Checkpointer.load_resume(cfg, _RESUME_FREE_KEYS, kind=CHECKPOINT_KIND)
+    _load_resume(cfg)
 
 
 @contextmanager
@@ -163,15 +162,15 @@ def _dataset_errors() -> Iterator[None]:
 # -- gaze net --------------------------------------------------------------------------------
 def load_gaze(cfg: DictConfig) -> GazePredictor | None:
     """The frozen gaze net the policy needs (None for one without gaze), checked against it."""
-    need = bc.gaze_requirement(cfg.policy)
-    policy = cfg.policy.name
+    need = bc.gaze_requirement(cfg.imitation)
+    policy = cfg.imitation.name
     if need is None:
         if cfg.gaze.checkpoint is not None:
-            log.info("policy=%s reads no gaze; gaze.checkpoint is not used", policy)
+            log.info("imitation=%s reads no gaze; gaze.checkpoint is not used", policy)
         return None
     if cfg.gaze.checkpoint is None:
         raise ConfigError(
-            f"policy={policy} needs gaze.checkpoint=<train-gaze run>; make one with: "
+            f"imitation={policy} needs gaze.checkpoint=<train-gaze run>; make one with: "
             f"{_MAKE_GAZE[need]}"
         )
     from gazebench.gaze.provider import resolve_gaze_checkpoint
@@ -186,7 +185,7 @@ def load_gaze(cfg: DictConfig) -> GazePredictor | None:
     if need == "tgaze" and not gaze.has_difficulty:
         raise CheckpointError(
             f"gaze.checkpoint={path}: holds a gaze net without a difficulty head, but "
-            f"policy={policy} needs a T-Gaze one; make one with: {_MAKE_GAZE['tgaze']}"
+            f"imitation={policy} needs a T-Gaze one; make one with: {_MAKE_GAZE['tgaze']}"
         )
     if gaze.in_frames != int(cfg.dataset.frame_stack):
         raise ConfigError(
@@ -235,6 +234,13 @@ def load_demos(cfg: DictConfig) -> tuple[bc.Demos, dict[str, Any]]:
     return bc.Demos(arrays, train_rows, val_rows, threshold), info
 
 
+def _load_resume(cfg: DictConfig) -> dict | None:
+    # a run made before the imitation nets moved out of conf/policy/ recorded them as `policy`
+    return Checkpointer.load_resume(
+        cfg, _RESUME_FREE_KEYS, kind=CHECKPOINT_KIND, renamed=RENAMED_GROUPS_OF["train-tagil"]
+    )
+
+
 # -- the command -----------------------------------------------------------------------------
 def run(cfg: DictConfig) -> dict[str, Any]:
     validate(cfg)
@@ -242,7 +248,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     seed_everything(int(cfg.seed))
-    resume = Checkpointer.load_resume(cfg, _RESUME_FREE_KEYS, kind=CHECKPOINT_KIND)
+    resume = _load_resume(cfg)
     config_dict = config_for_resume(cfg)
 
     device = resolve_device(cfg.train.get("device"), "train.device")
@@ -252,7 +258,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     demos, data_info = load_demos(cfg)
     demos.device = device
     resolution, frame_stack = int(cfg.dataset.resolution), int(cfg.dataset.frame_stack)
-    policy = instantiate(cfg.policy.net)(
+    policy = instantiate(cfg.imitation.net)(
         in_frames=frame_stack, resolution=resolution, n_actions=NUM_ALE_ACTIONS
     ).to(device)
     optimizer = instantiate(cfg.bc.optimizer)(policy.parameters())
@@ -275,7 +281,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         "kind": CHECKPOINT_KIND,
         "config": config_dict,
         "run_dir": str(run_dir),
-        "policy": OmegaConf.to_container(cfg.policy, resolve=True),
+        "policy": OmegaConf.to_container(cfg.imitation, resolve=True),
         "in_frames": frame_stack,
         "resolution": resolution,
         "n_actions": NUM_ALE_ACTIONS,
@@ -306,7 +312,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             demos,
             optimizer,
             cfg.bc,
-            float(cfg.policy.hard_weight),
+            float(cfg.imitation.hard_weight),
             logger,
             state,
             generator,
@@ -346,7 +352,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     write_summary(
         cfg,
         metrics,
-        policy=str(cfg.policy.name),
+        policy=str(cfg.imitation.name),
         epochs=state.epoch,
         best_epoch=state.best_epoch,
         stopped_early=state.stopped_early,

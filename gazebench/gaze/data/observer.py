@@ -239,9 +239,6 @@ class KitchenObserver:
         return maps[:, None]
 
 
-OBSERVER_CONFIG = "observer/kitchen.yaml"
-
-
 def make_observer(
     cfg: Mapping[str, Any] | None, seed: int = 0, field: str = "observer"
 ) -> KitchenObserver:
@@ -254,12 +251,12 @@ def make_observer(
 
     from gazebench.runtime.errors import ConfigError
 
-    if cfg is None:
-        from gazebench.runtime.paths import CONF_DIR
+    if cfg is None:  # conf/observer/kitchen.yaml, as train-ppo's gaze=observer composes it
+        from gazebench.runtime.hydra_entry import composed_node
 
-        root = OmegaConf.create({"seed": int(seed)})
-        root.observer = OmegaConf.load(CONF_DIR / OBSERVER_CONFIG)
-        cfg = root.observer
+        cfg = composed_node(
+            "train_ppo", "gaze.observer", ["gaze=observer", f"seed={int(seed)}"], resolve=True
+        )
     node = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     try:
         if "_target_" in node:
@@ -277,7 +274,6 @@ __all__ = [
     "KIND_CODE",
     "KitchenObserver",
     "NO_PART",
-    "OBSERVER_CONFIG",
     "PART_KINDS",
     "make_observer",
     "part_kind_map",

@@ -1,0 +1,2 @@
+# @package _global_
+# No debug profile (the default). debug=tiny shrinks a run to seconds.
