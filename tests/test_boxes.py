@@ -168,9 +168,57 @@ def test_oracle_boxes_train_on_wide_frames_and_eval_reports_blindness(tiny_cfg):
     assert b == pytest.approx(np.mean([e["blind_steps"] / e["length"] for e in eps]))
     assert 0.0 < b < 1.0  # some views show objects, some (a wall, close up) none
     assert all(0 <= e["blind_steps"] <= e["length"] for e in eps)
-    # export onnx refuses it in one line: detection post-processing is not traced
-    from gazebench.runtime.errors import ConfigError
-    from gazebench.tasks import export
+    _export_plays_as_the_checkpoint(tiny_cfg, run)
 
-    with pytest.raises(ConfigError, match=r"its observations are boxes \(oracle_boxes\)"):
-        export.run(tiny_cfg([f"checkpoint={run}"], "export", "export"))
+
+def _export_plays_as_the_checkpoint(tiny_cfg, run: Path) -> dict:
+    """export onnx of a box policy: the graph starts at the box vector, the box backbone's
+    weights go beside it, and eval of the export plays the checkpoint's episodes exactly."""
+    from gazebench.tasks import evaluate, export
+    from gazebench.tasks.train_ppo import load_policy_checkpoint
+
+    ex = tiny_cfg([f"checkpoint={run}"], "export", "export")
+    assert export.run(ex)["export/max_abs_diff"] <= 1e-4
+    onnx = Path(ex.paths.output_dir) / "policy.onnx"
+    assert (onnx.parent / export.BOX_FEATURES_FILE).is_file()
+    state = export.onnx_policy_state(onnx)
+    assert state["inputs"][0] == "features"
+    saved = {
+        k.removeprefix("frozen."): v
+        for k, v in load_policy_checkpoint(str(run))["model"].items()
+        if k.startswith("frozen.")
+    }
+    rebuilt = state["frozen"].state_dict()
+    assert rebuilt.keys() == saved.keys()
+    assert all(torch.equal(rebuilt[k], saved[k]) for k in saved)
+    results = {}
+    for name, ckpt in (("pytorch", run), ("onnx", onnx)):
+        ev = tiny_cfg(
+            [f"checkpoint={ckpt}", "episodes=3", "policy_mode=greedy", "threads=1"],
+            f"ev_{name}",
+            "eval",
+        )
+        evaluate.validate(ev)
+        results[name] = evaluate.run(ev)
+    for key in ("eval/success_rate", "eval/episode_length", "eval/blindness"):
+        assert results["onnx"][key] == results["pytorch"][key], key
+    # without the weights beside it, eval of the export says what is missing
+    from gazebench.runtime.errors import CheckpointError
+
+    (onnx.parent / export.BOX_FEATURES_FILE).unlink()
+    with pytest.raises(CheckpointError, match="needs box_features.pt beside it"):
+        export.onnx_policy_state(onnx)
+    return results
+
+
+@pytest.mark.slow  # a RetinaNet forward per env step: ~30 s
+def test_a_detector_policy_exports_with_its_frozen_weights_and_evals_as_the_checkpoint(tiny_cfg):
+    from gazebench.tasks import train_ppo
+
+    det = ["backbone=retinanet_resnet50", "backbone.score_threshold=0.0", "gaze=none"]
+    cfg = tiny_cfg([*det, "env.width=64", "env.height=16", "train.total_frames=64"], sub="train")
+    train_ppo.validate(cfg)
+    train_ppo.run(cfg)
+    results = _export_plays_as_the_checkpoint(tiny_cfg, Path(cfg.paths.output_dir))
+    # a random-init RetinaNet with no score threshold boxes something on most frames
+    assert results["onnx"]["eval/blindness"] < 1.0

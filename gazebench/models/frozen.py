@@ -10,6 +10,8 @@ eval).
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 import torch.nn as nn
 
@@ -55,6 +57,14 @@ class FrozenFeatures(nn.Module):
         None for feature extractors."""
         blind = getattr(self.backbone, "blind", None)
         return None if blind is None else blind(features)
+
+
+def with_box_features(frozen: FrozenFeatures, obs: Any) -> Any:
+    """A copy of the observation TensorDict `obs` with the box vector added as `features`;
+    `blind` (the frames with no box) is set on `obs` itself, where eval counts blindness."""
+    feats = frozen(obs[frozen.input_key])
+    obs.set("blind", frozen.blind(feats).cpu())
+    return obs.copy().set(FEATURES_KEY, feats)
 
 
 class FeatureEncoder(nn.Module):

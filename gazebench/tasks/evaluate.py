@@ -25,7 +25,7 @@ from gazebench.algos.evaluation import (
 from gazebench.envs.factory import env_kwargs, make_single_env, reward_config, validate_env_config
 from gazebench.gaze.provider import GazeTransform, make_gaze_transform
 from gazebench.models.factory import backbone_input, make_actor_critic
-from gazebench.models.frozen import FEATURES_KEY
+from gazebench.models.frozen import with_box_features
 from gazebench.runtime.device import resolve_device
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import write_json_atomic, write_summary
@@ -152,9 +152,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         "greedy_oracle": lambda: (oracle_policy(envs), None),
     }
     # oracle_boxes' observations come from the env's segmentation
-    segmentation = (
-        trained is not None and "onnx" not in state and backbone_input(trained) != "pixels"
-    )
+    segmentation = trained is not None and backbone_input(trained) != "pixels"
     for k, (policy_name, prefix) in enumerate(runs):
         policy, gaze = builders[policy_name]()
         result = evaluate(
@@ -223,9 +221,7 @@ def _trained_policy(cfg: DictConfig, state: dict) -> tuple[PolicyFn, GazeTransfo
 
     def policy(obs: TensorDict, infos: Any, idx: list[int]) -> torch.Tensor:
         if boxes:  # box observations: compute them here, and mark the steps with no box
-            feats = ac.frozen(obs[ac.frozen.input_key])
-            obs.set("blind", ac.frozen.blind(feats).cpu())
-            obs = obs.copy().set(FEATURES_KEY, feats)
+            obs = with_box_features(ac.frozen, obs)
         if memory is not None:
             obs = memory.into(obs, idx)
         actions, nxt = ac.act_with_state(obs.to(device) if device.type != "cpu" else obs, greedy)

@@ -7,6 +7,11 @@
   state (`next_<key>`). The run's config
   rides along in the model's metadata (`gazebench`), so `gazebench eval checkpoint=policy.onnx`
   rebuilds the env and the gaze source around it.
+- A policy on box observations (a detector backbone, or `oracle_boxes`) exports from its box
+  vector, `features` (float32, B x top_k * (5 + classes)), as Peek-a-bot's engine feeds its
+  policy the detector's output: torchvision's detection post-processing (score threshold,
+  class-wise NMS, top-K) and the oracle's connected regions are not traced. The box backbone's
+  frozen weights go beside it as `box_features.pt`, from which eval rebuilds the boxes.
 - A train-gaze run gives `gaze.onnx`: its image model, `image` (float, B x 3 x H x W in [0, 1])
   to `heatmap` (B x 1 x H x W).
 
@@ -23,8 +28,10 @@ from typing import Any
 
 import torch
 import torch.nn as nn
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
+from gazebench.models.frozen import FEATURES_KEY, with_box_features
+from gazebench.runtime.checkpoint import load_checkpoint, save_checkpoint
 from gazebench.runtime.errors import CheckpointError, ConfigError
 from gazebench.runtime.hydra_entry import write_summary
 from gazebench.runtime.validate import require_choice, require_number, value_or_none
@@ -33,6 +40,8 @@ log = logging.getLogger(__name__)
 FORMATS = ("onnx",)
 METADATA_KEY = "gazebench"
 OPSET = 17
+BOX_FEATURES_FILE = "box_features.pt"  # beside a box policy's policy.onnx
+BOX_KIND = "box_features"
 
 
 def validate(cfg: DictConfig) -> None:
@@ -62,8 +71,12 @@ class PolicyGraph(nn.Module):
     state (`next_<key>`), which the caller feeds back at the env's next step."""
 
     def __init__(self, ac: Any):
+        from gazebench.models.backbones import BoxBackbone
+
         super().__init__()
         self.frozen = ac.frozen
+        # box observations: the graph starts at the box vector (see the module docstring)
+        self.box_input = ac.frozen is not None and isinstance(ac.frozen.backbone, BoxBackbone)
         self.state_keys = tuple(ac.state_keys)
         self.rnn = None
         if self.state_keys:  # encoder = TensorDictSequential(encoder net, LSTM/GRU module)
@@ -83,7 +96,8 @@ class PolicyGraph(nn.Module):
 
     @property
     def input_names(self) -> list[str]:
-        return ["pixels", *(["gaze"] if self.uses_gaze else []), *self._memory_inputs()]
+        first = FEATURES_KEY if self.box_input else "pixels"
+        return [first, *(["gaze"] if self.uses_gaze else []), *self._memory_inputs()]
 
     @property
     def output_names(self) -> list[str]:
@@ -94,7 +108,9 @@ class PolicyGraph(nn.Module):
 
     def forward(self, pixels: torch.Tensor, *rest: torch.Tensor):
         gaze = rest[0] if self.uses_gaze else None
-        if self.frozen is not None:
+        if self.box_input:  # `pixels` is the box vector here
+            hidden = pixels
+        elif self.frozen is not None:
             x = pixels.permute(0, 3, 1, 2).to(torch.float32) / 255.0
             hidden = self.frozen.backbone(x)
         else:
@@ -155,7 +171,7 @@ def _max_diff(path: Path, feeds: dict[str, torch.Tensor], expected: list[torch.T
 
 
 def _export_policy(checkpoint: Path, out: Path, seed: int) -> tuple[Path, float]:
-    from gazebench.models.backbones import BoxBackbone, frame_hw
+    from gazebench.models.backbones import frame_hw
     from gazebench.models.backbones.onnx import OnnxBackbone
     from gazebench.models.factory import frame_resolution, make_actor_critic
     from gazebench.tasks.train_ppo import load_policy_checkpoint
@@ -165,12 +181,6 @@ def _export_policy(checkpoint: Path, out: Path, seed: int) -> tuple[Path, float]
     ac = make_actor_critic(config, int(state["n_actions"]))
     ac.modules().load_state_dict(state["model"])
     ac.rollout_mode()
-    if ac.frozen is not None and isinstance(ac.frozen.backbone, BoxBackbone):
-        name = config.backbone.get("arch") or "oracle_boxes"
-        raise ConfigError(
-            f"checkpoint={checkpoint}: its observations are boxes ({name}), whose detection "
-            "post-processing (NMS, top-K, or the env's segmentation) export onnx does not trace"
-        )
     if ac.frozen is not None and isinstance(ac.frozen.backbone, OnnxBackbone):
         raise ConfigError(
             f"checkpoint={checkpoint}: its backbone is already an ONNX file "
@@ -179,8 +189,10 @@ def _export_policy(checkpoint: Path, out: Path, seed: int) -> tuple[Path, float]
     graph = PolicyGraph(ac).eval()
     h, w = frame_hw(frame_resolution(config))
     g = torch.Generator().manual_seed(seed)
-    pixels = torch.randint(0, 256, (3, h, w, 3), dtype=torch.uint8, generator=g)
-    feeds = {"pixels": pixels}
+    if graph.box_input:  # box vectors: coordinates, scores and one-hots are all in [0, 1]
+        feeds = {FEATURES_KEY: torch.rand(3, ac.frozen.out_dim, generator=g)}
+    else:
+        feeds = {"pixels": torch.randint(0, 256, (3, h, w, 3), dtype=torch.uint8, generator=g)}
     if graph.uses_gaze:
         feeds["gaze"] = torch.randint(0, 256, (3, 1, h, w), dtype=torch.uint8, generator=g)
     memory_size = 0
@@ -192,10 +204,15 @@ def _export_policy(checkpoint: Path, out: Path, seed: int) -> tuple[Path, float]
     assert list(feeds) == graph.input_names
     path = out / "policy.onnx"
     _export(graph, tuple(feeds.values()), path, list(feeds), graph.output_names)
+    features_file = None
+    if graph.box_input:  # the box backbone's frozen weights (a detector's; none for the oracle)
+        features_file = BOX_FEATURES_FILE
+        save_checkpoint(out / features_file, {"kind": BOX_KIND, "model": ac.frozen.state_dict()})
     _add_metadata(
         path,
         {
             "kind": "ppo_policy",
+            "features_file": features_file,
             "config": state["config"],
             "n_actions": int(state["n_actions"]),
             "inputs": list(feeds),
@@ -269,7 +286,32 @@ def onnx_policy_state(path: str | Path, field: str = "checkpoint") -> dict[str, 
             f"{field}={path}: not a policy exported by `gazebench export onnx` (no gazebench "
             "metadata with kind ppo_policy)"
         )
-    return {**payload, "session": session, "onnx": str(path)}
+    state = {**payload, "session": session, "onnx": str(path)}
+    if payload.get("features_file"):
+        state["frozen"] = _box_features(path, payload, field)
+    return state
+
+
+def _box_features(path: str | Path, payload: dict[str, Any], field: str) -> nn.Module:
+    """The frozen box backbone of an exported box policy, from the run's config and the
+    weights saved beside the export."""
+    from gazebench.models.factory import make_frozen_features
+
+    weights = Path(path).with_name(str(payload["features_file"]))
+    if not weights.is_file():
+        raise CheckpointError(
+            f"{field}={path}: a box policy needs {weights.name} beside it (written by "
+            "`gazebench export onnx`); it is missing"
+        )
+    config = OmegaConf.create(payload["config"])
+    with open_dict(config):  # its weights come from the file; no download, no cache lookup
+        config.backbone.weights = None
+    frozen = make_frozen_features(config)
+    try:
+        frozen.load_state_dict(load_checkpoint(weights, field=field, kind=BOX_KIND)["model"])
+    except RuntimeError as e:
+        raise CheckpointError(f"{field}={weights}: not this policy's box backbone ({e})") from e
+    return frozen
 
 
 def onnx_policy_fn(state: dict[str, Any], greedy: bool):
@@ -279,11 +321,14 @@ def onnx_policy_fn(state: dict[str, Any], greedy: bool):
     from gazebench.algos.evaluation import RecurrentState
 
     session, inputs = state["session"], list(state["inputs"])
+    frozen = state.get("frozen")  # a box policy: its boxes are computed here, as in PyTorch
     keys = tuple(state.get("state_keys") or ())
     memory = RecurrentState(keys, int(state.get("memory_size") or 0)) if keys else None
     outputs = ["logits", *(f"next_{k}" for k in keys)]
 
     def policy(obs, infos: Any, idx: list[int]) -> torch.Tensor:
+        if frozen is not None:
+            obs = with_box_features(frozen, obs)
         if memory is not None:
             obs = memory.into(obs, idx)
         feeds = {name: obs[name].numpy() for name in inputs}
