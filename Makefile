@@ -11,7 +11,7 @@ export MUJOCO_GL ?= egl
 SHELL := /bin/bash
 
 .DEFAULT_GOAL := help
-.PHONY: help setup setup-browser test test-slow test-all demo bench results device-check lint format clean-runs
+.PHONY: help setup setup-browser test test-slow test-slurm test-all demo bench results device-check lint format clean-runs
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-11s %s\n", $$1, $$2}'
@@ -35,6 +35,11 @@ test: setup ## run the fast test suite (tiny configs, in-process; a few minutes 
 
 test-slow: setup ## run the slow end-to-end tests (subprocesses, ablations, the wheel); CI runs it after `make test`
 	$(BIN)/pytest -q -m 'slow and not heavy'
+
+test-slurm: setup ## bring up a one-node Slurm cluster here (scripts/slurm_local.sh), run grids on it, take it down
+	@set -e; trap 'bash scripts/slurm_local.sh down' EXIT; \
+	eval "$$(bash scripts/slurm_local.sh up)"; \
+	GAZEBENCH_REQUIRE_SLURM=1 $(BIN)/pytest -q -m slurm tests/test_slurm.py
 
 test-all: setup ## run every test: the slow end-to-end ones and the heavy default-setting runs too
 	$(BIN)/pytest -q -m ""

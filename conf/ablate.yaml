@@ -25,6 +25,16 @@ ablate:
   # torch threads of each run (every command's own threads key); null = cores // jobs. Set it to
   # leave cores free on a shared machine: ablate.jobs=1 ablate.threads=1 uses one core.
   threads: null
+  # where the runs execute: local (spawned processes here) | slurm (one Slurm job per run,
+  # through submitit: needs `pip install 'gazebench[slurm]'` and sbatch) | submitit_local
+  # (submitit's local executor). `gazebench ablate ... launcher=slurm` is the short form.
+  launcher: local
+  slurm:                  # ablate.launcher=slurm|submitit_local: each run's job
+    partition: null       # null: the cluster's default partition
+    timeout_min: 720
+    cpus_per_task: 2      # the run's torch threads too (unless ablate.threads is set)
+    mem_gb: null
+    additional: {}        # any other sbatch option, e.g. {account: myproj, qos: short}
   estimate: true          # time a short warm-up of the first train-ppo run; print the estimate
   ci: 0.95                # bootstrap confidence level of every CI in the tables and curves
   bootstrap_reps: 2000

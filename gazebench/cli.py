@@ -163,6 +163,8 @@ def _ablate_args(rest: list[str]) -> list[str]:
 
     own, cell = [], []
     for a in rest:
+        if a.startswith("launcher="):  # the short form of ablate.launcher=
+            a = f"ablate.{a}"
         key = (
             a.split("=", 1)[0].lstrip("+~").split(".")[0]
             if "=" in a and not a.startswith("-")
@@ -213,6 +215,9 @@ def _run_hydra(command: str, args: list[str]) -> int:
     if not set(flags) & _INFO_FLAGS:
         try:
             multirun = "-m" in flags or "--multirun" in flags
+            from gazebench.tasks.launchers import check_hydra_launcher
+
+            check_hydra_launcher(overrides)
             precheck(
                 CONF_DIR,
                 task.config_name,

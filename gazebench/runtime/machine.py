@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import platform
+import socket
 from functools import lru_cache
 
 import torch
@@ -27,13 +28,16 @@ def cpu_model() -> str:
 
 
 def machine_info() -> dict[str, object]:
-    """cpu_model, cores, torch_threads and gpu (name or null) of this process's machine."""
+    """cpu_model, cores, torch_threads and gpu (name or null) of this process's machine, its
+    host name, and the Slurm job it runs in (null outside Slurm)."""
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
     return {
         "cpu_model": cpu_model(),
         "cores": os.cpu_count(),
         "torch_threads": torch.get_num_threads(),
         "gpu": gpu,
+        "host": socket.gethostname(),
+        "slurm_job_id": os.environ.get("SLURM_JOB_ID"),
     }
 
 

@@ -43,6 +43,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import composer, write_json_atomic, write_summary
+from gazebench.tasks.launchers import make_executor, run_on_executor, validate_launcher
 from gazebench.tasks.registry import RENAMED_OPTIONS, TASKS, renamed_override
 
 log = logging.getLogger(__name__)
@@ -264,6 +265,7 @@ def validate(cfg: DictConfig) -> None:
             f"ablate.threads={per_job!r}: must be null (the cores shared between the jobs) "
             "or an integer >= 1 (torch threads of each run)"
         )
+    validate_launcher(cfg)
     if cfg.get("resume"):
         _check_resume(cfg)
     for override in cfg.get("overrides") or []:
@@ -428,7 +430,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     total = sum(len(jobs) for _, _, jobs in plan)
     pending = [j for _, _, jobs in plan for j in jobs if not _finished(j.dir, j.evaluate)]
     width = min(int(opts.jobs), max(1, len(pending)))
-    threads = threads_per_job(opts.get("threads"), width)
+    executor = None
+    if opts.launcher == "local":
+        threads = threads_per_job(opts.get("threads"), width)
+    else:  # each submitit job has its own CPUs: ablate.threads, or slurm.cpus_per_task
+        threads = int(opts.get("threads") or opts.slurm.cpus_per_task)
+        executor = make_executor(cfg, run_dir, threads)
     biggest = max(len(jobs) for _, _, jobs in plan)
     if int(opts.jobs) > biggest:
         log.warning(
@@ -465,6 +472,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 lambda j, study=study: _prepare(j, study, cfg, compose, run_dir, threads, width),
                 width,
                 progress,
+                executor,
             )
             if failures:
                 first = failures[0]
@@ -727,6 +735,21 @@ def run_job(spec: dict[str, Any]) -> float:
     return time.perf_counter() - t0
 
 
+def run_submitted_job(spec: dict[str, Any]) -> float:
+    """`run_job` in a submitit job's own process (a Slurm node's, or submitit's local one)."""
+    import torch  # noqa: F401  (before any MuJoCo EGL context, as _worker_init)
+    import torch._dynamo  # noqa: F401
+
+    import gazebench  # noqa: F401  (sets MUJOCO_GL)
+
+    logging.basicConfig(
+        level=logging.INFO,
+        format="[%(asctime)s][%(levelname)s] %(message)s",
+        datefmt="%H:%M:%S",
+    )
+    return run_job(spec)
+
+
 def _worker_init(parent: int) -> None:
     """A spawned worker: dies with the ablation (SIGKILL included), and imports torch and
     torch._dynamo before any MuJoCo EGL context (MACHINE-NOTES: segfault)."""
@@ -754,9 +777,13 @@ def _run_jobs(
     prepare: Callable[[Job], dict[str, Any]],
     width: int,
     progress: _Progress,
+    executor: Any = None,
 ) -> list[tuple[int, str]]:
     """Run the jobs `width` at a time, each prepared just before it starts (so a killed
-    ablation leaves no dirs of runs that never started); returns (run, error) of failures."""
+    ablation leaves no dirs of runs that never started); returns (run, error) of failures.
+    With a submitit `executor` (ablate.launcher=slurm|submitit_local) each is a submitit job."""
+    if executor is not None:
+        return run_on_executor(executor, jobs, prepare, run_submitted_job, width, progress.finished)
     failures: list[tuple[int, str]] = []
     queue = list(jobs)
     if width <= 1 or len(queue) <= 1:
