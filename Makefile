@@ -38,7 +38,12 @@ test-slow: setup ## run the slow end-to-end tests (subprocesses, ablations, the 
 
 test-slurm: setup ## bring up a one-node Slurm cluster here (scripts/slurm_local.sh), run grids on it, take it down
 	@set -e; trap 'bash scripts/slurm_local.sh down' EXIT; \
-	eval "$$(bash scripts/slurm_local.sh up)"; \
+	if ! up=$$(bash scripts/slurm_local.sh up); then \
+		if [ -n "$(SLURM_UP_OPTIONAL)" ]; then \
+			echo "test-slurm: warning: no Slurm cluster could be brought up here; the Slurm tests are skipped" >&2; exit 0; \
+		fi; exit 1; \
+	fi; \
+	eval "$$up"; \
 	GAZEBENCH_REQUIRE_SLURM=1 $(BIN)/pytest -q -m slurm tests/test_slurm.py
 
 test-all: setup ## run every test: the slow end-to-end ones and the heavy default-setting runs too
