@@ -110,3 +110,16 @@ def test_an_ablation_runs_its_cells_as_submitit_jobs_and_report_reads_them(tmp_p
     assert cli.main(["report", f"dir={ablate_dir}", f"paths.runs_dir={runs}"]) == 0
     assert "env.fov_deg" in capsys.readouterr().out
     assert Path(ablate_dir / "ablation.md").is_file()
+
+
+@pytest.mark.slow  # 2 tiny cells in 2 joblib (loky) workers, each with 2 env worker processes
+def test_a_joblib_sweep_runs_cells_whose_envs_have_their_own_worker_processes(tmp_path):
+    """loky's start method is inherited by spawned children, which cannot set it: the env
+    workers start under plain spawn (the pitfall: "cannot find context for 'loky'")."""
+    runs = tmp_path / "runs"
+    argv = ["sweep", "debug=tiny", "seed=0,1", "env.workers=2", "hydra/launcher=joblib"]
+    assert cli.main([*argv, "hydra.launcher.n_jobs=2", f"paths.runs_dir={runs}"]) == 0
+    (sweep,) = (runs / "train-ppo" / "multirun").iterdir()
+    for cell in ("0", "1"):
+        summary = json.loads((sweep / cell / "summary.json").read_text())
+        assert summary["frames"] >= 256

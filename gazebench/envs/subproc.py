@@ -97,6 +97,11 @@ class SubprocVectorEnv(EnvBase):
         self._start()
 
     def _start(self) -> None:
+        if mp.get_start_method(allow_none=True) not in (None, "spawn", "fork", "forkserver"):
+            # A joblib worker (hydra/launcher=joblib) runs under loky's start method, which a
+            # spawned child inherits in its preparation data and cannot set ("cannot find
+            # context for 'loky'"): the workers must start under plain spawn.
+            mp.set_start_method("spawn", force=True)
         ctx = mp.get_context("spawn")
         for s in self._slices:
             parent, child = ctx.Pipe()
