@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-# The torch/torchvision builds this machine keeps on disk (MACHINE-NOTES: installing torch).
+# The torch/torchvision builds pip takes from this machine's disk (no multi-GB download).
 TORCH_SPEC ?= torch==2.14.1 torchvision==0.29.1
 export MUJOCO_GL ?= egl
 # bash for `set -o pipefail`: a failing stage of `make demo` must fail the target, not be

@@ -3,7 +3,7 @@
 import os
 
 # MuJoCo reads MUJOCO_GL only at its own import, and torchrl imports mujoco, so this must run
-# before anything else in the package (MACHINE-NOTES: headless rendering).
+# before anything else in the package (without it MuJoCo looks for a display and fails headless).
 os.environ.setdefault("MUJOCO_GL", "egl")
 # Mesa's llvmpipe splits each frame over worker threads; for 32-224 px frames the hand-off
 # costs more than it saves and competes with torch for the cores. Rendering in the calling

@@ -1,7 +1,7 @@
 """The `gazebench` command: pops the subcommand and hands the rest of argv to @hydra.main.
 
 Dispatching through @hydra.main (not the compose API) keeps multirun, launchers, `--cfg`,
-`--help` and tab completion (MACHINE-NOTES: Hydra).
+`--help` and tab completion, which the compose API alone does not give.
 """
 
 from __future__ import annotations

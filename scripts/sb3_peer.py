@@ -31,7 +31,7 @@ def main() -> None:
     args = ap.parse_args()
 
     import torch
-    import torch._dynamo  # noqa: F401  (before the first MuJoCo context: MACHINE-NOTES)
+    import torch._dynamo  # noqa: F401  (before the first MuJoCo EGL context)
     from hydra import compose, initialize_config_dir
     from omegaconf import open_dict
     from stable_baselines3 import PPO

@@ -7,7 +7,7 @@ policy, and the throughput benchmark `bench_tagil`.
 TAGIL's loss is a weighted cross-entropy: w = alpha (2 in the TAGIL paper) for states that
 T-Gaze's difficulty head predicts hard, 1 otherwise. `bc` and `agil` use alpha = 1, plain
 cross-entropy on the demonstrated action (computed here from the logits, not TorchRL's BCLoss,
-which scores a sampled action: MACHINE-NOTES).
+which scores a sampled action).
 """
 
 from __future__ import annotations

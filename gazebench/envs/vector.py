@@ -2,7 +2,7 @@
 
 One tensordict per step for all N envs (instead of one per env plus a stack) keeps TorchRL's
 per-step overhead small, which matters on a 2-core machine where rendering and learning
-share the CPU (MACHINE-NOTES: TorchRL's per-step overhead). Several of these can be put in a
+share the CPU (TorchRL's per-step cost is paid per tensordict, not per env). Several of these can be put in a
 ParallelEnv for worker processes.
 
 Per-episode measures (return, success, SPL, soft-SPL, collisions, coverage) are computed here

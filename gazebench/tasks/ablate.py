@@ -752,7 +752,7 @@ def run_submitted_job(spec: dict[str, Any]) -> float:
 
 def _worker_init(parent: int) -> None:
     """A spawned worker: dies with the ablation (SIGKILL included), and imports torch and
-    torch._dynamo before any MuJoCo EGL context (MACHINE-NOTES: segfault)."""
+    torch._dynamo before any MuJoCo EGL context (CUDA torch segfaults otherwise)."""
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):

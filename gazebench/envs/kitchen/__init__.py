@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco (MACHINE-NOTES)
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco: it reads it once
 
 from typing import Any  # noqa: E402
 

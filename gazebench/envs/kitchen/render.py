@@ -1,7 +1,7 @@
 """Fast offscreen rendering of kitchen layouts through one pooled MuJoCo model.
 
-Why pooled: a new ``mujoco.Renderer`` (GL context + MjrContext) costs 18-53 ms
-(MACHINE-NOTES), and layouts change every episode. So one model is compiled with
+Why pooled: a new ``mujoco.Renderer`` (GL context + MjrContext) costs tens of milliseconds
+to create, and layouts change every episode. So one model is compiled with
 MjSpec that holds a fixed number of geoms of every primitive type; loading a layout
 only writes geom_pos/quat/size/rgba/matid/group in the compiled model and moves the
 unused slots into a geom group the scene never draws. The GL context, MjrContext and
@@ -26,8 +26,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # mujoco reads it once, at its own im
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-# CUDA torch segfaults if torch._dynamo is first imported after an EGL context exists
-# (MACHINE-NOTES); this module creates the contexts, so it imports both first.
+# CUDA torch segfaults if torch._dynamo is first imported after an EGL context exists;
+# this module creates the contexts, so it imports both first.
 import torch  # noqa: E402, F401
 import torch._dynamo  # noqa: E402, F401
 
