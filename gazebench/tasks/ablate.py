@@ -452,7 +452,15 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         )
 
     with composer() as compose:
-        estimate = _estimate(cfg, plan, pending, compose, width, threads) if opts.estimate else None
+        # the estimate times a warm-up here: it says nothing of a cluster's nodes and queue
+        local = opts.launcher == "local"
+        estimate = (
+            _estimate(cfg, plan, pending, compose, width, threads)
+            if opts.estimate and local
+            else None
+        )
+        if opts.estimate and not local:
+            log.info("ablate: no wall-time estimate: the runs execute as %s jobs", opts.launcher)
         start_record = _write_start(run_dir, cfg, estimate, resumed, git_commit(), machine_info())
         summary: dict[str, Any] = {}
         done: dict[str, list[dict[str, Any]]] = {}
