@@ -20,7 +20,7 @@ overrides: []
 resume: null
 ablate:
   # runs at a time, each in its own process with cores // jobs threads. 2 x 1 thread beat
-  # 1 x 2 threads 3.8x on the 2-core Xeon (python -m gazebench.bench.ablate_jobs; re-measure yours)
+  # 1 x 2 threads on 2 cores (python -m gazebench.bench.ablate_jobs measures it; re-measure yours)
   jobs: 2
   # torch threads of each run (every command's own threads key); null = cores // jobs. Set it to
   # leave cores free on a shared machine: ablate.jobs=1 ablate.threads=1 uses one core.

@@ -6,8 +6,9 @@ import os
 # before anything else in the package (without it MuJoCo looks for a display and fails headless).
 os.environ.setdefault("MUJOCO_GL", "egl")
 # Mesa's llvmpipe splits each frame over worker threads; for 32-224 px frames the hand-off
-# costs more than it saves and competes with torch for the cores. Rendering in the calling
-# thread measured 1.3-1.6x faster on 2 cores (gazebench bench env). GPU drivers ignore it.
+# costs more than it saves and competes with torch for the cores, so frames render in the
+# calling thread (`gazebench bench env` times it against LP_NUM_THREADS unset). GPU drivers
+# ignore it.
 os.environ.setdefault("LP_NUM_THREADS", "0")
 
 __version__ = "0.1.0"

@@ -166,7 +166,7 @@ def minibatch_loss(
 
 
 def make_optimizer(params, algo: DictConfig) -> torch.optim.Optimizer:
-    """Adam; the fused kernel is 4x faster than foreach on CPU for these model sizes."""
+    """Adam; the fused kernel beats foreach on CPU for these model sizes."""
     return torch.optim.Adam(params, lr=float(algo.lr.start), eps=float(algo.adam_eps), fused=True)
 
 

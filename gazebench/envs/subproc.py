@@ -3,8 +3,8 @@
 Each worker runs an `InProcessVectorEnv` over its share of the envs and writes its step (or
 reset) tensordict into a shared-memory tensordict that the main process reads; the pipe
 carries only the command and a one-word reply. TorchRL's ParallelEnv does the same job with
-far more per-step machinery: on 2 cores it stepped 4 KitchenSearch envs at 790 steps/s where
-one process managed 1430 (gazebench bench env), so it lost to no parallelism at all.
+far more per-step machinery, enough that on 2 cores it stepped KitchenSearch slower than one
+process alone (`gazebench bench env` prints the 1-worker and the all-workers rates).
 
 Rendering is single-threaded and CPU-bound, so W workers render W frames at once while the
 main process waits; the policy forward then runs on the whole batch in the main process.
@@ -166,8 +166,8 @@ class SubprocVectorEnv(EnvBase):
             mask = tensordict["_reset"].reshape(self.num_envs)
 
         # Plain lists through the pipe: a pickled tensor goes through torch's shared-memory
-        # reduction (a new segment and a file descriptor per message), which cost 1.6 ms a
-        # round trip against 0.05 ms for a list (measured on a 2-core Xeon @ 2.00GHz).
+        # reduction (a new segment and a file descriptor per message), some 30 times the
+        # cost of a short list's round trip (docs/results/bench).
         flags = None if mask is None else mask.tolist()
         self._call(lambda i, s: ("reset", None if flags is None else flags[s]))
         return self._reset_buf.clone()

@@ -130,7 +130,6 @@ class FastHeatmap(GazeModel):
     keeps localisation), fused by a 3x3 conv, reduced to one channel by a 1x1 conv, squashed
     by a sigmoid and resized bilinearly to the input's size. Target heatmaps are blurred
     fixations, smooth at stride 4, so predicting them there costs little accuracy.
-    About 1 ms for a forward at batch 4, 84 x 84 on one CPU thread.
     """
 
     model_name, kind = "fast_heatmap", IMAGE_KIND

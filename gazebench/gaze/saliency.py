@@ -9,8 +9,7 @@ scales and channels into one saliency map.
 
 opencv-python-headless has no cv2.saliency module, so this is written with cv2.pyrDown,
 cv2.getGaborKernel and cv2.filter2D. All images of a batch travel together as the channels of
-one array (at most 128 per OpenCV call); an 84×84 colour frame costs about 0.7-1 ms on one
-core of the 2-core development machine.
+one array (at most 128 per OpenCV call); `gazebench bench gaze` times the sources.
 """
 
 from __future__ import annotations

@@ -10,9 +10,9 @@ channels, the same kernel reshaped. The result and every gradient are the same (
 rounding) as the direct form, and the gradient with respect to `w` no longer needs the
 full-resolution upsampling backward and strided input gradient of conv1.
 
-Measured on the 2-core dev VM (oneDNN, fp32, channels_last, PPO minibatch 64 at 84 x 84, the
-whole update step with a NatureCNN policy): 80 ms direct with bilinear upsampling, 59 ms
-direct with nearest, 49 ms in this form; 36 ms without gaze fusion.
+On oneDNN (fp32, channels_last, a PPO minibatch at 84 x 84 with a NatureCNN policy) this form
+made the whole update step faster than the direct form with either upsampling
+(`python -m gazebench.bench.gaze_cost` breaks the cost down).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def block_weighted_conv(x: torch.Tensor, w: torch.Tensor, conv: nn.Conv2d) -> to
     if w.shape != (b, c, hb, wb):
         raise ValueError(f"weights {tuple(w.shape)} do not match {(b, c, hb, wb)}")
     # (B, hb, wb, C, s, s) contiguous, viewed as (B, C*s*s, hb, wb): channels_last, which oneDNN
-    # prefers (5 ms a minibatch faster than F.pixel_unshuffle's contiguous output). The
+    # prefers (faster than F.pixel_unshuffle's contiguous output). The
     # channel index is c*s*s + u*s + v, as in pixel_unshuffle.
     blocks = x.permute(0, 2, 3, 1).reshape(b, hb, s, wb, s, c).permute(0, 1, 3, 5, 2, 4)
     w_blocks = w.permute(0, 2, 3, 1).reshape(b, hb, wb, c, 1, 1)

@@ -24,8 +24,8 @@ from gazebench.runtime.errors import ConfigError
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "gelu": nn.GELU}
 # bf16 autocast is offered, but fp32 is the default: in the whole PPO loop (batch-4 rollout
-# forwards, batch-64 updates) autocast's casts cost more than AMX saves here (bench ppo:
-# collect 2.5 vs 1.4 ms/frame, update 1.95 vs 1.6 ms/frame on 2 cores).
+# forwards, batch-64 updates) autocast's casts cost more than AMX saves on the CPUs we
+# measured (`gazebench bench ppo train.precision=bf16` against the default).
 PRECISIONS = ("fp32", "bf16")
 # policy.memory: a recurrent layer between the encoder and the heads (Peek-a-bot: an LSTM of
 # 128), with TorchRL's LSTMModule / GRUModule; the keys of its carried state per kind.
@@ -95,7 +95,7 @@ class _RolloutStep(nn.Module):
     """Encoder, sampled action, its log-prob and the value in one call.
 
     The same networks and the same Categorical as `policy`, without TensorDictSequential's
-    per-module bookkeeping: about 1 ms less per batched env step on a 2-core CPU.
+    per-module bookkeeping, which costs about as much as the forward itself at rollout batch sizes.
     """
 
     def __init__(self, encoder: PixelEncoder, actor_net: nn.Module, critic_net: nn.Module):

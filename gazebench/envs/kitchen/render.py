@@ -84,10 +84,10 @@ def pooled_spec(
     spec = mujoco.MjSpec()
     spec.modelname = "kitchen_search_pool"
     vis = spec.visual
-    vis.quality.shadowsize = 0  # shadows cost ~15x at this size on software GL
+    vis.quality.shadowsize = 0  # shadows multiply the cost of a frame on software GL
     vis.quality.offsamples = 0  # no MSAA: ids and depth stay per-pixel exact, and it is faster
-    # Coarse tessellation: per-geom vertex work dominates on software GL (3x faster at 84 px,
-    # and flat-lit boxes look the same with one quad per face).
+    # Coarse tessellation: per-geom vertex work dominates on software GL at these sizes, and
+    # flat-lit boxes look the same with one quad per face.
     vis.quality.numquads = 1
     vis.quality.numslices = 12
     vis.quality.numstacks = 4
