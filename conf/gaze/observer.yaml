@@ -3,4 +3,5 @@
 defaults:
   - /observer@observer: kitchen
   - _self_
+_target_: gazebench.gaze.provider.ObserverGaze   # its class: GazeSource.from_config builds it
 source: observer

@@ -29,10 +29,25 @@ AUTO = "auto"  # train-ppo's default gaze.source, see resolve_auto_source
 
 
 class GazeSource(abc.ABC):
-    """frames (B, H, W, 3) uint8 [+ extras] -> heatmaps (B, H, W) float32 in [0, 1]."""
+    """frames (B, H, W, 3) uint8 [+ extras] -> heatmaps (B, H, W) float32 in [0, 1].
+
+    A source is one subclass and one `conf/gaze/<name>.yaml` whose `_target_` names it:
+    `from_config` builds it from that node, and `needs_mask` / `needs_segmentation` say what
+    the env must emit for it."""
 
     needs_mask = False
     needs_segmentation = False
+
+    @classmethod
+    def from_config(
+        cls,
+        gaze_cfg: DictConfig,
+        resolution: int,
+        seed: int,
+        runs_dir: str = "runs",
+        device: torch.device | str = "cpu",
+    ) -> GazeSource:
+        return cls()
 
     @abc.abstractmethod
     def __call__(
@@ -68,6 +83,11 @@ class LearnedGaze(GazeSource):
             )
         log.info("gaze: learned %s from %s", self.model.model_name, self.path)
 
+    @classmethod
+    def from_config(cls, gaze_cfg, resolution, seed, runs_dir="runs", device="cpu") -> LearnedGaze:
+        path = resolve_gaze_checkpoint(gaze_cfg.get("checkpoint"), runs_dir=runs_dir)
+        return cls(path, resolution, device=device)
+
     @torch.no_grad()
     def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor:
         # Frames come from the envs on the CPU; the heatmap goes back there with them.
@@ -97,6 +117,10 @@ class ObserverGaze(GazeSource):
 
         self.observer = make_observer(observer_cfg, seed=seed, field="gaze.observer")
         self.rng = np.random.default_rng(seed)
+
+    @classmethod
+    def from_config(cls, gaze_cfg, resolution, seed, runs_dir="runs", device="cpu") -> ObserverGaze:
+        return cls(gaze_cfg.get("observer"), seed)
 
     def __call__(self, pixels: torch.Tensor, extras: TensorDictBase | None = None) -> torch.Tensor:
         if extras is None or "segmentation" not in extras.keys():
@@ -161,6 +185,8 @@ def resolve_auto_source(cfg: DictConfig) -> str:
     uses_gaze = bool(getattr(get_class(cfg.fusion._target_), "uses_gaze", False))
     with open_dict(cfg):
         cfg.gaze.source = "learned" if uses_gaze or rewarded else "none"
+        if cfg.gaze.source == "learned":
+            cfg.gaze._target_ = f"{LearnedGaze.__module__}.{LearnedGaze.__qualname__}"
     return cfg.gaze.source
 
 
@@ -188,21 +214,42 @@ def make_gaze_source(
     runs_dir: str = "runs",
     device: torch.device | str = "cpu",
 ) -> GazeSource | None:
-    """The gaze source of `gaze_cfg`; a learned model runs on `device`."""
-    source = gaze_cfg.source
-    if source not in SOURCES:
-        raise ConfigError(f"gaze.source={source!r}: must be one of {', '.join(SOURCES)}")
+    """The gaze source of `gaze_cfg` (the class its `_target_` names); a learned model runs on
+    `device`. None for gaze.source=none."""
+    cls = gaze_class(gaze_cfg)
+    if cls is None:
+        return None
+    return cls.from_config(gaze_cfg, resolution, seed, runs_dir=runs_dir, device=device)
+
+
+# The classes of the shipped sources, for run configs recorded before each conf/gaze/*.yaml
+# named its class: they have only `source`.
+_RECORDED_BY_NAME = {
+    "learned": "LearnedGaze",
+    "saliency": "SaliencyGaze",
+    "observer": "ObserverGaze",
+}
+
+
+def gaze_class(gaze_cfg: DictConfig) -> type[GazeSource] | None:
+    """The GazeSource subclass a gaze node names by `_target_` (None for source none)."""
+    from hydra.utils import get_class
+
+    source = gaze_cfg.get("source")
     if source == "none":
         return None
-    if source == "learned":
-        return LearnedGaze(
-            resolve_gaze_checkpoint(gaze_cfg.get("checkpoint"), runs_dir=runs_dir),
-            resolution,
-            device=device,
-        )
-    if source == "saliency":
-        return SaliencyGaze()
-    return ObserverGaze(gaze_cfg.get("observer"), seed)
+    target = gaze_cfg.get("_target_")
+    if target is None:
+        if source not in _RECORDED_BY_NAME:
+            raise ConfigError(f"gaze.source={source!r}: must be one of {', '.join(SOURCES)}")
+        target = f"{__name__}.{_RECORDED_BY_NAME[source]}"
+    try:
+        cls = get_class(str(target))
+    except Exception as e:  # Hydra's ImportError / ValueError for an unknown path
+        raise ConfigError(f"gaze._target_={target!r}: not an importable class ({e})") from e
+    if not (isinstance(cls, type) and issubclass(cls, GazeSource)):
+        raise ConfigError(f"gaze._target_={target!r}: not a {__name__}.GazeSource subclass")
+    return cls
 
 
 def quantize_gaze(heat: torch.Tensor) -> torch.Tensor:
@@ -287,9 +334,9 @@ def make_gaze_transform(
 
 def needs(cfg: DictConfig) -> dict[str, Any]:
     """What the env must emit for this config's gaze source and reward."""
-    source = cfg.gaze.source
+    cls = gaze_class(cfg.gaze)
     scale = float(cfg.reward.get("gaze_scale", 0.0) or 0.0)
     return {
-        "with_mask": scale > 0 or source == "observer",
-        "with_segmentation": source == "observer",
+        "with_mask": scale > 0 or bool(cls and cls.needs_mask),
+        "with_segmentation": bool(cls and cls.needs_segmentation),
     }

@@ -40,6 +40,7 @@ GROUP_CHOICES = {"policy": ("actor_critic",)}
 _RESUME_FREE_KEYS = (
     "resume",
     "paths",
+    "gaze._target_",  # runs from before conf/gaze/*.yaml named its class (gaze.source still counts)
     "name",
     "train.total_frames",
     "train.device",
@@ -66,11 +67,15 @@ def validate_gaze(cfg: DictConfig) -> None:
     """Fusion, gaze source and gaze reward must fit together; a learned source must load."""
     from hydra.utils import get_class
 
-    from gazebench.gaze.provider import SOURCES, make_gaze_source
+    from gazebench.gaze.provider import SOURCES, gaze_class, make_gaze_source
     from gazebench.models.factory import frame_resolution, validate_fusion
 
     resolve_gaze(cfg)
-    source = require_choice(cfg, "gaze.source", SOURCES)
+    if cfg.gaze.get("_target_") is None:  # a shipped source by name (or an old run's config)
+        source = require_choice(cfg, "gaze.source", SOURCES)
+    else:  # any GazeSource subclass its conf/gaze/*.yaml names
+        source = str(cfg.gaze.get("source"))
+        gaze_class(cfg.gaze)
     scale = require_number(cfg, "reward.gaze_scale", low=0.0)
     require_number(cfg, "reward.gaze_threshold", 0.0, 1.0)
     validate_fusion(cfg)
