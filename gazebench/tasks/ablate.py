@@ -743,41 +743,37 @@ def run_job(spec: dict[str, Any]) -> float:
     return time.perf_counter() - t0
 
 
-def run_submitted_job(spec: dict[str, Any]) -> float:
-    """`run_job` in a submitit job's own process (a Slurm node's, or submitit's local one)."""
-    import torch  # noqa: F401  (before any MuJoCo EGL context, as _worker_init)
+def _job_process_setup(log_prefix: str) -> None:
+    """What a run's own process does first: import torch and torch._dynamo before any MuJoCo
+    EGL context (CUDA torch segfaults otherwise), import gazebench (sets MUJOCO_GL), log."""
+    import torch  # noqa: F401
     import torch._dynamo  # noqa: F401
 
-    import gazebench  # noqa: F401  (sets MUJOCO_GL)
+    import gazebench  # noqa: F401
 
     logging.basicConfig(
         level=logging.INFO,
-        format="[%(asctime)s][%(levelname)s] %(message)s",
+        format=f"[%(asctime)s][%(levelname)s]{log_prefix} %(message)s",
         datefmt="%H:%M:%S",
     )
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)
+
+
+def run_submitted_job(spec: dict[str, Any]) -> float:
+    """`run_job` in a submitit job's own process (a Slurm node's, or submitit's local one)."""
+    _job_process_setup("")
     return run_job(spec)
 
 
 def _worker_init(parent: int) -> None:
-    """A spawned worker: dies with the ablation (SIGKILL included), and imports torch and
-    torch._dynamo before any MuJoCo EGL context (CUDA torch segfaults otherwise)."""
+    """A spawned worker: dies with the ablation (SIGKILL included), then sets up as a job."""
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
     if os.getppid() != parent:  # the ablation died before prctl took effect
         os._exit(1)
-    import torch  # noqa: F401
-    import torch._dynamo  # noqa: F401
-
-    import gazebench  # noqa: F401  (sets MUJOCO_GL)
-
-    logging.basicConfig(
-        level=logging.INFO,
-        format=f"[%(asctime)s][%(levelname)s][worker {os.getpid()}] %(message)s",
-        datefmt="%H:%M:%S",
-    )
-    logging.getLogger("OpenGL").setLevel(logging.WARNING)
+    _job_process_setup(f"[worker {os.getpid()}]")
 
 
 def _run_jobs(
