@@ -36,6 +36,7 @@ def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
         "train_vs_bench",
         "gaze_fps_vs_none",
         "env_workers_scaling",
+        "env_workers_scaling_double_buffer",
         "frozen_fps_vs_finetune",
         "preprocess_cold_fps",
         "cache_speedup",

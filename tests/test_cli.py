@@ -121,6 +121,10 @@ def _write_corrupt(path: Path) -> Path:
         (["train-ppo", "env=atari2600"], "kitchen"),
         (["train-ppo", "env.fov_deg=0"], "env.fov_deg"),
         (["train-ppo", "env.resolution=-1"], "env.resolution"),
+        # issue 10 §5: the worker pool
+        (["train-ppo", "env.workers=0"], "env.workers=0: must be a positive divisor"),
+        (["train-ppo", "env.num_envs=4", "env.workers=8"], "env.workers=8: must be a positive"),
+        (["train-ppo", "env.double_buffer=maybe"], "env.double_buffer='maybe': must be true"),
         # wide frames and box observations (issue 9 §3, §6)
         (["train-ppo", "env.width=0"], "env.width=0: must be null (= env.resolution)"),
         (

@@ -179,8 +179,12 @@ def test_a_fresh_process_evaluates_a_checkpoint(tiny_cfg, tmp_path):
 @pytest.mark.slow  # env worker processes (spawn), two short runs
 @pytest.mark.parametrize(
     "policy",
-    [[], ["policy.memory=lstm", "policy.memory_size=16", "env.max_steps=10"]],
-    ids=["feedforward", "lstm"],
+    [
+        ["env.double_buffer=true"],  # PipelinedCollector
+        [],  # lock-step (TorchRL's Collector)
+        ["policy.memory=lstm", "policy.memory_size=16", "env.max_steps=10"],  # lock-step
+    ],
+    ids=["feedforward-double-buffered", "feedforward", "lstm"],
 )
 def test_a_killed_env_worker_is_restarted_and_the_run_equals_an_uninterrupted_one(
     tiny_cfg, monkeypatch, caplog, policy
@@ -206,18 +210,26 @@ def test_a_killed_env_worker_is_restarted_and_the_run_equals_an_uninterrupted_on
     def make_env_with_a_killer(*args, **kwargs):
         env = real(*args, **kwargs)
         pool = getattr(env, "base_env", env)
-        inner, calls = pool._step, {"n": 0}
+        inner_step, inner_send, calls = pool._step, pool.send_group, {"n": 0}
 
-        def step(td):
+        def count() -> None:
             calls["n"] += 1
             if calls["n"] == 40:  # rollouts are 32 steps: this is update 2's 8th step
                 pid = pool.worker_pids()[1]
                 os.kill(pid, signal.SIGKILL)
                 pool._procs[1].join(timeout=10)
                 killed["pid"] = pid
-            return inner(td)
 
-        pool._step = step
+        def step(td):  # lock-step: one call a step
+            count()
+            return inner_step(td)
+
+        def send_group(g, actions):  # double-buffered: one call a group a step
+            if g == 0:
+                count()
+            return inner_send(g, actions)
+
+        pool._step, pool.send_group = step, send_group
         return env
 
     monkeypatch.setattr(train_ppo, "make_ppo_env", make_env_with_a_killer)

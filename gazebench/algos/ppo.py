@@ -24,6 +24,7 @@ from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
+from gazebench.algos.pipeline import PipelinedCollector, can_pipeline
 from gazebench.algos.ppo_env import BLIND_KEY, memory_carry_of
 from gazebench.envs.subproc import WorkerDied
 from gazebench.models.policy import ActorCritic
@@ -232,6 +233,38 @@ class _DeferredInterrupt:
             signal.signal(signal.SIGINT, self._old)
 
 
+def make_collector(
+    env: EnvBase,
+    policy: Any,
+    frames_per_batch: int,
+    memory: bool,
+    device: torch.device | None = None,
+) -> Collector | PipelinedCollector:
+    """PPO's collector on `env`: double-buffered over a pool built for it (algos/pipeline.py),
+    otherwise TorchRL's, lock-step."""
+    if can_pipeline(env, memory=memory):
+        return PipelinedCollector(env, policy, frames_per_batch, device=device)
+    # total_frames=-1: the loop stops itself, because the collector closes the env before
+    # yielding its last batch, and the final checkpoint needs the envs' state.
+    # The fused rollout module, trust_policy, no trajectory ids and no preallocated buffers:
+    # each cut measurable per-step overhead on 2 cores (bench ppo).
+    return Collector(
+        env,
+        policy,
+        frames_per_batch=frames_per_batch,
+        total_frames=-1,
+        auto_register_policy_transforms=False,
+        trust_policy=True,
+        track_traj_ids=False,
+        use_buffers=False,
+        **(
+            {"env_device": env.device, "policy_device": device, "storing_device": device}
+            if device is not None and device.type != "cpu"
+            else {}
+        ),
+    )
+
+
 def train(
     env: EnvBase,
     ac: ActorCritic,
@@ -264,28 +297,10 @@ def train(
     if carry is not None:
         carry.load(state.memory_carry)  # a resumed run continues its episodes' memories
 
-    # total_frames=-1: the loop stops itself, because the collector closes the env before
-    # yielding its last batch, and the final checkpoint needs the envs' state.
-    # The fused rollout module, trust_policy, no trajectory ids and no preallocated buffers:
-    # each cut measurable per-step overhead on 2 cores (bench ppo).
-    def make_collector() -> Collector:
-        return Collector(
-            env,
-            ac.rollout,
-            frames_per_batch=frames_per_batch,
-            total_frames=-1,
-            auto_register_policy_transforms=False,
-            trust_policy=True,
-            track_traj_ids=False,
-            use_buffers=False,
-            **(
-                {"env_device": env.device, "policy_device": device, "storing_device": device}
-                if device is not None and device.type != "cpu"
-                else {}
-            ),
-        )
+    def new_collector() -> Collector | PipelinedCollector:
+        return make_collector(env, ac.rollout, frames_per_batch, bool(ac.state_keys), device)
 
-    collector = make_collector()
+    collector = new_collector()
     if rng is not None:
         set_rng_state(rng)
     ac.rollout_mode()
@@ -319,7 +334,7 @@ def train(
                 env.load_state(snapshot[0])
                 if carry is not None:
                     carry.load(snapshot[2])
-                collector = make_collector()
+                collector = new_collector()
                 set_rng_state(snapshot[1])
                 batches = iter(collector)
                 continue

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import os
 import statistics
 import time
@@ -109,50 +110,84 @@ def bench_env(cfg: DictConfig) -> dict[str, float]:
     )
     _say(f"env: raw MuJoCo render (RGB)                {raw_fps:8.0f} frames/s")
     _say(f"env: env.step (RGB + target mask), 1 env    {step_fps:8.0f} steps/s")
-    # 1 worker and all workers, interleaved `repeats` times so load drift hits both: medians.
-    counts = sorted({1, int(cfg.bench.workers)})
-    rates: dict[int, list[float]] = {w: [] for w in counts}
+    # In this process, all workers lock-step, all workers double-buffered: each collecting
+    # rollouts with a uniform-random policy through the collector that training uses for it,
+    # interleaved `repeats` times so load drift hits all alike; medians.
+    workers = int(cfg.bench.workers)
+    modes = {
+        "1 worker": (1, False),
+        "lock-step": (workers, False),
+        "double-buffered": (workers, True),
+    }
+    if workers == 1:
+        del modes["lock-step"]
+    rates: dict[str, list[float]] = {m: [] for m in modes}
     for _ in range(int(cfg.bench.repeats)):
-        for workers in counts:
-            rates[workers].append(_vector_rate(cfg, workers, float(cfg.bench.seconds)))
-    batch = {w: statistics.median(r) for w, r in rates.items()}
-    for workers in counts:
+        for mode, (w, db) in modes.items():
+            rates[mode].append(_vector_rate(cfg, w, db, float(cfg.bench.seconds)))
+    batch = {m: statistics.median(r) for m, r in rates.items()}
+    for mode, (w, _) in modes.items():
         _say(
-            f"env: batched env, {int(cfg.env.num_envs)} envs, {workers} worker(s)   "
-            f"{batch[workers]:8.0f} steps/s (range {min(rates[workers]):.0f}-{max(rates[workers]):.0f})"
+            f"env: {int(cfg.env.num_envs)} envs, {w} worker(s), {mode:<15} "
+            f"{batch[mode]:8.0f} steps/s (range {min(rates[mode]):.0f}-{max(rates[mode]):.0f})"
         )
-    scaling = batch[counts[-1]] / batch[1]
+    lock = batch.get("lock-step", batch["1 worker"])
+    scaling, buffered = lock / batch["1 worker"], batch["double-buffered"] / batch["1 worker"]
     _say(f"env_step_vs_raw_render={ratio:.3f}")
-    _say(f"env: all workers ({counts[-1]}) over 1 worker, same envs:")
+    _say(f"env: all workers ({workers}) over 1 worker, same envs; lock-step, double-buffered:")
     _say(f"env_workers_scaling={scaling:.3f}")
+    _say(f"env_workers_scaling_double_buffer={buffered:.3f}")
     return {
         "bench/raw_render_fps": raw_fps,
         "bench/env_step_fps": step_fps,
         "bench/env_step_vs_raw_render": ratio,
         "bench/env_workers_scaling": scaling,
-        **{f"bench/batched_env_fps_{w}_workers": v for w, v in batch.items()},
+        "bench/env_workers_scaling_double_buffer": buffered,
+        **{
+            f"bench/batched_env_fps_{m.replace(' ', '_').replace('-', '_')}": v
+            for m, v in batch.items()
+        },
     }
 
 
-def _vector_rate(cfg: DictConfig, workers: int, seconds: float) -> float:
+class _UniformPolicy(torch.nn.Module):
+    """A rollout module's outputs (action, its log-prob, a value) for uniform-random actions."""
+
+    def __init__(self, n_actions: int):
+        super().__init__()
+        self.n = n_actions
+
+    def forward(self, pixels: torch.Tensor):
+        action = torch.randint(0, self.n, pixels.shape[:1])
+        logp = torch.full(action.shape, -math.log(self.n))
+        return action, logp, torch.zeros(action.shape[0], 1)
+
+
+def _vector_rate(cfg: DictConfig, workers: int, double_buffer: bool, seconds: float) -> float:
+    """Env steps/s of rollout collection (env.num_envs x algo.rollout_steps a batch) with a
+    uniform-random policy, through the collector PPO would use for this layout."""
+    from tensordict.nn import TensorDictModule
+
+    from gazebench.algos.ppo import make_collector
+
     with open_dict(cfg):
         env_cfg = cfg.env.copy()
         env_cfg.workers = workers
-        if env_cfg.num_envs % workers:
-            env_cfg.num_envs = workers * max(1, env_cfg.num_envs // workers)
+        env_cfg.double_buffer = double_buffer
+        if env_cfg.num_envs % (workers * (2 if double_buffer else 1)):
+            env_cfg.num_envs = workers * 2 * max(1, env_cfg.num_envs // (2 * workers))
     env = make_vector_env(env_cfg, cfg.reward, seed=int(cfg.seed))
-    td = env.reset()
-    n = env.batch_size.numel()
-
-    def steps() -> int:
-        nonlocal td
-        td["action"] = env.action_spec.rand()
-        td = env.step_and_maybe_reset(td)[1]
-        return n
-
-    steps()  # workers' first step includes their start-up
-    rate = _rate(steps, seconds)
-    env.close()
+    policy = TensorDictModule(
+        _UniformPolicy(int(env.action_spec.space.n)),
+        in_keys=["pixels"],
+        out_keys=["action", "action_log_prob", "state_value"],
+    )
+    frames = env.batch_size.numel() * int(cfg.algo.rollout_steps)
+    collector = make_collector(env, policy, frames, memory=False)
+    batches = iter(collector)
+    next(batches)  # the workers' start-up and the first reset
+    rate = _rate(lambda: next(batches).numel(), seconds)
+    collector.shutdown()
     return rate
 
 

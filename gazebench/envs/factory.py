@@ -6,6 +6,7 @@ Envs know nothing of gaze: the gaze transform goes on the batch in one place abo
 from __future__ import annotations
 
 import functools
+import logging
 from typing import Any
 
 from hydra.utils import instantiate
@@ -15,9 +16,11 @@ from torchrl.envs import EnvBase
 from gazebench.envs.vector import InProcessVectorEnv
 from gazebench.runtime.errors import ConfigError
 
+log = logging.getLogger(__name__)
+
 # Keys of `env:` that configure the batch, not a single env.
 # "id": a key of configs saved before it was removed (never read); old checkpoints still load
-_BATCH_KEYS = ("id", "num_envs", "workers")
+_BATCH_KEYS = ("id", "num_envs", "workers", "double_buffer")
 # Keys of `reward:` that the main process applies (gaze reward), not the env's reward object.
 _MAIN_PROCESS_REWARD_KEYS = ("gaze_scale", "gaze_threshold")
 
@@ -82,6 +85,8 @@ def validate_env_config(env_cfg: DictConfig) -> None:
         raise ConfigError(
             f"env.workers={workers!r}: must be a positive divisor of env.num_envs={num_envs}"
         )
+    if not isinstance(env_cfg.get("double_buffer", False), bool):
+        raise ConfigError(f"env.double_buffer={env_cfg.double_buffer!r}: must be true or false")
     frames = env_cfg.get("curriculum_frames", 0)
     if not isinstance(frames, int) or isinstance(frames, bool) or frames < 0:
         raise ConfigError(f"env.curriculum_frames={frames!r}: must be a non-negative integer")
@@ -89,6 +94,21 @@ def validate_env_config(env_cfg: DictConfig) -> None:
         validate_kitchen_args(**env_kwargs(env_cfg))
     except ValueError as e:
         raise ConfigError(str(e)) from e
+
+
+def double_buffer(env_cfg: DictConfig, num_envs: int, workers: int) -> bool:
+    """Whether this config's envs run double-buffered in worker processes (envs/subproc.py):
+    `env.double_buffer` (false in configs recorded before it existed, so their runs resume as
+    they ran) and an even number of envs a worker; otherwise lock-step. With workers=1 it means
+    one worker process rendering while this process runs the policy."""
+    want = bool(OmegaConf.select(env_cfg, "double_buffer", default=False))
+    if want and (num_envs // workers) % 2:
+        log.info(
+            "env.double_buffer: %d envs over %d workers is an odd number a worker; lock-step",
+            num_envs,
+            workers,
+        )
+    return want and (num_envs // workers) % 2 == 0
 
 
 def make_vector_env(
@@ -106,14 +126,19 @@ def make_vector_env(
     reward = reward_config(reward_cfg) if reward_cfg is not None else None
     n = int(num_envs or env_cfg.num_envs)
     workers = int(env_cfg.workers) if num_envs is None else 1
-    if workers == 1:
+    buffered = num_envs is None and double_buffer(env_cfg, n, workers)
+    if workers == 1 and not buffered:
         env: EnvBase = _vector(kwargs, reward, n, with_mask, with_segmentation)
     else:
         from gazebench.envs.subproc import SubprocVectorEnv
 
         fns = [functools.partial(make_single_env, kwargs, reward) for _ in range(n)]
         env = SubprocVectorEnv(
-            fns, workers, with_mask=with_mask, with_segmentation=with_segmentation
+            fns,
+            workers,
+            double_buffer=buffered,
+            with_mask=with_mask,
+            with_segmentation=with_segmentation,
         )
     env.set_seed(seed)
     return env

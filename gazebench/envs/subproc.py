@@ -6,8 +6,13 @@ carries only the command and a one-word reply. TorchRL's ParallelEnv does the sa
 far more per-step machinery, enough that on 2 cores it stepped KitchenSearch slower than one
 process alone (`gazebench bench env` prints the 1-worker and the all-workers rates).
 
-Rendering is single-threaded and CPU-bound, so W workers render W frames at once while the
-main process waits; the policy forward then runs on the whole batch in the main process.
+Rendering is single-threaded and CPU-bound, so W workers render W frames at once. In lock-step
+(TorchRL's `step`) the main process waits while they render, and they wait while it runs the
+policy. With `double_buffer=True` each worker's envs are two halves (groups 0 and 1): the main
+process sends group 0's actions and then group 1's, and while the workers render group 1 it
+handles group 0's results and runs the policy on them (EnvPool-style; `send_group` /
+`recv_group`, driven by `gazebench.algos.pipeline.PipelinedCollector`). Each env's action
+still comes from the current policy; only the batch the policy sees is half as large.
 """
 
 from __future__ import annotations
@@ -21,7 +26,13 @@ import torch.multiprocessing as mp
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
-from gazebench.envs.vector import EnvFactory, InProcessVectorEnv
+from gazebench.envs.vector import (
+    EnvFactory,
+    InProcessVectorEnv,
+    as_row_state,
+    merge_states,
+    take_rows,
+)
 
 # What a dead worker's pipe raises on the parent's side (BrokenPipeError and
 # ConnectionResetError are OSErrors).
@@ -35,50 +46,92 @@ class WorkerDied(RuntimeError):
 
 def _worker(
     conn: multiprocessing.connection.Connection,
-    env_fns: Sequence[EnvFactory],
+    parts: Sequence[Sequence[EnvFactory]],
     kwargs: dict[str, Any],
-    step_buf: TensorDictBase,
-    reset_buf: TensorDictBase,
+    step_bufs: Sequence[TensorDictBase],
+    reset_bufs: Sequence[TensorDictBase],
 ) -> None:
+    """Steps its parts (runs of consecutive env rows: one, or one per double-buffer group),
+    each an InProcessVectorEnv writing into its own rows of the shared buffers."""
     torch.set_num_threads(1)  # the main process owns the torch threads
-    env = InProcessVectorEnv(env_fns, **kwargs)
+    envs = [InProcessVectorEnv(fns, **kwargs) for fns in parts]
+
+    def reset(h: int, flags: Sequence[bool] | None) -> None:
+        td = None
+        if flags is not None:
+            td = reset_bufs[h].empty()
+            td.set("_reset", torch.tensor(flags, dtype=torch.bool).reshape(-1, 1))
+        reset_bufs[h].update_(envs[h].reset_raw(td))
+
+    def step(h: int, actions: Sequence[int]) -> TensorDictBase:
+        td = step_bufs[h].empty()
+        td.set("action", torch.tensor(actions, dtype=torch.int64))
+        out = envs[h].step_raw(td)
+        step_bufs[h].update_(out)
+        return out
+
     try:
         while True:
             cmd, arg = conn.recv()
-            if cmd == "step":  # arg: the actions as a list of ints
-                td = step_buf.empty()
-                td.set("action", torch.tensor(arg, dtype=torch.int64))
-                step_buf.update_(env.step_raw(td))
+            if cmd == "step":  # arg: each part's actions, as lists of ints
+                for h, actions in enumerate(arg):
+                    step(h, actions)
                 conn.send("ok")
-            elif cmd == "reset":  # arg: None (every env) or a list of bools (which envs)
-                td = None
-                if arg is not None:
-                    td = reset_buf.empty()
-                    td.set("_reset", torch.tensor(arg, dtype=torch.bool).reshape(-1, 1))
-                reset_buf.update_(env.reset_raw(td))
+            elif cmd == "step_half":  # arg: (part, its actions); done envs reset at once
+                h, actions = arg
+                done = step(h, actions)["done"].reshape(-1)
+                if bool(done.any()):
+                    reset(h, done.tolist())
                 conn.send("ok")
-            elif cmd == "seed":
-                env.seed_raw(arg)
+            elif cmd == "reset":  # arg: None (every env) or each part's flags (which envs)
+                for h in range(len(envs)):
+                    reset(h, None if arg is None else arg[h])
+                conn.send("ok")
+            elif cmd == "seed":  # arg: each part's base seed (env i of a part gets base + i)
+                for h, base in enumerate(arg):
+                    envs[h].seed_raw(base)
                 conn.send("ok")
             elif cmd == "get_state":
-                conn.send(env.get_state())
-            elif cmd == "load_state":
-                env.load_state(arg)
+                conn.send([e.get_state() for e in envs])
+            elif cmd == "load_state":  # arg: each part's state
+                for e, part in zip(envs, arg, strict=True):
+                    e.load_state(part)
                 conn.send("ok")
             elif cmd == "close":
                 break
     finally:
-        env.close(raise_if_closed=False)
+        for e in envs:
+            e.close(raise_if_closed=False)
         conn.close()
 
 
 class SubprocVectorEnv(EnvBase):
-    """Like InProcessVectorEnv (same specs, outputs and exact-resume state), over workers."""
+    """Like InProcessVectorEnv (same specs, outputs and exact-resume state), over workers.
 
-    def __init__(self, env_fns: Sequence[EnvFactory], workers: int, **kwargs: Any):
+    Without double buffering worker w steps env rows [w * per, (w + 1) * per). With
+    `double_buffer=True` (an even number of envs a worker) the rows are two groups, `groups[g]`
+    = rows [g * n/2, (g + 1) * n/2), and worker w steps the w-th run of n / (2 workers) rows
+    of each, so that each group is one block of rows for `send_group`/`recv_group` (no gather)
+    and every worker renders in both. TorchRL's `step`/`reset` work as before, on all envs.
+    `get_state` is an InProcessVectorEnv's state of all n envs in row order, whatever the
+    layout, so a state saved under one number of workers loads under another."""
+
+    def __init__(
+        self,
+        env_fns: Sequence[EnvFactory],
+        workers: int,
+        double_buffer: bool = False,
+        **kwargs: Any,
+    ):
         n = len(env_fns)
         if workers < 1 or n % workers:
             raise ValueError(f"workers={workers} must divide the number of envs ({n})")
+        per = n // workers
+        if double_buffer and per % 2:
+            raise ValueError(
+                f"double buffering splits each worker's envs in two halves: "
+                f"{n} envs over {workers} workers is {per} a worker"
+            )
         # Specs from an unstarted copy in this process (KitchenSearch opens GL only on reset).
         proto = InProcessVectorEnv(env_fns, **kwargs)
         super().__init__(device="cpu", batch_size=torch.Size([n]))
@@ -87,8 +140,16 @@ class SubprocVectorEnv(EnvBase):
         self.reward_spec = proto.reward_spec.clone()
         proto.close(raise_if_closed=False)
         self.num_envs, self.workers = n, workers
-        per = n // workers
-        self._slices = [slice(i * per, (i + 1) * per) for i in range(workers)]
+        if double_buffer:
+            q = per // 2
+            self.groups = [slice(g * n // 2, (g + 1) * n // 2) for g in range(2)]
+            self._parts = [
+                [slice(g.start + w * q, g.start + (w + 1) * q) for g in self.groups]
+                for w in range(workers)
+            ]
+        else:
+            self.groups: list[slice] = []
+            self._parts = [[slice(w * per, (w + 1) * per)] for w in range(workers)]
         self._step_buf = self._step_template(proto, n).share_memory_()
         self._reset_buf = self._reset_template(proto, n).share_memory_()
         self._env_fns, self._kwargs = list(env_fns), kwargs
@@ -103,11 +164,17 @@ class SubprocVectorEnv(EnvBase):
             # context for 'loky'"): the workers must start under plain spawn.
             mp.set_start_method("spawn", force=True)
         ctx = mp.get_context("spawn")
-        for s in self._slices:
+        for parts in self._parts:
             parent, child = ctx.Pipe()
             p = ctx.Process(
                 target=_worker,
-                args=(child, self._env_fns[s], self._kwargs, self._step_buf[s], self._reset_buf[s]),
+                args=(
+                    child,
+                    [self._env_fns[r] for r in parts],
+                    self._kwargs,
+                    [self._step_buf[r] for r in parts],
+                    [self._reset_buf[r] for r in parts],
+                ),
                 daemon=True,
             )
             p.start()
@@ -135,30 +202,64 @@ class SubprocVectorEnv(EnvBase):
         td = proto.full_observation_spec.zero()
         td.update(proto.full_done_spec.zero())
         td.update(proto.full_reward_spec.zero())
+        # `truncated` is the envs' own output beside the done spec's entries: without it here
+        # the workers' values would be dropped (TorchRL would fill in all False)
+        td.set("truncated", torch.zeros(n, 1, dtype=torch.bool))
         return td
 
     @staticmethod
     def _reset_template(proto: InProcessVectorEnv, n: int) -> TensorDictBase:
         td = proto.full_observation_spec.zero()
         td.update(proto.full_done_spec.zero())
+        td.set("truncated", torch.zeros(n, 1, dtype=torch.bool))
         return td
 
-    def _call(self, make: Callable[[int, slice], tuple[str, Any]]) -> list[Any]:
+    def _died(self, i: int, e: BaseException) -> WorkerDied:
+        p = self._procs[i]
+        err = WorkerDied(f"env worker {i} (pid {p.pid}) died (exit code {p.exitcode})")
+        err.__cause__ = e
+        return err
+
+    def _call(self, make: Callable[[int, list[slice]], tuple[str, Any]]) -> list[Any]:
         i = 0  # the worker being talked to, for the message
         try:
-            for i, s in enumerate(self._slices):
-                self._conns[i].send(make(i, s))
+            for i, parts in enumerate(self._parts):
+                self._conns[i].send(make(i, parts))
             out = []
             for i, conn in enumerate(self._conns):  # noqa: B007 (i names the worker on failure)
                 out.append(conn.recv())
             return out
         except _DEAD_PIPE as e:
-            p = self._procs[i]
-            raise WorkerDied(f"env worker {i} (pid {p.pid}) died (exit code {p.exitcode})") from e
+            raise self._died(i, e) from e
+
+    # -- double buffering ----------------------------------------------------------------------
+    def send_group(self, g: int, actions: Sequence[int]) -> None:
+        """Start stepping group g (rows `groups[g]`) with `actions`, one per row; the envs that
+        end an episode are reset in the same command."""
+        q = len(actions) // self.workers
+        i = 0
+        try:
+            for i, conn in enumerate(self._conns):
+                conn.send(("step_half", (g, list(actions[i * q : (i + 1) * q]))))
+        except _DEAD_PIPE as e:
+            raise self._died(i, e) from e
+
+    def recv_group(self, g: int) -> tuple[TensorDictBase, TensorDictBase]:
+        """Wait for group g's step (groups are received in the order sent): its rows' next
+        observations, rewards and done flags (a copy), and the shared reset rows, where the
+        envs that were done hold their first observation (read them before the next send)."""
+        i = 0
+        try:
+            for i, conn in enumerate(self._conns):  # noqa: B007 (i names the worker on failure)
+                conn.recv()
+        except _DEAD_PIPE as e:
+            raise self._died(i, e) from e
+        rows = self.groups[g]
+        return self._step_buf[rows].clone(), self._reset_buf[rows]
 
     def _set_seed(self, seed: int | None) -> None:
         base = 0 if seed is None else int(seed)
-        self._call(lambda i, s: ("seed", base + s.start))
+        self._call(lambda i, parts: ("seed", [base + r.start for r in parts]))
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
         mask = None
@@ -169,20 +270,28 @@ class SubprocVectorEnv(EnvBase):
         # reduction (a new segment and a file descriptor per message), some 30 times the
         # cost of a short list's round trip (docs/results/bench).
         flags = None if mask is None else mask.tolist()
-        self._call(lambda i, s: ("reset", None if flags is None else flags[s]))
+        self._call(lambda i, parts: ("reset", None if flags is None else [flags[r] for r in parts]))
         return self._reset_buf.clone()
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         actions = tensordict["action"].reshape(self.num_envs).tolist()
-        self._call(lambda i, s: ("step", actions[s]))
+        self._call(lambda i, parts: ("step", [actions[r] for r in parts]))
         return self._step_buf.clone()
 
     def get_state(self) -> dict:
-        return {"workers": self._call(lambda i, s: ("get_state", None))}
+        """An InProcessVectorEnv state of all envs, in row order."""
+        by_worker = self._call(lambda i, parts: ("get_state", None))
+        pieces = sorted(
+            (r.start, st)
+            for parts, states in zip(self._parts, by_worker, strict=True)
+            for r, st in zip(parts, states, strict=True)
+        )
+        return merge_states([st for _, st in pieces])
 
     def load_state(self, state: dict) -> None:
-        parts = state["workers"]
-        self._call(lambda i, s: ("load_state", parts[i]))
+        """The next full reset restores `state` (from `get_state` under any layout)."""
+        rows = as_row_state(state)
+        self._call(lambda i, parts: ("load_state", [take_rows(rows, r) for r in parts]))
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         for conn in self._conns:

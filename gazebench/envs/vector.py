@@ -55,6 +55,30 @@ def privileged_observations(
     return out
 
 
+def merge_states(states: Sequence[dict]) -> dict:
+    """One `InProcessVectorEnv.get_state()` of the envs of several, in order."""
+    if len(states) == 1:
+        return states[0]
+    return {
+        "envs": [e for st in states for e in st["envs"]],
+        "trackers": [t for st in states for t in st["trackers"]],
+        "seeds": [x for st in states for x in st["seeds"]],
+        "last_obs": np.concatenate([st["last_obs"] for st in states]),
+        "last_info": [i for st in states for i in st["last_info"]],
+    }
+
+
+def take_rows(state: dict, rows: slice) -> dict:
+    """The state of envs `rows` of a `get_state()`."""
+    return {k: state[k][rows] for k in ("envs", "trackers", "seeds", "last_obs", "last_info")}
+
+
+def as_row_state(state: dict) -> dict:
+    """A state of all envs in row order, also from a checkpoint of a worker pool before its
+    state was one (`{"workers": [state of worker 0, ...]}`, each its contiguous rows)."""
+    return merge_states(state["workers"]) if "workers" in state else state
+
+
 class InProcessVectorEnv(EnvBase):
     """N envs in this process, batch_size [N]. Observations are uint8 HxWx3 `pixels`."""
 
@@ -190,8 +214,9 @@ class InProcessVectorEnv(EnvBase):
         }
 
     def load_state(self, state: dict) -> None:
-        """The next full reset() restores `state` instead of starting new episodes."""
-        self._pending_state = state
+        """The next full reset() restores `state` instead of starting new episodes (a state of
+        the same envs under any number of workers)."""
+        self._pending_state = as_row_state(state)
 
     def _restore(self, state: dict) -> None:
         for env, s in zip(self.envs, state["envs"], strict=True):

@@ -1,0 +1,126 @@
+"""PPO's rollouts over a double-buffered worker pool (`env.double_buffer=true`, env.workers > 1).
+
+The pool's envs are two groups, half of each worker's envs in each. The collector sends group
+0's actions, then group 1's; while the workers render group 1 it takes group 0's results, puts
+them through the env's transforms (gaze, frozen features), runs the policy on them and sends
+their next actions, which the workers find queued when they finish group 1; and so on. The
+workers never wait for the main process while it has the other half to work on, and the main
+process's per-step work (transforms, the policy forward, TorchRL's bookkeeping) is hidden
+behind rendering instead of added to it.
+
+What PPO receives is what TorchRL's Collector gives on the same env: a [envs, T] tensordict,
+each row one env's steps in order, with `next` and the reset observations carried into the
+following step where an episode ended. Every action comes from the policy of this rollout:
+the pipeline drains at the rollout's end, before the update. Only the policy's batch is half
+the envs, so the sampled actions differ from lock-step's (the RNG is drawn in two calls), but
+the order is fixed, so a seed gives one run, and a resumed run equals the uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torchrl.envs import EnvBase
+
+# The base env's per-step entries that are not observations: they stay in `next` only.
+_STEP_ONLY = ("reward",)
+
+
+def can_pipeline(env: EnvBase, memory: bool) -> bool:
+    """A pool built with double buffering, and a policy without memory (whose recurrent state
+    moves through the collector's carried step: lock-step keeps that in TorchRL's hands)."""
+    pool = getattr(env, "base_env", env)
+    return bool(getattr(pool, "groups", None)) and not memory
+
+
+class PipelinedCollector:
+    """Iterates rollouts of `frames_per_batch` frames, [envs, T], like TorchRL's Collector with
+    `total_frames=-1`; `shutdown` as the Collector's. `device`: where the policy runs and the
+    rollout is stored (the envs stay on the CPU)."""
+
+    def __init__(
+        self,
+        env: EnvBase,
+        policy: TensorDictModule,
+        frames_per_batch: int,
+        device: torch.device | None = None,
+    ):
+        self.env, self.policy = env, policy
+        self.pool = getattr(env, "base_env", env)
+        self.transform = getattr(env, "transform", None)
+        n = env.batch_size.numel()
+        if frames_per_batch % n:
+            raise ValueError(f"frames_per_batch={frames_per_batch} is not a multiple of {n} envs")
+        self.steps = frames_per_batch // n
+        self.groups: list[slice] = list(self.pool.groups)  # consecutive blocks of rows
+        self.device = device if device is not None and device.type != "cpu" else None
+        self._roots: list[TensorDictBase] | None = None  # each group's current step
+        # torch threads while collecting: the cores the workers leave free, at least one
+        self.threads = max(1, (os.cpu_count() or 1) - self.pool.workers)
+
+    # -- one group's step ------------------------------------------------------------------------
+    def _act(self, g: int) -> None:
+        root = self._roots[g]
+        if self.device is not None:
+            root = self._roots[g] = root.to(self.device)
+        self.policy(root)
+        self.pool.send_group(g, root["action"].reshape(-1).tolist())
+
+    def _receive(self, g: int) -> TensorDictBase:
+        """Group g's step, completed with `next`; the group's next root is carried."""
+        root = self._roots[g]
+        nxt, fresh = self.pool.recv_group(g)
+        if self.transform is not None:
+            nxt = self.transform._step(root, nxt)
+        step = root.set("next", nxt.to(self.device) if self.device is not None else nxt)
+        carried = nxt.exclude(*_STEP_ONLY).clone()  # `next` keeps the step's own values
+        done = nxt["done"].reshape(-1)
+        if bool(done.any()):
+            idx = done.nonzero().squeeze(-1)
+            reset = fresh[idx]
+            if self.transform is not None:
+                reset = self.transform._reset(carried[idx], reset)
+            carried[idx] = reset.select(*carried.keys(True, True))
+        self._roots[g] = carried
+        return step
+
+    # -- rollouts --------------------------------------------------------------------------------
+    def _rollout(self) -> TensorDictBase:
+        if self._roots is None:
+            first = self.env.reset()  # a pending exact-resume state is restored here
+            self._roots = [first[idx] for idx in self.groups]
+        threads = torch.get_num_threads()
+        # The policy runs while the workers render: with the torch threads of the update as
+        # well, the cores are oversubscribed and OpenMP's spinning threads stall the workers.
+        torch.set_num_threads(self.threads)
+        try:
+            return self._collect()
+        finally:
+            torch.set_num_threads(threads)
+
+    def _collect(self) -> TensorDictBase:
+        with torch.no_grad():
+            for g in range(len(self.groups)):
+                self._act(g)
+            rows: list[list[TensorDictBase]] = [[] for _ in self.groups]
+            for t in range(self.steps):
+                for g in range(len(self.groups)):
+                    rows[g].append(self._receive(g))
+                    if t + 1 < self.steps:
+                        self._act(g)
+        return torch.cat([torch.stack(r, dim=1) for r in rows], dim=0)
+
+    def __iter__(self) -> Iterator[TensorDictBase]:
+        while True:
+            yield self._rollout()
+
+    def shutdown(
+        self, timeout: float | None = None, close_env: bool = True, raise_on_error: bool = True
+    ) -> None:
+        self._roots = None
+        if close_env:
+            self.env.close(raise_if_closed=False)
