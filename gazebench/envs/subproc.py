@@ -72,7 +72,10 @@ def _worker(
 
     try:
         while True:
-            cmd, arg = conn.recv()
+            try:
+                cmd, arg = conn.recv()
+            except _DEAD_PIPE:  # the parent is gone, or dropped the pool without close()
+                break
             if cmd == "step":  # arg: each part's actions, as lists of ints
                 for h, actions in enumerate(arg):
                     step(h, actions)
@@ -156,6 +159,9 @@ class SubprocVectorEnv(EnvBase):
         self._conns: list[multiprocessing.connection.Connection] = []
         self._procs: list[Any] = []
         self._start()
+        # EnvBase starts "closed" (only its wrappers open): open, a collector's shutdown and
+        # garbage collection close the workers
+        self.is_closed = False
 
     def _start(self) -> None:
         if mp.get_start_method(allow_none=True) not in (None, "spawn", "fork", "forkserver"):

@@ -117,6 +117,7 @@ class InProcessVectorEnv(EnvBase):
         self._last_obs = np.zeros((n, h, w, c), dtype=np.uint8)
         self._last_info: list[dict] = [{} for _ in range(n)]
         self._pending_state: dict | None = None
+        self.is_closed = False  # EnvBase starts "closed": open, so a collector closes the envs
 
     # -- TorchRL API ---------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
@@ -227,6 +228,8 @@ class InProcessVectorEnv(EnvBase):
         self._last_info = copy.deepcopy(state["last_info"])
 
     def close(self, *, raise_if_closed: bool = True) -> None:
+        if self.is_closed:
+            return
         for env in self.envs:
             env.close()
         super().close(raise_if_closed=raise_if_closed)
