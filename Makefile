@@ -63,7 +63,7 @@ bench: setup ## throughput figures: env vs raw render, PPO vs Stable-Baselines3
 results: setup ## rerun every experiment behind docs/results/ (resumable; about 9 h on 2 cores; ONLY="gaze bench" for some)
 	$(BIN)/python scripts/make_results.py $(if $(ONLY),--only $(ONLY),)
 
-device-check: setup ## on a CUDA machine: train experiment=seed000_full (224 px, ResNet18) briefly, print frames/s
+device-check: setup ## on a CUDA machine: experiment=seed000_full (224 px, ResNet18) frames/s and GPU busy share, workers on all cores, frozen backbone
 	GAZEBENCH=$(BIN)/gazebench scripts/device_check.sh
 
 lint: setup ## ruff check and format check

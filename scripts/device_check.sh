@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
 # The GPU check of the gaze issue: train the seed's full-size setting (experiment=seed000_full:
 # 224 x 224 frames, ResNet18 backbone, weighted fusion of a ResNet18 gaze model) for a few
-# thousand frames on a CUDA device and print its PPO frames/s. Nothing in the tests needs it.
+# thousand frames on a CUDA device and print its PPO frames/s. Then, through
+# `python -m gazebench.bench.gpu_share`, the same setting's frames/s and GPU busy share with env
+# workers on every CPU core (lock-step, and double-buffered: half the envs render while the
+# policy runs on the other half), and with the backbone frozen (Peek-a-bot). Nothing in the
+# tests needs it.
 #
 #   scripts/device_check.sh [frames]        (default 4096; `make device-check` runs it)
 #
@@ -34,3 +38,18 @@ print(f"device-check: train-gaze resnet_heatmap 224px: {g['metrics'].get('time/s
 print(f"device-check: train-ppo seed000_full: {statistics.median(steady):.1f} frames/s "
       f"(median of {len(steady)} updates after the first; {ppo})")
 PY
+
+# Env workers on all cores: the largest divisor of the config's 8 envs up to the core count
+# (lock-step), and half as many workers with 2 envs each (double-buffered).
+cores=$(nproc)
+w=1
+for d in 1 2 4 8; do [ "$d" -le "$cores" ] && w=$d; done
+wdb=$(( w > 1 ? w / 2 : 1 ))
+g="gaze.checkpoint=${gaze#run_dir=}"
+for variant in \
+    "env.workers=$w env.double_buffer=false" \
+    "env.workers=$wdb env.double_buffer=true" \
+    "env.workers=$w env.double_buffer=false backbone.frozen=true"; do
+    # shellcheck disable=SC2086  # the variant is several overrides
+    "$py" -m gazebench.bench.gpu_share --frames "$frames" experiment=seed000_full "$g" $variant
+done

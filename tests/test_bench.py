@@ -17,6 +17,7 @@ def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
         [
             "suite=all",
             "env.resolution=40",
+            "env.num_envs=4",  # 2 a worker over bench.workers=2: the double-buffered contender
             "bench.repeats=1",
             "bench.seconds=0.2",
             "bench.data.frames=40",
@@ -31,6 +32,7 @@ def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
     for line in (
         "env_step_vs_raw_render",
         "ppo_fps_vs_sb3",
+        "ppo_fps_vs_sb3_double_buffer",
         "ppo_fraction_of_compute_limit",
         "ppo_limit_vs_sb3",
         "train_vs_bench",

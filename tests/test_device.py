@@ -95,3 +95,32 @@ def test_eval_on_cuda_here_exits_2(capsys, runs_dir, tmp_path):
     assert cli.main(["eval", f"checkpoint={bad}", "device=cuda"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "device=cuda: this machine has no CUDA device" in err
+
+
+def test_gpu_share_counts_the_union_of_device_intervals():
+    """bench/gpu_share.py: the GPU's busy time is the union of its kernels' intervals (streams
+    overlap), and only device-side events count."""
+    from types import SimpleNamespace
+
+    from torch.autograd import DeviceType
+
+    from gazebench.bench.gpu_share import busy_us, device_intervals
+
+    assert busy_us([(0, 10), (5, 12), (20, 25), (21, 22)]) == 17
+    assert busy_us([]) == 0
+
+    def ev(kind, lo, hi):
+        return SimpleNamespace(device_type=kind, time_range=SimpleNamespace(start=lo, end=hi))
+
+    events = [ev(DeviceType.CPU, 0, 100), ev(DeviceType.CUDA, 10, 20), ev(DeviceType.CUDA, 15, 30)]
+    assert device_intervals(events) == [(10.0, 20.0), (15.0, 30.0)]
+    assert busy_us(device_intervals(events)) == 20
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the refusal without CUDA")
+def test_gpu_share_without_cuda_exits_2_with_one_line(capsys):
+    from gazebench.bench.gpu_share import main
+
+    assert main(["experiment=seed000_full"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no CUDA device" in err[0]

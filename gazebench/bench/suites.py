@@ -195,26 +195,52 @@ def _vector_rate(cfg: DictConfig, workers: int, double_buffer: bool, seconds: fl
 def ppo_fps(cfg: DictConfig, frames: int, log_dir: Path) -> float:
     """gazebench PPO training frames/s (env, gaze source, rollout, GAE, updates), after a
     warm-up update that pays for oneDNN primitive creation and the allocator."""
+    train_once(cfg, int(cfg.env.num_envs) * int(cfg.algo.rollout_steps), log_dir)
+    return train_once(cfg, frames, log_dir)
+
+
+def train_once(
+    cfg: DictConfig,
+    frames: int,
+    log_dir: Path,
+    device: torch.device | None = None,
+    around: Callable[[], Any] | None = None,
+) -> float:
+    """Frames/s of `ppo.train` on a fresh env and actor-critic of `cfg` (on `device`), timed
+    from the first rollout to the last update; `around()` gives a context manager to run the
+    timed part in (bench/gpu_share.py's profiler)."""
+    import contextlib
+
     from gazebench.algos import ppo
     from gazebench.algos.ppo_env import make_ppo_env
     from gazebench.models.factory import make_actor_critic, make_frozen_features
     from gazebench.runtime.metrics_log import MetricLogger
 
-    def once(total: int) -> float:
-        torch.manual_seed(int(cfg.seed))
-        frozen = make_frozen_features(cfg)
-        env = make_ppo_env(cfg, seed=int(cfg.seed), frozen=frozen)
-        ac = make_actor_critic(cfg, int(env.action_spec.space.n), frozen=frozen)
-        opt = ppo.make_optimizer(ac.parameters(), cfg.algo)
-        with MetricLogger(log_dir, tensorboard=False) as logger:
+    torch.manual_seed(int(cfg.seed))
+    frozen = make_frozen_features(cfg, device=device)
+    env = make_ppo_env(cfg, seed=int(cfg.seed), device=device or "cpu", frozen=frozen)
+    ac = make_actor_critic(cfg, int(env.action_spec.space.n), device=device, frozen=frozen)
+    opt = ppo.make_optimizer(ac.parameters(), cfg.algo)
+    with MetricLogger(log_dir, tensorboard=False) as logger:
+        with around() if around is not None else contextlib.nullcontext():
             start = time.perf_counter()
-            ppo.train(env, ac, cfg.algo, total, logger, ppo.PPOState(), opt, lambda s: None, 10**9)
+            ppo.train(
+                env,
+                ac,
+                cfg.algo,
+                frames,
+                logger,
+                ppo.PPOState(),
+                opt,
+                lambda s: None,
+                10**9,
+                device=device,
+            )
+            if device is not None and device.type == "cuda":
+                torch.cuda.synchronize(device)
             elapsed = time.perf_counter() - start
-        env.close()
-        return total / elapsed
-
-    once(int(cfg.env.num_envs) * int(cfg.algo.rollout_steps))
-    return once(frames)
+    env.close()
+    return frames / elapsed
 
 
 def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
@@ -384,10 +410,15 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
 
     # The two contenders interleaved, bench.repeats rounds, medians with their ranges: the VM's
     # speed drifts over minutes, and one after the other would put the drift into the ratio.
-    runs: dict[str, list[float]] = {"ours": [], "sb3": []}
+    # A third contender where the pool can double-buffer: the same work over bench.workers
+    # env workers, rendering one half of the envs while the policy runs on the other.
+    buffered = _double_buffered(cfg)
+    runs: dict[str, list[float]] = {"ours": [], "sb3": [], **({"db": []} if buffered else {})}
     for i in range(max(1, int(cfg.bench.repeats))):
         runs["ours"].append(ppo_fps(cfg, frames, run_dir / f"gazebench_ppo_{i}"))
         runs["sb3"].append(_sb3_fps(cfg, frames, frames_per_update))
+        if buffered is not None:
+            runs["db"].append(ppo_fps(buffered, frames, run_dir / f"gazebench_ppo_db_{i}"))
     ours, sb3 = (statistics.median(runs[k]) for k in ("ours", "sb3"))
     vec = str(cfg.bench.sb3_vec_env)
 
@@ -395,7 +426,15 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         r = runs[key]
         return f"(median of {len(r)}: {min(r):.1f}-{max(r):.1f})"
 
-    _say(f"ppo: gazebench PPO (TorchRL)           {ours:8.1f} frames/s {rng('ours')}")
+    _say(
+        f"ppo: gazebench PPO (TorchRL), {cfg.env.workers} worker(s) {ours:8.1f} frames/s {rng('ours')}"
+    )
+    db = statistics.median(runs["db"]) if buffered is not None else None
+    if buffered is not None:
+        _say(
+            f"ppo: gazebench PPO, {buffered.env.workers} workers double-buffered "
+            f"{db:8.1f} frames/s {rng('db')}"
+        )
     _say(f"ppo: Stable-Baselines3 PPO (CnnPolicy, {vec} vec env) {sb3:8.1f} frames/s {rng('sb3')}")
     serial, parallel, parts = _compute_limit(cfg)
     workers = int(cfg.env.workers)
@@ -414,6 +453,8 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     train_fps = _train_run_fps(cfg, run_dir / "train_ppo_run")
     _say(f"ppo: gazebench train-ppo, same config   {train_fps:8.1f} frames/s (its summary.json)")
     _say(f"ppo_fps_vs_sb3={ours / sb3:.3f}")
+    if db is not None:
+        _say(f"ppo_fps_vs_sb3_double_buffer={db / sb3:.3f}")
     _say(f"ppo_limit_vs_sb3={parallel / sb3:.3f}")
     _say(f"ppo_fraction_of_compute_limit={ours / parallel:.3f}")
     _say(f"train_vs_bench={train_fps / ours:.3f}")
@@ -424,6 +465,15 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         "bench/gazebench_ppo_fps_runs": runs["ours"],
         "bench/sb3_ppo_fps": sb3,
         "bench/sb3_ppo_fps_runs": runs["sb3"],
+        **(
+            {
+                "bench/gazebench_ppo_fps_double_buffer": db,
+                "bench/gazebench_ppo_fps_double_buffer_runs": runs["db"],
+                "bench/ppo_fps_vs_sb3_double_buffer": db / sb3,
+            }
+            if db is not None
+            else {}
+        ),
         "bench/ppo_fps_vs_sb3": ours / sb3,
         "bench/compute_limit_fps": parallel,
         "bench/compute_limit_serial_fps": serial,
@@ -431,6 +481,21 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         "bench/ppo_fraction_of_compute_limit": ours / parallel,
         **{f"bench/limit_{k}": v for k, v in parts.items()},
     }
+
+
+def _double_buffered(cfg: DictConfig) -> DictConfig | None:
+    """`cfg` over bench.workers double-buffered env workers, or None where that layout is the
+    config's own or cannot double-buffer (an odd number of envs a worker, a memory policy)."""
+    workers, n = int(cfg.bench.workers), int(cfg.env.num_envs)
+    memory = str(OmegaConf.select(cfg, "policy.memory", default="none") or "none") != "none"
+    if memory or n % workers or (n // workers) % 2:
+        return None
+    if int(cfg.env.workers) == workers and bool(cfg.env.get("double_buffer", False)):
+        return None
+    with open_dict(cfg):
+        out = cfg.copy()
+        out.env.workers, out.env.double_buffer = workers, True
+    return out
 
 
 def _train_run_fps(cfg: DictConfig, out_dir: Path) -> float:
