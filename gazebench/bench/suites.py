@@ -221,6 +221,9 @@ def train_once(
     env = make_ppo_env(cfg, seed=int(cfg.seed), device=device or "cpu", frozen=frozen)
     ac = make_actor_critic(cfg, int(env.action_spec.space.n), device=device, frozen=frozen)
     opt = ppo.make_optimizer(ac.parameters(), cfg.algo)
+    # The first reset opens every env's GL context: a run's start-up, which its summary.json
+    # fps leaves out too (train_vs_bench); the SB3 contender pays it before its clock as well.
+    env.reset()
     with MetricLogger(log_dir, tensorboard=False) as logger:
         with around() if around is not None else contextlib.nullcontext():
             start = time.perf_counter()
@@ -560,6 +563,7 @@ def sb3_ppo(cfg: DictConfig, vec_env: str = "dummy"):
 def _sb3_fps(cfg: DictConfig, frames: int, warmup: int) -> float:
     def run(total: int) -> float:
         model = sb3_ppo(cfg, str(cfg.bench.sb3_vec_env))
+        model.get_env().reset()  # the envs' GL contexts open outside the clock, as ours
         start = time.perf_counter()
         model.learn(total_timesteps=total)
         elapsed = time.perf_counter() - start
