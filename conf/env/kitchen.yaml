@@ -3,9 +3,10 @@
 # 16 (the seed used 4): more layouts per update; docs/results/learning.
 num_envs: 16
 workers: 1
-# With workers > 1: half of each worker's envs render while the main process runs the policy
-# on the other half (envs/subproc.py). Needs an even number of envs a worker and a policy
-# without memory; otherwise lock-step. false = lock-step always (bench env measures both).
+# true: each worker's envs are two halves; the workers render one while this process runs the
+# policy on the other (envs/subproc.py, algos/pipeline.py). With workers: 1 that is one worker
+# process. Needs an even number of envs a worker and a policy without memory (else lock-step).
+# Off by default: on 2 cores it speeds env stepping (bench env) but not PPO (docs/results/bench).
 double_buffer: false
 resolution: 84            # square frames; env.width/env.height override it for wide ones
 width: null               # null = resolution; e.g. 1024 x 128 for detectors (Peek-a-bot)
