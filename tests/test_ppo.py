@@ -62,13 +62,21 @@ def test_tiny_run_writes_summary_metrics_and_two_checkpoints(tiny_cfg):
     assert (run_dir / "tb").is_dir() and any((run_dir / "tb").iterdir())
 
 
-def test_resume_matches_uninterrupted_run(tiny_cfg):
-    full = tiny_cfg(sub="full")
+@pytest.mark.parametrize(
+    "layout",
+    [
+        pytest.param([], id="in-process"),
+        # one worker process, double-buffered (PipelinedCollector): spawn, so `make test-slow`
+        pytest.param(["env.double_buffer=true"], id="double-buffered", marks=pytest.mark.slow),
+    ],
+)
+def test_resume_matches_uninterrupted_run(tiny_cfg, layout):
+    full = tiny_cfg(layout, sub="full")
     train_ppo.run(full)
     full_dir = Path(full.paths.output_dir)
-    first = tiny_cfg(["train.total_frames=128"], sub="first")
+    first = tiny_cfg(["train.total_frames=128", *layout], sub="first")
     train_ppo.run(first)
-    resumed = tiny_cfg([f"resume={first.paths.output_dir}"], sub="resumed")
+    resumed = tiny_cfg([f"resume={first.paths.output_dir}", *layout], sub="resumed")
     metrics = train_ppo.run(resumed)
     _assert_same_weights(_weights(full_dir), _weights(Path(resumed.paths.output_dir)))
     assert _metrics_close(metrics, json.loads((full_dir / "summary.json").read_text())["metrics"])
