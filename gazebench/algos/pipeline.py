@@ -1,4 +1,4 @@
-"""PPO's rollouts over a double-buffered worker pool (`env.double_buffer=true`, env.workers > 1).
+"""PPO's rollouts over a double-buffered worker pool (`env.double_buffer=true`).
 
 The pool's envs are two groups, half of each worker's envs in each. The collector sends group
 0's actions, then group 1's; while the workers render group 1 it takes group 0's results, puts

@@ -25,6 +25,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.envs.factory import (
+    double_buffer,
     env_kwargs,
     make_single_env,
     make_vector_env,
@@ -491,13 +492,13 @@ def _double_buffered(cfg: DictConfig) -> DictConfig | None:
     config's own or cannot double-buffer (an odd number of envs a worker, a memory policy)."""
     workers, n = int(cfg.bench.workers), int(cfg.env.num_envs)
     memory = str(OmegaConf.select(cfg, "policy.memory", default="none") or "none") != "none"
-    if memory or n % workers or (n // workers) % 2:
-        return None
     if int(cfg.env.workers) == workers and bool(cfg.env.get("double_buffer", False)):
         return None
     with open_dict(cfg):
         out = cfg.copy()
         out.env.workers, out.env.double_buffer = workers, True
+    if memory or n % workers or not double_buffer(out.env, n, workers):
+        return None
     return out
 
 

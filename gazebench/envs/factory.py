@@ -101,14 +101,16 @@ def double_buffer(env_cfg: DictConfig, num_envs: int, workers: int) -> bool:
     `env.double_buffer` (false in configs recorded before it existed, so their runs resume as
     they ran) and an even number of envs a worker; otherwise lock-step. With workers=1 it means
     one worker process rendering while this process runs the policy."""
-    want = bool(OmegaConf.select(env_cfg, "double_buffer", default=False))
-    if want and (num_envs // workers) % 2:
+    if not OmegaConf.select(env_cfg, "double_buffer", default=False):
+        return False
+    if (num_envs // workers) % 2:
         log.info(
             "env.double_buffer: %d envs over %d workers is an odd number a worker; lock-step",
             num_envs,
             workers,
         )
-    return want and (num_envs // workers) % 2 == 0
+        return False
+    return True
 
 
 def make_vector_env(

@@ -220,46 +220,50 @@ class SubprocVectorEnv(EnvBase):
         td.set("truncated", torch.zeros(n, 1, dtype=torch.bool))
         return td
 
-    def _died(self, i: int, e: BaseException) -> WorkerDied:
+    def _died(self, i: int) -> WorkerDied:
         p = self._procs[i]
-        err = WorkerDied(f"env worker {i} (pid {p.pid}) died (exit code {p.exitcode})")
-        err.__cause__ = e
-        return err
+        return WorkerDied(f"env worker {i} (pid {p.pid}) died (exit code {p.exitcode})")
 
-    def _call(self, make: Callable[[int, list[slice]], tuple[str, Any]]) -> list[Any]:
+    def _send(self, messages: Sequence[tuple[str, Any]]) -> None:
+        """One message to each worker, in worker order."""
         i = 0  # the worker being talked to, for the message
         try:
-            for i, parts in enumerate(self._parts):
-                self._conns[i].send(make(i, parts))
-            out = []
+            for i, (conn, message) in enumerate(zip(self._conns, messages, strict=True)):  # noqa: B007
+                conn.send(message)
+        except _DEAD_PIPE as e:
+            raise self._died(i) from e
+
+    def _recv(self) -> list[Any]:
+        """One reply from each worker, in worker order."""
+        i, out = 0, []
+        try:
             for i, conn in enumerate(self._conns):  # noqa: B007 (i names the worker on failure)
                 out.append(conn.recv())
-            return out
         except _DEAD_PIPE as e:
-            raise self._died(i, e) from e
+            raise self._died(i) from e
+        return out
+
+    def _call(self, make: Callable[[int, list[slice]], tuple[str, Any]]) -> list[Any]:
+        self._send([make(i, parts) for i, parts in enumerate(self._parts)])
+        return self._recv()
 
     # -- double buffering ----------------------------------------------------------------------
     def send_group(self, g: int, actions: Sequence[int]) -> None:
         """Start stepping group g (rows `groups[g]`) with `actions`, one per row; the envs that
         end an episode are reset in the same command."""
-        q = len(actions) // self.workers
-        i = 0
-        try:
-            for i, conn in enumerate(self._conns):
-                conn.send(("step_half", (g, list(actions[i * q : (i + 1) * q]))))
-        except _DEAD_PIPE as e:
-            raise self._died(i, e) from e
+        start = self.groups[g].start
+        self._send(
+            [
+                ("step_half", (g, list(actions[r.start - start : r.stop - start])))
+                for r in (parts[g] for parts in self._parts)
+            ]
+        )
 
     def recv_group(self, g: int) -> tuple[TensorDictBase, TensorDictBase]:
         """Wait for group g's step (groups are received in the order sent): its rows' next
         observations, rewards and done flags (a copy), and the shared reset rows, where the
         envs that were done hold their first observation (read them before the next send)."""
-        i = 0
-        try:
-            for i, conn in enumerate(self._conns):  # noqa: B007 (i names the worker on failure)
-                conn.recv()
-        except _DEAD_PIPE as e:
-            raise self._died(i, e) from e
+        self._recv()
         rows = self.groups[g]
         return self._step_buf[rows].clone(), self._reset_buf[rows]
 
