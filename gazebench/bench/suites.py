@@ -122,14 +122,16 @@ def bench_env(cfg: DictConfig) -> dict[str, float]:
     }
     if workers == 1:
         del modes["lock-step"]
+    # one number of envs for every layout: a multiple of 2 per worker (double buffering)
+    n_envs = 2 * workers * max(1, int(cfg.env.num_envs) // (2 * workers))
     rates: dict[str, list[float]] = {m: [] for m in modes}
     for _ in range(int(cfg.bench.repeats)):
         for mode, (w, db) in modes.items():
-            rates[mode].append(_vector_rate(cfg, w, db, float(cfg.bench.seconds)))
+            rates[mode].append(_vector_rate(cfg, n_envs, w, db, float(cfg.bench.seconds)))
     batch = {m: statistics.median(r) for m, r in rates.items()}
     for mode, (w, _) in modes.items():
         _say(
-            f"env: {int(cfg.env.num_envs)} envs, {w} worker(s), {mode:<15} "
+            f"env: {n_envs} envs, {w} worker(s), {mode:<15} "
             f"{batch[mode]:8.0f} steps/s (range {min(rates[mode]):.0f}-{max(rates[mode]):.0f})"
         )
     lock = batch.get("lock-step", batch["1 worker"])
@@ -164,8 +166,10 @@ class _UniformPolicy(torch.nn.Module):
         return action, logp, torch.zeros(action.shape[0], 1)
 
 
-def _vector_rate(cfg: DictConfig, workers: int, double_buffer: bool, seconds: float) -> float:
-    """Env steps/s of rollout collection (env.num_envs x algo.rollout_steps a batch) with a
+def _vector_rate(
+    cfg: DictConfig, num_envs: int, workers: int, double_buffer: bool, seconds: float
+) -> float:
+    """Env steps/s of rollout collection (num_envs x algo.rollout_steps a batch) with a
     uniform-random policy, through the collector PPO would use for this layout."""
     from tensordict.nn import TensorDictModule
 
@@ -175,8 +179,7 @@ def _vector_rate(cfg: DictConfig, workers: int, double_buffer: bool, seconds: fl
         env_cfg = cfg.env.copy()
         env_cfg.workers = workers
         env_cfg.double_buffer = double_buffer
-        if env_cfg.num_envs % (workers * (2 if double_buffer else 1)):
-            env_cfg.num_envs = workers * 2 * max(1, env_cfg.num_envs // (2 * workers))
+        env_cfg.num_envs = num_envs
     env = make_vector_env(env_cfg, cfg.reward, seed=int(cfg.seed))
     policy = TensorDictModule(
         _UniformPolicy(int(env.action_spec.space.n)),
