@@ -96,15 +96,18 @@ def test_default_tgaze_run_learns_to_find_hard_states(tmp_path):
 
 
 @pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
-def test_the_default_synthetic_set_has_enough_hard_states_to_learn_from(tmp_path):
-    """conf/dataset/atari_head.yaml's synthetic set, split as train-gaze and train-tagil split
-    it: over 100 hard states in train, and more training frames than validation frames."""
+@pytest.mark.parametrize("game", ["Breakout", "MsPacman"])
+def test_the_default_synthetic_set_has_enough_hard_states_to_learn_from(tmp_path, game):
+    """conf/dataset/atari_head.yaml's synthetic set of each game, split as train-gaze and
+    train-tagil split it: over 100 hard states in train, and more training frames than
+    validation frames."""
     from conftest import make_cfg
 
     from gazebench.gaze.data.atari_head import AtariHeadDataset, split_trials
     from gazebench.gaze.data.atari_synth import synthetic_root
 
-    cfg = make_cfg("train_gaze", ["gaze_model=tgaze", "dataset=atari_head"], tmp_path / "run")
+    overrides = ["gaze_model=tgaze", "dataset=atari_head", f"dataset.game={game}"]
+    cfg = make_cfg("train_gaze", overrides, tmp_path / "run")
     d = cfg.dataset
     root = synthetic_root(d.synth, int(d.synth.seed), tmp_path / "cache")
     with AtariHeadDataset(root, str(d.game)) as ds:

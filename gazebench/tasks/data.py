@@ -56,7 +56,8 @@ def _validate_atari_head_synth(cfg: DictConfig) -> None:
             f"game={cfg.game!r}: has no synthetic demonstrator; choose one of {', '.join(games)}"
         )
     require_int(cfg, "trials", minimum=1)
-    require_int(cfg, "frames", minimum=1)
+    if cfg.frames is not None:  # null: the game's default
+        require_int(cfg, "frames", minimum=1)
     require_int(cfg, "frameskip", minimum=1)
     require_number(cfg, "repeat_action_probability", 0.0, 1.0)
     require_bool(cfg, "as_zip")

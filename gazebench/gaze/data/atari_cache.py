@@ -356,7 +356,8 @@ def validate_atari_head_config(cfg: Any, min_resolution: int, key: str = "datase
             f"{key}.synth.trials={trials}: a synthetic set needs >= {_MIN_SYNTH_TRIALS} trials "
             "for a train/val split by load_trial chains (trial 2 continues trial 1)"
         )
-    require_int(cfg, f"{key}.synth.frames", minimum=1)
+    if OmegaConf.select(cfg, f"{key}.synth.frames") is not None:  # null: the game's default
+        require_int(cfg, f"{key}.synth.frames", minimum=1)
     require_int(cfg, f"{key}.synth.frameskip", minimum=1)
     require_int(cfg, f"{key}.synth.seed")
     require_number(cfg, f"{key}.synth.repeat_action_probability", 0.0, 1.0)

@@ -230,6 +230,11 @@ class MsPacmanDemonstrator:
 
 _DEMONSTRATORS = {"breakout": BreakoutDemonstrator, "mspacman": MsPacmanDemonstrator}
 _TRIAL_BASE = {"breakout": 150, "mspacman": 155}
+# Decisions per trial where `frames` is not given: enough that the default 6 trials' training
+# chains (5 of them) hold over 100 hard states. At 500 a trial (seed 0), Breakout's hold 185
+# (7.4 %) but MsPacman's only 83 (3.3 %: its demonstrator meets fewer hard states); at 800,
+# MsPacman's hold 190 of 4,005 (4.7 %; its validation trial 19 of 801).
+DEFAULT_FRAMES = {"breakout": 500, "mspacman": 800}
 _SUBJECTS = ("RZ", "KM", "JAW", "ZL")
 _MONTHS = ("Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec")
 
@@ -237,6 +242,11 @@ _MONTHS = ("Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct",
 def synth_games() -> list[str]:
     """Games that have a scripted demonstrator."""
     return ["Breakout", "MsPacman"]
+
+
+def default_frames(game: str) -> int:
+    """Decisions per trial of a game's default synthetic set (DEFAULT_FRAMES)."""
+    return DEFAULT_FRAMES[normalise_game_name(game)]
 
 
 def reaction_time_ms(difficulty: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -400,7 +410,7 @@ def write_atari_head_synth(
     out_dir: str | os.PathLike,
     game: str = "Breakout",
     trials: int = 2,
-    frames: int = 300,
+    frames: int | None = None,
     seed: int = 0,
     frameskip: int = 4,
     repeat_action_probability: float = 0.0,
@@ -411,13 +421,15 @@ def write_atari_head_synth(
 
     `out_dir` gets `meta_data.csv` (rows of other games already there are kept) and the game's
     `<game>/` folder, or `<game>.zip` with `as_zip`. Sticky actions default to off so that the
-    recorded action is the executed one. Same arguments, same bytes.
+    recorded action is the executed one. `frames=None`: the game's default (DEFAULT_FRAMES).
+    Same arguments, same bytes.
     """
     key = normalise_game_name(game)
     if key not in _DEMONSTRATORS:
         raise ValueError(
             f"no synthetic demonstrator for game {game!r}; games with one: {', '.join(synth_games())}"
         )
+    frames = DEFAULT_FRAMES[key] if frames is None else frames
     if trials < 1 or frames < 1:
         raise ValueError(f"trials and frames must be >= 1, got trials={trials}, frames={frames}")
     root = Path(out_dir)
@@ -549,6 +561,9 @@ def synthetic_root(node: Any, seed: int, cache_dir: str | os.PathLike) -> Path:
 
     values = {k: node[k] for k in _SYNTH_CONTENT_KEYS if k in node and node[k] is not None}
     values["game"] = normalise_game_name(str(values.get("game", "Breakout")))
+    # a null `frames` is the game's default, named as such so that both spellings share a set
+    values["frames"] = values.get("frames", DEFAULT_FRAMES.get(values["game"]))
+    values = {k: values[k] for k in _SYNTH_CONTENT_KEYS if k in values}
     key = "-".join(f"{k}{v}" for k, v in values.items()) + f"-seed{int(seed)}-v{SYNTH_VERSION}"
     root = Path(cache_dir) / "atari_head_synth" / key
     if (root / META_FILE).is_file():
