@@ -27,7 +27,7 @@ loss: ${gaze_model.default_loss}  # image models: mse (the seed's) | kl; agil an
 # tgaze: temporal (its default) | feature | none (see gazebench/gaze/train.py); others: none
 smote: ${oc.select:gaze_model.default_smote,none}
 gaze_train:
-  epochs: ${oc.select:gaze_model.default_epochs,10}  # the model may set its own (fast_heatmap: 20)
+  epochs: ${oc.select:gaze_model.default_epochs,10}  # the model may set its own (fast_heatmap: 60)
   batch_size: 32
   lr: 1.0e-3
   weight_decay: 0.0       # L2 on all weights (the difficulty head has its own below)

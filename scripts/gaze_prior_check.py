@@ -1,5 +1,7 @@
-"""Train vs held-out AUC-Judd of a train-gaze run, and the effect of mixing a centre prior
-(the training set's mean map) into its predictions (docs/results/gaze, "This round").
+"""Train vs held-out AUC-Judd of a train-gaze run, the effect of mixing a centre prior (the
+training set's mean map) into its predictions or blurring them, and where the held-out gap to
+the observer's ceiling lies: views with the target in sight and views without it
+(docs/results/gaze).
 
     python scripts/gaze_prior_check.py runs/train-gaze/<run>   # a run that wrote kitchen_gaze/
 """
@@ -7,11 +9,14 @@
 from __future__ import annotations
 
 import argparse
+import csv
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
+from gazebench.gaze.data.kitchen_gaze import read_observer_maps
 from gazebench.gaze.data.salicon import SaliconDataset
 from gazebench.gaze.metrics import auc_judd, cc
 from gazebench.gaze.models import from_checkpoint
@@ -51,6 +56,29 @@ def main() -> None:
             f"  {float(cc(mv, hv).mean()):6.3f}"
         )
     print(f"the prior alone, val AUC-Judd: {np.nanmean(auc_judd(prior.expand_as(pv), fv)):.3f}")
+    for sigma in (1.0, 2.0, 4.0):
+        blurred = torch.from_numpy(
+            np.stack([cv2.GaussianBlur(m, (0, 0), sigma) for m in pv.numpy()])
+        )
+        print(
+            f"blurred (sigma {sigma:g} px), val AUC-Judd: {np.nanmean(auc_judd(blurred, fv)):.3f}"
+        )
+    # the gap to the observer's own density, split by whether the target is in view
+    root = args.run / "kitchen_gaze"
+    val = SaliconDataset(root, "val", use_maps=True, resolution=res, sigma_px=19.0)
+    maps = read_observer_maps(val)
+    if maps is None:
+        return
+    with open(root / "kitchen_gaze.csv", newline="") as f:
+        visible = {r["name"]: float(r["target_visible_fraction"]) > 0 for r in csv.DictReader(f)}
+    seen = np.array([visible[p.stem] for p in val.image_paths])
+    ours, ceiling = auc_judd(pv, fv).numpy(), auc_judd(maps[0][:, 0].float(), fv).numpy()
+    print("views               n  val_auc_judd  observer_ceiling")
+    for name, rows in (("target in view", seen), ("target not in view", ~seen)):
+        print(
+            f"{name:<18} {int(rows.sum()):3d}  {np.nanmean(ours[rows]):12.3f}"
+            f"  {np.nanmean(ceiling[rows]):16.3f}"
+        )
 
 
 if __name__ == "__main__":

@@ -14,3 +14,5 @@ use_maps: true            # prefer maps/ where present
 generate:
   n: 1000                 # images, train + val (the `data kitchen-gaze` default is 200): 5x the
                           # data lifts CC 0.46 -> 0.53 with kl (docs/results/gaze)
+  layouts: 100            # 80 train and 20 val kitchens (the `data kitchen-gaze` default: 8);
+                          # against 6 and 2, CC +0.05 on held-out kitchens, seeds 0-2 (docs/results/gaze)

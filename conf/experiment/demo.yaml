@@ -20,6 +20,10 @@ algo:
 dataset:
   generate:
     n: 240
+    # 8 kitchens, not train-gaze's 100: with 192 training views and 4 epochs the demo's model
+    # scores AUC-Judd 0.735 / CC 0.393 with 8 and 0.708 / 0.322 with 100 (2 views a kitchen),
+    # each on its own held-out kitchens
+    layouts: 8
 gaze_train:
   epochs: 4
 train:
