@@ -123,7 +123,7 @@ STEPS: dict[str, Step] = {
     ),
     "tagil": Step(
         "tagil",
-        3.0,
+        4.5,
         [
             # Table 1 at 10 seeds: the gaze study; its policy grid cut to one BC epoch
             _ablate(
@@ -143,6 +143,16 @@ STEPS: dict[str, Step] = {
                 "ablation=tagil",
                 "ablation.seeds=3",
                 "dataset.game=Breakout",
+                _tagil_base("bc.epochs=80"),
+                TAGIL_GAZE_BASE,
+            ),
+            # both tables on MsPacman, 3 seeds, the same 80-epoch cap
+            _ablate(
+                "tagil_mspacman3",
+                "mspacman_3seeds",
+                "ablation=tagil",
+                "ablation.seeds=3",
+                "dataset.game=MsPacman",
                 _tagil_base("bc.epochs=80"),
                 TAGIL_GAZE_BASE,
             ),
