@@ -53,6 +53,9 @@ class Command:
     kind: str = "plain"
     name: str = ""
     out: str = ""  # the docs/results sub-folder its files go to ("" = the step's folder)
+    # an ablate that a preset's check may stop (the tagil difficulty-head guard): where it
+    # does, `gazebench report` tabulates its finished runs, and those tables are the result
+    may_stop: bool = False
 
 
 @dataclass
@@ -147,14 +150,21 @@ STEPS: dict[str, Step] = {
                 TAGIL_GAZE_BASE,
             ),
             # both tables on MsPacman, 3 seeds, the same 80-epoch cap
-            _ablate(
+            # (its seed-2 T-Gaze head fails the collapse check, which stops it after Table 1)
+            Command(
+                [
+                    "ablate",
+                    "name=tagil_mspacman3",
+                    "ablation=tagil",
+                    "ablation.seeds=3",
+                    "dataset.game=MsPacman",
+                    _tagil_base("bc.epochs=80"),
+                    TAGIL_GAZE_BASE,
+                ],
+                "ablate",
                 "tagil_mspacman3",
                 "mspacman_3seeds",
-                "ablation=tagil",
-                "ablation.seeds=3",
-                "dataset.game=MsPacman",
-                _tagil_base("bc.epochs=80"),
-                TAGIL_GAZE_BASE,
+                may_stop=True,
             ),
         ],
     ),
@@ -178,8 +188,9 @@ def machine() -> dict:
     return machine_info()
 
 
-def run_gazebench(args: list[str], log: Path, env: dict) -> str:
-    """Run one gazebench command (its output to `log`); return its run dir."""
+def run_gazebench(args: list[str], log: Path, env: dict, check: bool = True) -> str:
+    """Run one gazebench command (its output to `log`); return its run dir ("" where it failed
+    and `check` is false)."""
     log.parent.mkdir(parents=True, exist_ok=True)
     with log.open("a") as f:
         f.write(f"\n$ gazebench {' '.join(args)}\n")
@@ -187,6 +198,8 @@ def run_gazebench(args: list[str], log: Path, env: dict) -> str:
         p = subprocess.run([*GAZEBENCH, *args], stdout=subprocess.PIPE, stderr=f, text=True,
                            cwd=ROOT, env=env)  # fmt: skip
         f.write(p.stdout)
+    if p.returncode and not check:
+        return ""
     if p.returncode:
         raise SystemExit(
             f"make results: failed ({p.returncode}): gazebench {' '.join(args)}; see {log}"
@@ -212,7 +225,13 @@ def run_command(cmd: Command, runs: Path, log: Path, env: dict, extra: list[str]
             return dirs[-1]
         if dirs:  # stopped: finish it (its finished runs are kept)
             args = ["ablate", f"resume={dirs[-1]}", f"paths.runs_dir={runs}"]
-    out = run_gazebench(args, log, env)
+    out = run_gazebench(args, log, env, check=not cmd.may_stop)
+    if not out and cmd.may_stop:  # stopped by a check: report what finished
+        stopped = _named(runs, "ablate", cmd.name)[-1]
+        report = Path(run_gazebench(["report", str(stopped), f"paths.runs_dir={runs}"], log, env))
+        for f in stopped.glob("ablate.json"):
+            shutil.copy2(f, report / f.name)
+        return report
     return Path(out) if out else None
 
 

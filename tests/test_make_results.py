@@ -47,3 +47,24 @@ def test_a_step_runs_copies_its_tables_and_is_skipped_when_rerun(tmp_path, capsy
     capsys.readouterr()
     assert make_results.main(args) == 0
     assert "done before" in capsys.readouterr().out
+
+
+@pytest.mark.slow  # a tiny tagil ablation stopped by its check, then report: 1-2 min
+def test_an_ablation_stopped_by_its_check_is_reported_from_its_finished_runs(tmp_path, capsys):
+    """A `may_stop` ablate that the tagil preset's collapse check stops (an impossible ratio
+    here) does not fail the step: `gazebench report` tabulates the runs that finished, and
+    those tables and the ablation's ablate.json are copied."""
+    impossible = "ablation.studies.gaze.base=['dataset=atari_head','difficulty.min_predicted_hard_ratio=1000']"
+    args = ["ablate", "name=stops", "ablation=tagil", "ablation.seeds=1", "ablate.jobs=1"]
+    args += [impossible, "overrides=['debug=tiny']"]
+    step = make_results.Step(
+        "stops", 0.1, [make_results.Command(args, "ablate", "stops", "", True)]
+    )
+    work, docs = tmp_path / "work", tmp_path / "docs"
+    make_results.run_step("stops", step, work, docs, [], force=False)
+    out = docs / "stops"
+    for name in ("ablation_gaze.md", "runs_gaze.csv", "ablate.json"):
+        assert (out / name).is_file(), name
+    rows = (out / "runs_gaze.csv").read_text().splitlines()
+    assert len(rows) == 2 and ",agil," in rows[1]  # the agil run finished; tgaze's was stopped
+    assert json.loads((out / "ablate.json").read_text())["ablation"] == "tagil"
