@@ -96,6 +96,22 @@ STEPS: dict[str, Step] = {
         1.5,
         script=["scripts/learning_results.py", "--seeds", "0", "1", "2", "--jobs", "2"],
     ),
+    # seed 0 to 1M frames, scored every 50k (about 45 min of training with the cores alone)
+    "learning_1m": Step(
+        "learning/curve_1m",
+        1.2,
+        script=[
+            "scripts/learning_results.py",
+            "--seeds",
+            "0",
+            "--frames",
+            "1000000",
+            "--eval-every",
+            "50000",
+            "--jobs",
+            "1",
+        ],
+    ),
     "fusion": Step(
         "fusion",
         0.5,
