@@ -70,8 +70,8 @@ def _gaze(name: str, *overrides: str) -> Command:
     return Command(["train-gaze", f"name={name}", "train.threads=1", *overrides], "gaze", name)
 
 
-def _ablate(name: str, out: str, *overrides: str) -> Command:
-    return Command(["ablate", f"name={name}", *overrides], "ablate", name, out)
+def _ablate(name: str, out: str, *overrides: str, may_stop: bool = False) -> Command:
+    return Command(["ablate", f"name={name}", *overrides], "ablate", name, out, may_stop)
 
 
 STEPS: dict[str, Step] = {
@@ -167,19 +167,14 @@ STEPS: dict[str, Step] = {
             ),
             # both tables on MsPacman, 3 seeds, the same 80-epoch cap
             # (its seed-2 T-Gaze head fails the collapse check, which stops it after Table 1)
-            Command(
-                [
-                    "ablate",
-                    "name=tagil_mspacman3",
-                    "ablation=tagil",
-                    "ablation.seeds=3",
-                    "dataset.game=MsPacman",
-                    _tagil_base("bc.epochs=80"),
-                    TAGIL_GAZE_BASE,
-                ],
-                "ablate",
+            _ablate(
                 "tagil_mspacman3",
                 "mspacman_3seeds",
+                "ablation=tagil",
+                "ablation.seeds=3",
+                "dataset.game=MsPacman",
+                _tagil_base("bc.epochs=80"),
+                TAGIL_GAZE_BASE,
                 may_stop=True,
             ),
         ],
@@ -243,7 +238,10 @@ def run_command(cmd: Command, runs: Path, log: Path, env: dict, extra: list[str]
             args = ["ablate", f"resume={dirs[-1]}", f"paths.runs_dir={runs}"]
     out = run_gazebench(args, log, env, check=not cmd.may_stop)
     if not out and cmd.may_stop:  # stopped by a check: report what finished
-        stopped = _named(runs, "ablate", cmd.name)[-1]
+        started = _named(runs, "ablate", cmd.name)
+        if not started:  # it failed before it began: nothing to report
+            raise SystemExit(f"make results: failed: gazebench {' '.join(args)}; see {log}")
+        stopped = started[-1]
         report = Path(run_gazebench(["report", str(stopped), f"paths.runs_dir={runs}"], log, env))
         for f in stopped.glob("ablate.json"):
             shutil.copy2(f, report / f.name)

@@ -244,11 +244,6 @@ def synth_games() -> list[str]:
     return ["Breakout", "MsPacman"]
 
 
-def default_frames(game: str) -> int:
-    """Decisions per trial of a game's default synthetic set (DEFAULT_FRAMES)."""
-    return DEFAULT_FRAMES[normalise_game_name(game)]
-
-
 def reaction_time_ms(difficulty: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Reaction times for difficulties in [0, 1], by the model of the module docstring."""
     d = np.asarray(difficulty, dtype=np.float64)
