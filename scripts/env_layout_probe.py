@@ -1,6 +1,6 @@
 """Env steps/s of 16 kitchen envs through the raw batched calls only (no TorchRL Collector,
-no TensorDict bookkeeping beyond the envs' own): in this process, over 2 worker processes in
-lock-step, and this process stepping k envs beside one worker (docs/results/bench, "Fifth
+no TensorDict bookkeeping beyond the envs' own): in this process, in 2 independent processes
+(the machine's ceiling: nothing shared, no waiting), over 2 worker processes in lock-step, and this process stepping k envs beside one worker (docs/results/bench, "Fifth
 session"). It separates the worker pool's own scaling from the collector path's.
 
     python scripts/env_layout_probe.py [--seconds 12] [--rounds 2]
@@ -20,6 +20,7 @@ import torch
 from tensordict import TensorDict
 
 import gazebench  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
+from gazebench.bench.env_ceiling import independent_rate
 from gazebench.envs.factory import env_kwargs, make_single_env, reward_config
 from gazebench.envs.subproc import SubprocVectorEnv
 from gazebench.envs.vector import InProcessVectorEnv
@@ -76,6 +77,7 @@ def main() -> None:
         cfg = compose("bench", [])
     layouts = {
         "in-process": (0, N_ENVS),
+        "2 independent processes x 8": (-2, 0),
         "2 workers x 8, lock-step": (2, 0),
         "this process 8 + 1 worker 8": (1, 8),
         "this process 6 + 1 worker 10": (1, 6),
@@ -83,6 +85,10 @@ def main() -> None:
     rates: dict[str, list[float]] = {name: [] for name in layouts}
     for _ in range(args.rounds):  # interleaved, so load drift hits every layout alike
         for name, (workers, own_n) in layouts.items():
+            if workers < 0:
+                fns = _fns(cfg, N_ENVS)
+                rates[name].append(independent_rate(fns, -workers, args.seconds, seed=2000))
+                continue
             pool = None
             if workers:
                 pool = SubprocVectorEnv(_fns(cfg, N_ENVS - own_n), workers)

@@ -59,6 +59,7 @@ class PipelinedCollector:
         self.groups: list[slice] = list(self.pool.groups)  # consecutive blocks of rows
         self.device = device if device is not None and device.type != "cpu" else None
         self._roots: list[TensorDictBase] | None = None  # each group's current step
+        self._out: TensorDictBase | None = None  # the rollout being written
         # torch threads while collecting: the cores the workers leave free, at least one
         self.threads = max(1, (os.cpu_count() or 1) - self.pool.workers)
 
@@ -70,23 +71,31 @@ class PipelinedCollector:
         self.policy(root)
         self.pool.send_group(g, root["action"].reshape(-1).tolist())
 
-    def _receive(self, g: int) -> TensorDictBase:
-        """Group g's step, completed with `next`; the group's next root is carried."""
-        root = self._roots[g]
-        nxt, fresh = self.pool.recv_group(g)
+    def _receive(self, g: int, t: int) -> None:
+        """Group g's step t, completed with `next`, written into the rollout's rows; the group's
+        next root is carried, as views of that `next` (copied only where envs were reset)."""
+        root, rows = self._roots[g], self.groups[g]
+        nxt, fresh = self.pool.recv_group(g, copy=False)  # read before this group's next send
+        nxt = nxt.clone(recurse=False)  # the shared rows are locked; the transforms add keys
         if self.transform is not None:
             nxt = self.transform._step(root, nxt)
         step = root.set("next", nxt.to(self.device) if self.device is not None else nxt)
-        carried = nxt.exclude(*_STEP_ONLY).clone()  # `next` keeps the step's own values
+        if self._out is None:
+            n, steps = self.env.batch_size.numel(), self.steps
+            self._out = step.apply(
+                lambda x: x.new_empty((n, steps, *x.shape[1:])), batch_size=[n, steps]
+            )
+        self._out[rows, t] = step  # the rollout's one copy of the step
+        carried = self._out.get("next")[rows, t].exclude(*_STEP_ONLY)
         done = nxt["done"].reshape(-1)
         if bool(done.any()):
             idx = done.nonzero().squeeze(-1)
+            carried = carried.clone()  # `next` keeps the step's own values
             reset = fresh[idx]
             if self.transform is not None:
                 reset = self.transform._reset(carried[idx], reset)
             carried[idx] = reset.select(*carried.keys(True, True))
         self._roots[g] = carried
-        return step
 
     # -- rollouts --------------------------------------------------------------------------------
     def _rollout(self) -> TensorDictBase:
@@ -103,16 +112,22 @@ class PipelinedCollector:
             torch.set_num_threads(threads)
 
     def _collect(self) -> TensorDictBase:
+        """Each half step goes straight into a [envs, T] rollout allocated at its first step:
+        no per-step clones, stacks or concatenations (the roots are views of the last step's
+        `next`, except the rows just reset)."""
+        self._out = None
         with torch.no_grad():
             for g in range(len(self.groups)):
                 self._act(g)
-            rows: list[list[TensorDictBase]] = [[] for _ in self.groups]
             for t in range(self.steps):
                 for g in range(len(self.groups)):
-                    rows[g].append(self._receive(g))
+                    self._receive(g, t)
                     if t + 1 < self.steps:
                         self._act(g)
-        return torch.cat([torch.stack(r, dim=1) for r in rows], dim=0)
+        out, self._out = self._out, None
+        # The next rollout's roots outlive this one (PPO may change it in place): own copies.
+        self._roots = [root.clone() for root in self._roots]
+        return out
 
     def __iter__(self) -> Iterator[TensorDictBase]:
         while True:

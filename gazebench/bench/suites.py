@@ -1,7 +1,8 @@
 """`gazebench bench env|ppo|all`: throughput as ratios against references measured in the same run.
 
 - env: the raw MuJoCo render rate of a scene vs `env.step` (RGB + target mask) over the same
-  camera poses, then the batched env with 1 and with all workers.
+  camera poses, then the batched env with 1 and with all workers, and the machine's ceiling
+  for the workers: as many independent processes over one (bench/env_ceiling.py).
 - frozen: PPO with a frozen ResNet18 (features computed once per step, cached in the rollout)
   vs the same backbone fine-tuned end to end.
 - ppo: gazebench PPO vs Stable-Baselines3 PPO (CnnPolicy) at equal hyperparameters on the same
@@ -136,11 +137,15 @@ def bench_env(cfg: DictConfig) -> dict[str, float]:
         )
     lock = batch.get("lock-step", batch["1 worker"])
     scaling, buffered = lock / batch["1 worker"], batch["double-buffered"] / batch["1 worker"]
+    ceiling = _workers_ceiling(cfg, n_envs, workers)
     _say(f"env_step_vs_raw_render={ratio:.3f}")
     _say(f"env: all workers ({workers}) over 1 worker, same envs; lock-step, double-buffered:")
     _say(f"env_workers_scaling={scaling:.3f}")
     _say(f"env_workers_scaling_double_buffer={buffered:.3f}")
+    _say(f"env: the machine's ceiling, {workers} independent processes over 1 (raw calls):")
+    _say(f"env_workers_ceiling={ceiling:.3f}")
     return {
+        "bench/env_workers_ceiling": ceiling,
         "bench/raw_render_fps": raw_fps,
         "bench/env_step_fps": step_fps,
         "bench/env_step_vs_raw_render": ratio,
@@ -151,6 +156,43 @@ def bench_env(cfg: DictConfig) -> dict[str, float]:
             for m, v in batch.items()
         },
     }
+
+
+def _workers_ceiling(cfg: DictConfig, n_envs: int, workers: int) -> float:
+    """`workers` independent processes each stepping n_envs / workers envs alone, over the
+    n_envs in this process, through the same raw calls (gazebench/bench/env_ceiling.py);
+    interleaved `repeats` times, medians."""
+    import functools
+
+    from gazebench.bench.env_ceiling import independent_rate, raw_rate
+    from gazebench.envs.vector import InProcessVectorEnv
+
+    kwargs, reward = env_kwargs(cfg.env), reward_config(cfg.reward)
+    fns = [functools.partial(make_single_env, kwargs, reward) for _ in range(n_envs)]
+    seconds, seed = float(cfg.bench.seconds), int(cfg.seed)
+    alone: list[float] = []
+    apart: list[float] = []
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as each of the independent processes
+    try:
+        for _ in range(int(cfg.bench.repeats)):
+            env = InProcessVectorEnv(fns)
+            env.reset_raw(None)  # the renderers' start-up, untimed
+            alone.append(raw_rate(env, seconds, seed))
+            env.close(raise_if_closed=False)
+            apart.append(independent_rate(fns, workers, seconds, seed))
+    finally:
+        torch.set_num_threads(threads)
+    one, many = statistics.median(alone), statistics.median(apart)
+    _say(
+        f"env: raw calls, {n_envs} envs in 1 process      {one:8.0f} steps/s "
+        f"(range {min(alone):.0f}-{max(alone):.0f})"
+    )
+    _say(
+        f"env: raw calls, {workers} independent processes {many:8.0f} steps/s "
+        f"(range {min(apart):.0f}-{max(apart):.0f})"
+    )
+    return many / one
 
 
 class _UniformPolicy(torch.nn.Module):

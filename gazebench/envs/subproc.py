@@ -259,13 +259,15 @@ class SubprocVectorEnv(EnvBase):
             ]
         )
 
-    def recv_group(self, g: int) -> tuple[TensorDictBase, TensorDictBase]:
+    def recv_group(self, g: int, copy: bool = True) -> tuple[TensorDictBase, TensorDictBase]:
         """Wait for group g's step (groups are received in the order sent): its rows' next
-        observations, rewards and done flags (a copy), and the shared reset rows, where the
-        envs that were done hold their first observation (read them before the next send)."""
+        observations, rewards and done flags (a copy, or with `copy=False` the shared rows
+        themselves), and the shared reset rows, where the envs that were done hold their first
+        observation (read shared rows before the group's next send)."""
         self._recv()
         rows = self.groups[g]
-        return self._step_buf[rows].clone(), self._reset_buf[rows]
+        step = self._step_buf[rows]
+        return (step.clone() if copy else step), self._reset_buf[rows]
 
     def _set_seed(self, seed: int | None) -> None:
         base = 0 if seed is None else int(seed)
