@@ -131,6 +131,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "results" / "learning")
     ap.add_argument("--num-envs", type=int, default=None, help="read from the config if unset")
     ap.add_argument("--rollout-steps", type=int, default=None)
+    ap.add_argument(
+        "--no-train",
+        action="store_true",
+        help="evaluate the checkpoints written so far without training (a run still going, or "
+        "one a session's end stopped); results.json then says how far training had got",
+    )
     ap.add_argument("overrides", nargs="*", help="train-ppo overrides (default: none)")
     args = ap.parse_args()
     args.work = args.work.resolve()
@@ -143,19 +149,27 @@ def main() -> None:
         args.rollout_steps = args.rollout_steps or int(cfg.algo.rollout_steps)
 
     threads = max(1, (os.cpu_count() or 1) // args.jobs)
-    with ThreadPoolExecutor(args.jobs) as pool:
-        chains = dict(
-            zip(
-                args.seeds,
-                pool.map(lambda s: train_seed(args, s, threads), args.seeds),
-                strict=True,
+    if args.no_train:
+        chains = {s: runs_of(args.work / "runs", f"learning-s{s}") for s in args.seeds}
+        missing = [s for s, chain in chains.items() if not chain]
+        if missing:
+            raise SystemExit(f"--no-train: no runs of seeds {missing} under {args.work / 'runs'}")
+    else:
+        with ThreadPoolExecutor(args.jobs) as pool:
+            chains = dict(
+                zip(
+                    args.seeds,
+                    pool.map(lambda s: train_seed(args, s, threads), args.seeds),
+                    strict=True,
+                )
             )
-        )
 
     curve: dict[int, dict[int, float]] = {}  # frames -> seed -> success
     final: dict[int, dict] = {}
     for seed, chain in chains.items():
         ckpts = checkpoints(chain, args.num_envs * args.rollout_steps)
+        if not ckpts:
+            raise SystemExit(f"seed {seed}: no checkpoints yet in {chain[-1]}")
         last = max(ckpts)
         for frames, ckpt in sorted(ckpts.items()):  # written every ~eval_every frames
             ev = eval_checkpoint(args, seed, frames, ckpt, baselines=frames == last)
@@ -206,6 +220,10 @@ def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dic
     ax.set_xlabel("training frames")
     ax.set_ylabel(f"success rate, {args.episodes} held-out test episodes")
     ax.set_ylim(0, 1.02)
+    if xs and xs[-1] < args.frames:
+        ax.set_title(
+            f"partial: training had reached {xs[-1]:,} of {args.frames:,} frames", fontsize=9
+        )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
@@ -224,6 +242,9 @@ def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dic
         "curve": {str(f): {str(s): v for s, v in curve[f].items()} for f in xs},
         "final": {str(s): m for s, m in final.items()},
         "frames_to_0.5": reach,
+        # with --no-train, the frames the slowest seed had trained when it was evaluated
+        "trained_frames": xs[-1] if xs else 0,
+        "partial": bool(xs) and xs[-1] < args.frames,
         "commit": commit,
         "machine": machine_line(),
     }
