@@ -4,6 +4,7 @@ is skipped when rerun."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import sys
@@ -30,8 +31,17 @@ def test_every_results_folder_has_a_step_and_the_dry_run_prints_its_commands(cap
     assert "total: about" in out
 
 
-@pytest.mark.slow  # a train-gaze run and a 24-cell ablation at debug=tiny: about a minute
-def test_a_step_runs_copies_its_tables_and_is_skipped_when_rerun(tmp_path, capsys):
+@pytest.mark.slow  # a train-gaze run and two ablations of one seed a cell at debug=tiny
+def test_a_step_runs_copies_its_tables_and_is_skipped_when_rerun(tmp_path, capsys, monkeypatch):
+    # the step as make_results defines it, at one seed a cell instead of 3 (CI's time)
+    step = make_results.STEPS["fusion_complexity"]
+    one_seed = [
+        dataclasses.replace(c, args=[*c.args, "ablation.seeds=1"]) if c.kind == "ablate" else c
+        for c in step.commands
+    ]
+    monkeypatch.setitem(
+        make_results.STEPS, "fusion_complexity", dataclasses.replace(step, commands=one_seed)
+    )
     args = ["--only", "fusion_complexity", "--work", str(tmp_path / "work")]
     args += ["--docs", str(tmp_path / "docs"), "debug=tiny"]
     assert make_results.main(args) == 0
@@ -43,7 +53,7 @@ def test_a_step_runs_copies_its_tables_and_is_skipped_when_rerun(tmp_path, capsy
     assert record["extra_overrides"] == ["debug=tiny"] and record["wall_s"] > 0
     assert record["machine"]["cpu_model"]
     summary = json.loads((out / "ablate_summary.json").read_text())
-    assert summary["runs_this_session"] == 24
+    assert summary["runs_this_session"] == 8  # 2 fusions x 2 gaze rewards x 2 complexities
     capsys.readouterr()
     assert make_results.main(args) == 0
     assert "done before" in capsys.readouterr().out
