@@ -130,6 +130,26 @@ STEPS: dict[str, Step] = {
             ),
         ],
     ),
+    # the fusion grid again with the default train-gaze data (100 kitchens, 60 epochs) at 64 px;
+    # 0.45 h measured on a 2-core AMD EPYC whose cores make test-slow shared
+    "fusion_gaze100": Step(
+        "fusion_gaze100",
+        0.45,
+        [
+            _gaze("default64", "env.resolution=64"),
+            _ablate(
+                "fusion_demo_gaze100",
+                "",
+                "ablation=fusion",
+                "ablation.base=['gaze=learned','experiment=demo']",
+                "ablation.grid.fusion=[none,weighted]",
+                "ablation.seeds=3",
+                "ablation.eval_episodes=50",
+                "ablation.compare=[{factor: fusion, a: weighted, b: none},"
+                "{factor: reward.gaze_scale, a: 0.5, b: 0.0}]",
+            ),
+        ],
+    ),
     "fusion_complexity": Step(
         "fusion_complexity",
         3.7,
