@@ -1,21 +1,19 @@
 """PPO's rollouts over a double-buffered worker pool (`env.double_buffer=true`).
 
-The pool's envs are two groups, half of each worker's envs in each; a worker's share of a
-group is a part. The collector sends group 0's actions, then group 1's; while the workers
-render group 1 it takes group 0's results part by part, puts each through the env's
-transforms (gaze, frozen features), runs the policy on it and sends its next actions, which
-that worker finds queued when it finishes group 1; and so on. The workers never wait for the
-main process while it has the other half to work on, a worker slowed by a reset delays only
-its own parts, and the main process's per-step work (transforms, the policy forward) is
-hidden behind rendering instead of added to it.
+The pool's envs are two groups, half of each worker's envs in each. The collector sends group
+0's actions, then group 1's; while the workers render group 1 it takes group 0's results, puts
+them through the env's transforms (gaze, frozen features), runs the policy on them and sends
+their next actions, which the workers find queued when they finish group 1; and so on. The
+workers never wait for the main process while it has the other half to work on, and the main
+process's per-step work (transforms, the policy forward, TorchRL's bookkeeping) is hidden
+behind rendering instead of added to it.
 
 What PPO receives is what TorchRL's Collector gives on the same env: a [envs, T] tensordict,
 each row one env's steps in order, with `next` and the reset observations carried into the
 following step where an episode ended. Every action comes from the policy of this rollout:
-the pipeline drains at the rollout's end, before the update. Only the policy's batch is a part
-(envs / (2 workers)), so the sampled actions differ from lock-step's (the RNG is drawn in one
-call a part), but the order is fixed, so a seed gives one run, and a resumed run equals the
-uninterrupted one.
+the pipeline drains at the rollout's end, before the update. Only the policy's batch is half
+the envs, so the sampled actions differ from lock-step's (the RNG is drawn in two calls), but
+the order is fixed, so a seed gives one run, and a resumed run equals the uninterrupted one.
 """
 
 from __future__ import annotations
@@ -58,29 +56,26 @@ class PipelinedCollector:
         if frames_per_batch % n:
             raise ValueError(f"frames_per_batch={frames_per_batch} is not a multiple of {n} envs")
         self.steps = frames_per_batch // n
-        # (worker, group, rows) of each part, group by group: each worker's share of a group
-        self.parts: list[tuple[int, int, slice]] = self.pool.parts()
+        self.groups: list[slice] = list(self.pool.groups)  # consecutive blocks of rows
         self.device = device if device is not None and device.type != "cpu" else None
-        self._roots: list[TensorDictBase] | None = None  # each part's current step
+        self._roots: list[TensorDictBase] | None = None  # each group's current step
         self._out: TensorDictBase | None = None  # the rollout being written
         # torch threads while collecting: the cores the workers leave free, at least one
         self.threads = max(1, (os.cpu_count() or 1) - self.pool.workers)
 
-    # -- one part's step -------------------------------------------------------------------------
-    def _act(self, i: int) -> None:
-        root = self._roots[i]
+    # -- one group's step ------------------------------------------------------------------------
+    def _act(self, g: int) -> None:
+        root = self._roots[g]
         if self.device is not None:
-            root = self._roots[i] = root.to(self.device)
+            root = self._roots[g] = root.to(self.device)
         self.policy(root)
-        w, g, _ = self.parts[i]
-        self.pool.send_part(w, g, root["action"].reshape(-1).tolist())
+        self.pool.send_group(g, root["action"].reshape(-1).tolist())
 
-    def _receive(self, i: int, t: int) -> None:
-        """Part i's step t, completed with `next`, written into the rollout's rows; the part's
+    def _receive(self, g: int, t: int) -> None:
+        """Group g's step t, completed with `next`, written into the rollout's rows; the group's
         next root is carried, as views of that `next` (copied only where envs were reset)."""
-        w, g, rows = self.parts[i]
-        root = self._roots[i]
-        nxt, fresh = self.pool.recv_part(w, g, copy=False)  # read before the part's next send
+        root, rows = self._roots[g], self.groups[g]
+        nxt, fresh = self.pool.recv_group(g, copy=False)  # read before this group's next send
         nxt = nxt.clone(recurse=False)  # the shared rows are locked; the transforms add keys
         if self.transform is not None:
             nxt = self.transform._step(root, nxt)
@@ -100,13 +95,13 @@ class PipelinedCollector:
             if self.transform is not None:
                 reset = self.transform._reset(carried[idx], reset)
             carried[idx] = reset.select(*carried.keys(True, True))
-        self._roots[i] = carried
+        self._roots[g] = carried
 
     # -- rollouts --------------------------------------------------------------------------------
     def _rollout(self) -> TensorDictBase:
         if self._roots is None:
             first = self.env.reset()  # a pending exact-resume state is restored here
-            self._roots = [first[rows] for _, _, rows in self.parts]
+            self._roots = [first[idx] for idx in self.groups]
         threads = torch.get_num_threads()
         # The policy runs while the workers render: with the torch threads of the update as
         # well, the cores are oversubscribed and OpenMP's spinning threads stall the workers.
@@ -122,13 +117,13 @@ class PipelinedCollector:
         `next`, except the rows just reset)."""
         self._out = None
         with torch.no_grad():
-            for i in range(len(self.parts)):
-                self._act(i)
+            for g in range(len(self.groups)):
+                self._act(g)
             for t in range(self.steps):
-                for i in range(len(self.parts)):
-                    self._receive(i, t)
+                for g in range(len(self.groups)):
+                    self._receive(g, t)
                     if t + 1 < self.steps:
-                        self._act(i)
+                        self._act(g)
         out, self._out = self._out, None
         # The next rollout's roots outlive this one (PPO may change it in place): own copies.
         self._roots = [root.clone() for root in self._roots]

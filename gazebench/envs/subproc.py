@@ -10,11 +10,9 @@ Rendering is single-threaded and CPU-bound, so W workers render W frames at once
 (TorchRL's `step`) the main process waits while they render, and they wait while it runs the
 policy. With `double_buffer=True` each worker's envs are two halves (groups 0 and 1): the main
 process sends group 0's actions and then group 1's, and while the workers render group 1 it
-handles group 0's results and runs the policy on them (EnvPool-style; `send_part` /
-`recv_part`, driven by `gazebench.algos.pipeline.PipelinedCollector`). Each worker's part of a
-group is taken and answered as soon as it arrives, not after the other workers' parts, so a
-worker slowed by a reset holds up only its own envs. Each env's action still comes from the
-current policy; only the batch the policy sees is a part (envs / (2 workers)).
+handles group 0's results and runs the policy on them (EnvPool-style; `send_group` /
+`recv_group`, driven by `gazebench.algos.pipeline.PipelinedCollector`). Each env's action
+still comes from the current policy; only the batch the policy sees is half as large.
 """
 
 from __future__ import annotations
@@ -116,9 +114,8 @@ class SubprocVectorEnv(EnvBase):
     Without double buffering worker w steps env rows [w * per, (w + 1) * per). With
     `double_buffer=True` (an even number of envs a worker) the rows are two groups, `groups[g]`
     = rows [g * n/2, (g + 1) * n/2), and worker w steps the w-th run of n / (2 workers) rows
-    of each, so that each group is one block of rows and each part a block of it (no gather)
-    and every worker renders in both (`parts`). TorchRL's `step`/`reset` work as before, on all
-    envs.
+    of each, so that each group is one block of rows for `send_group`/`recv_group` (no gather)
+    and every worker renders in both. TorchRL's `step`/`reset` work as before, on all envs.
     `get_state` is an InProcessVectorEnv's state of all n envs in row order, whatever the
     layout, so a state saved under one number of workers loads under another."""
 
@@ -251,32 +248,24 @@ class SubprocVectorEnv(EnvBase):
         return self._recv()
 
     # -- double buffering ----------------------------------------------------------------------
-    def parts(self) -> list[tuple[int, int, slice]]:
-        """(worker, group, rows) of every part, group by group, each worker's share of the
-        group (its rows consecutive): the order in which PipelinedCollector steps them."""
-        return [
-            (w, g, self._parts[w][g]) for g in range(len(self.groups)) for w in range(self.workers)
-        ]
+    def send_group(self, g: int, actions: Sequence[int]) -> None:
+        """Start stepping group g (rows `groups[g]`) with `actions`, one per row; the envs that
+        end an episode are reset in the same command."""
+        start = self.groups[g].start
+        self._send(
+            [
+                ("step_half", (g, list(actions[r.start - start : r.stop - start])))
+                for r in (parts[g] for parts in self._parts)
+            ]
+        )
 
-    def send_part(self, w: int, g: int, actions: Sequence[int]) -> None:
-        """Start worker w stepping its part of group g with `actions`, one per row; the envs
-        that end an episode are reset in the same command."""
-        try:
-            self._conns[w].send(("step_half", (g, list(actions))))
-        except _DEAD_PIPE as e:
-            raise self._died(w) from e
-
-    def recv_part(self, w: int, g: int, copy: bool = True) -> tuple[TensorDictBase, TensorDictBase]:
-        """Wait for worker w's step of its part of group g (a worker's parts are received in the
-        order sent): the rows' next observations, rewards and done flags (a copy, or with
-        `copy=False` the shared rows themselves), and the shared reset rows, where the envs
-        that were done hold their first observation (read shared rows before the part's next
-        send)."""
-        try:
-            self._conns[w].recv()
-        except _DEAD_PIPE as e:
-            raise self._died(w) from e
-        rows = self._parts[w][g]
+    def recv_group(self, g: int, copy: bool = True) -> tuple[TensorDictBase, TensorDictBase]:
+        """Wait for group g's step (groups are received in the order sent): its rows' next
+        observations, rewards and done flags (a copy, or with `copy=False` the shared rows
+        themselves), and the shared reset rows, where the envs that were done hold their first
+        observation (read shared rows before the group's next send)."""
+        self._recv()
+        rows = self.groups[g]
         step = self._step_buf[rows]
         return (step.clone() if copy else step), self._reset_buf[rows]
 
