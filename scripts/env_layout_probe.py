@@ -1,7 +1,8 @@
 """Env steps/s of 16 kitchen envs through the raw batched calls only (no TorchRL Collector,
 no TensorDict bookkeeping beyond the envs' own): in this process, in 2 independent processes
-(the machine's ceiling: nothing shared, no waiting), over 2 worker processes in lock-step, and this process stepping k envs beside one worker (docs/results/bench, "Fifth
-session"). It separates the worker pool's own scaling from the collector path's.
+(the machine's ceiling: nothing shared, no waiting), over 2 worker processes in lock-step, and
+this process stepping k envs beside one worker (docs/results/bench, "Fifth session" and
+"Sixth session"). It separates the worker pool's own scaling from the collector path's.
 
     python scripts/env_layout_probe.py [--seconds 12] [--rounds 2]
 
@@ -17,10 +18,9 @@ import time
 
 import numpy as np
 import torch
-from tensordict import TensorDict
 
 import gazebench  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-from gazebench.bench.env_ceiling import independent_rate
+from gazebench.bench.env_ceiling import independent_rate, step_raw_once
 from gazebench.envs.factory import env_kwargs, make_single_env, reward_config
 from gazebench.envs.subproc import SubprocVectorEnv
 from gazebench.envs.vector import InProcessVectorEnv
@@ -32,14 +32,6 @@ N_ENVS = 16
 def _fns(cfg, n: int) -> list:
     kwargs, reward = env_kwargs(cfg.env), reward_config(cfg.reward)
     return [functools.partial(make_single_env, kwargs, reward) for _ in range(n)]
-
-
-def _step_own(env: InProcessVectorEnv, actions: list[int]) -> None:
-    n = len(actions)
-    out = env.step_raw(TensorDict({"action": torch.tensor(actions)}, batch_size=[n]))
-    done = out["done"].reshape(-1, 1)
-    if bool(done.any()):
-        env.reset_raw(TensorDict({"_reset": done}, batch_size=[n]))
 
 
 def rate(pool: SubprocVectorEnv | None, own: InProcessVectorEnv | None, seconds: float) -> float:
@@ -56,7 +48,7 @@ def rate(pool: SubprocVectorEnv | None, own: InProcessVectorEnv | None, seconds:
         if pool is not None:
             pool._send([("step", [actions[p[0].start : p[0].stop]]) for p in pool._parts])
         if own is not None:
-            _step_own(own, actions[n_pool:])
+            step_raw_once(own, actions[n_pool:])
         if pool is not None:
             pool._recv()
             done = pool._step_buf["done"].reshape(-1)

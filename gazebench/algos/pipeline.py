@@ -76,9 +76,9 @@ class PipelinedCollector:
         next root is carried, as views of that `next` (copied only where envs were reset)."""
         root, rows = self._roots[g], self.groups[g]
         nxt, fresh = self.pool.recv_group(g, copy=False)  # read before this group's next send
-        nxt = nxt.clone(recurse=False)  # the shared rows are locked; the transforms add keys
         if self.transform is not None:
-            nxt = self.transform._step(root, nxt)
+            # the shared rows are locked and the transforms add keys: a shallow copy
+            nxt = self.transform._step(root, nxt.clone(recurse=False))
         step = root.set("next", nxt.to(self.device) if self.device is not None else nxt)
         if self._out is None:
             n, steps = self.env.batch_size.numel(), self.steps

@@ -20,9 +20,18 @@ from tensordict import TensorDict
 from gazebench.envs.vector import EnvFactory, InProcessVectorEnv
 
 
+def step_raw_once(env: InProcessVectorEnv, actions: Sequence[int]) -> None:
+    """One raw batched step of `env`, then the reset of its done envs, as a worker does."""
+    n = len(actions)
+    out = env.step_raw(TensorDict({"action": torch.as_tensor(actions)}, batch_size=[n]))
+    done = out["done"].reshape(-1, 1)
+    if bool(done.any()):
+        env.reset_raw(TensorDict({"_reset": done}, batch_size=[n]))
+
+
 def raw_rate(env: InProcessVectorEnv, seconds: float, seed: int) -> float:
-    """Steps/s of `env`'s raw batched calls under uniform-random actions, done envs reset (as
-    a worker does), after a full reset; env i is seeded `seed + i`."""
+    """Steps/s of `env`'s raw batched calls under uniform-random actions, done envs reset,
+    after an untimed full reset (the renderers' start-up); env i is seeded `seed + i`."""
     n = env.batch_size.numel()
     n_actions = int(env.action_spec.space.n)
     env.seed_raw(seed)
@@ -30,11 +39,7 @@ def raw_rate(env: InProcessVectorEnv, seconds: float, seed: int) -> float:
     rng = np.random.default_rng(seed)
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        action = torch.from_numpy(rng.integers(0, n_actions, n))
-        out = env.step_raw(TensorDict({"action": action}, batch_size=[n]))
-        done = out["done"].reshape(-1, 1)
-        if bool(done.any()):
-            env.reset_raw(TensorDict({"_reset": done}, batch_size=[n]))
+        step_raw_once(env, rng.integers(0, n_actions, n))
         steps += n
     return steps / (time.perf_counter() - t0)
 
@@ -44,7 +49,6 @@ def _alone(fns: Sequence[EnvFactory], seconds: float, seed: int, queue) -> None:
     torch.set_num_threads(1)
     env = InProcessVectorEnv(fns)
     try:
-        env.reset_raw(None)  # the renderers' start-up, untimed
         queue.put(raw_rate(env, seconds, seed))
     finally:
         env.close(raise_if_closed=False)

@@ -177,7 +177,6 @@ def _workers_ceiling(cfg: DictConfig, n_envs: int, workers: int) -> float:
     try:
         for _ in range(int(cfg.bench.repeats)):
             env = InProcessVectorEnv(fns)
-            env.reset_raw(None)  # the renderers' start-up, untimed
             alone.append(raw_rate(env, seconds, seed))
             env.close(raise_if_closed=False)
             apart.append(independent_rate(fns, workers, seconds, seed))
