@@ -50,6 +50,21 @@ def quat_to_mat(q: Quat) -> np.ndarray:
     )
 
 
+def quats_to_mats(quats: np.ndarray) -> np.ndarray:
+    """`quat_to_mat` of K quaternions (K x 4) at once: K x 3 x 3. One vectorised pass, for
+    the hundreds of parts of a layout's line-of-sight test."""
+    q = np.asarray(quats, dtype=np.float64).reshape(-1, 4)
+    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=1,
+    )
+
+
 def quat_yaw(q: Quat) -> float:
     """Yaw angle of a rotation that is purely about z."""
     return 2.0 * math.atan2(q[3], q[0])
@@ -159,6 +174,8 @@ def rects_overlap(a: np.ndarray, b: np.ndarray, margin: float = 0.0) -> bool:
 
 def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     """Even-odd rule: which of ``points`` (N x 2) lie inside ``polygon`` (M x 2)."""
+    if len(points) <= _SMALL_POINTS:
+        return np.array([_point_in_polygon(x, y, polygon.tolist()) for x, y in points.tolist()])
     x, y = points[:, 0:1], points[:, 1:2]
     x0, y0 = polygon[:, 0], polygon[:, 1]
     x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
@@ -166,3 +183,17 @@ def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         x_at = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
     return np.count_nonzero(crosses & (x < x_at), axis=1) % 2 == 1
+
+
+# Up to this many points (a rectangle's corners: thousands of calls a layout) the plain-Python
+# test is some 10x faster than numpy's per-call overhead, and gives the same answers: the same
+# float64 operations in the same order.
+_SMALL_POINTS = 8
+
+
+def _point_in_polygon(x: float, y: float, polygon: list[list[float]]) -> bool:
+    inside = False
+    for (x0, y0), (x1, y1) in zip(polygon, polygon[1:] + polygon[:1], strict=True):
+        if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * (x1 - x0) / (y1 - y0):
+            inside = not inside
+    return inside

@@ -29,6 +29,7 @@ from .geometry import (
     quat_mul,
     quat_to_mat,
     quat_yaw,
+    quats_to_mats,
     rect_corners,
     rects_overlap,
     segments_hit_boxes,
@@ -1353,7 +1354,7 @@ def line_of_sight(
     start = np.column_stack([cam_xy, np.full(len(cam_xy), CAMERA_HEIGHT_M)])
     keep = [k for k, p in enumerate(parts) if k not in skip and p.kind not in ("floor", "ceiling")]
     centres = np.array([parts[k].pos for k in keep])
-    rots = np.array([quat_to_mat(parts[k].quat) for k in keep])
+    rots = quats_to_mats([parts[k].quat for k in keep])
     halves = np.array([bounding_half_extents(parts[k].shape, parts[k].size) for k in keep])
     blocked = segments_hit_boxes(start, np.asarray(point, dtype=float), centres, rots, halves)
     return ~blocked.any(axis=1)
