@@ -31,16 +31,23 @@ def test_every_results_folder_has_a_step_and_the_dry_run_prints_its_commands(cap
     assert "total: about" in out
 
 
-@pytest.mark.slow  # a train-gaze run and two ablations of one seed a cell at debug=tiny
+# CI's time: the simple kitchens only, one seed a cell (4 runs instead of 24)
+SMALL_GRID = (
+    "ablation.grid={env.complexity: [simple], fusion: [none, weighted], "
+    "reward.gaze_scale: [0.0, 0.05]}"
+)
+
+
+@pytest.mark.slow  # a train-gaze run and a 4-run ablation at debug=tiny
 def test_a_step_runs_copies_its_tables_and_is_skipped_when_rerun(tmp_path, capsys, monkeypatch):
-    # the step as make_results defines it, at one seed a cell instead of 3 (CI's time)
+    # the step as make_results defines it (its train-gaze run and its first ablation), on a
+    # smaller grid
     step = make_results.STEPS["fusion_complexity"]
-    one_seed = [
-        dataclasses.replace(c, args=[*c.args, "ablation.seeds=1"]) if c.kind == "ablate" else c
-        for c in step.commands
-    ]
+    gaze, ablation = step.commands[0], step.commands[1]
+    assert (gaze.kind, ablation.kind) == ("gaze", "ablate")
+    small = dataclasses.replace(ablation, args=[*ablation.args, "ablation.seeds=1", SMALL_GRID])
     monkeypatch.setitem(
-        make_results.STEPS, "fusion_complexity", dataclasses.replace(step, commands=one_seed)
+        make_results.STEPS, "fusion_complexity", dataclasses.replace(step, commands=[gaze, small])
     )
     args = ["--only", "fusion_complexity", "--work", str(tmp_path / "work")]
     args += ["--docs", str(tmp_path / "docs"), "debug=tiny"]
@@ -53,18 +60,22 @@ def test_a_step_runs_copies_its_tables_and_is_skipped_when_rerun(tmp_path, capsy
     assert record["extra_overrides"] == ["debug=tiny"] and record["wall_s"] > 0
     assert record["machine"]["cpu_model"]
     summary = json.loads((out / "ablate_summary.json").read_text())
-    assert summary["runs_this_session"] == 8  # 2 fusions x 2 gaze rewards x 2 complexities
+    assert summary["runs_this_session"] == 4  # 2 fusions x 2 gaze rewards
     capsys.readouterr()
     assert make_results.main(args) == 0
     assert "done before" in capsys.readouterr().out
 
 
-@pytest.mark.slow  # a tiny tagil ablation stopped by its check, then report: 1-2 min
+@pytest.mark.slow  # a tiny tagil ablation stopped by its check, then report: about 1 min
 def test_an_ablation_stopped_by_its_check_is_reported_from_its_finished_runs(tmp_path, capsys):
     """A `may_stop` ablate that the tagil preset's collapse check stops (an impossible ratio
     here) does not fail the step: `gazebench report` tabulates the runs that finished, and
     those tables and the ablation's ablate.json are copied."""
-    impossible = "ablation.studies.gaze.base=['dataset=atari_head','difficulty.min_predicted_hard_ratio=1000']"
+    # 120 decisions a synthetic trial, not 500: the check needs finished runs, not good ones
+    impossible = (
+        "ablation.studies.gaze.base=['dataset=atari_head',"
+        "'difficulty.min_predicted_hard_ratio=1000','dataset.synth.frames=120']"
+    )
     args = ["ablate", "name=stops", "ablation=tagil", "ablation.seeds=1", "ablate.jobs=1"]
     args += [impossible, "overrides=['debug=tiny']"]
     step = make_results.Step(

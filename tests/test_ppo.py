@@ -134,8 +134,9 @@ def test_sigkill_then_resume_matches_uninterrupted(tmp_path):
     proc = subprocess.Popen(
         [exe, "train-ppo", *common, "name=killed"],
         env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        # not pipes: nobody reads them while the test polls, and a full one would stall the run
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     killed_dir = None
     deadline = time.time() + 240

@@ -64,10 +64,21 @@ TRAINERS = {
 
 
 def _start(trainer: Trainer, env: dict, name: str, resume: Path | None) -> subprocess.Popen:
+    """The trainer in a subprocess, its output in files beside the runs: a pipe nobody reads
+    while the test polls for checkpoints would fill and stall it."""
     args = [EXE, trainer.command, "debug=tiny", *trainer.overrides, f"name={name}"]
     if resume is not None:
         args.append(f"resume={resume}")
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    logs = Path(env["GAZEBENCH_RUNS_DIR"]).parent / "logs"
+    logs.mkdir(exist_ok=True)
+    with open(logs / f"{name}.out", "wb") as out, open(logs / f"{name}.err", "wb") as err:
+        proc = subprocess.Popen(args, env=env, stdout=out, stderr=err)
+    proc.err_path = logs / f"{name}.err"
+    return proc
+
+
+def _err(proc: subprocess.Popen) -> str:
+    return proc.err_path.read_text(errors="replace")[-2000:]
 
 
 def _run_dir(runs: Path, trainer: Trainer, name: str) -> Path | None:
@@ -86,8 +97,8 @@ def test_ten_kills_at_random_points_then_the_run_equals_an_uninterrupted_one(tmp
     runs = tmp_path / "runs"
     env = {**os.environ, "GAZEBENCH_RUNS_DIR": str(runs)}
     ref = _start(trainer, env, "ref", None)
-    out, err = ref.communicate(timeout=600)
-    assert ref.returncode == 0, err.decode()[-2000:]
+    ref.wait(timeout=600)
+    assert ref.returncode == 0, _err(ref)
     ref_dir = _run_dir(runs, trainer, "ref")
 
     rng = random.Random(f"R1 {command}")  # the kill points: seeded
@@ -96,8 +107,8 @@ def test_ten_kills_at_random_points_then_the_run_equals_an_uninterrupted_one(tmp
         name = f"round{k}"
         proc = _start(trainer, env, name, resume)
         if k == KILLS:  # the last one runs to the end
-            _, err = proc.communicate(timeout=600)
-            assert proc.returncode == 0, err.decode()[-2000:]
+            proc.wait(timeout=600)
+            assert proc.returncode == 0, _err(proc)
             final = _run_dir(runs, trainer, name)
             break
         # kill a random time after this process wrote 1 to 3 checkpoints of its own
@@ -112,6 +123,10 @@ def test_ten_kills_at_random_points_then_the_run_equals_an_uninterrupted_one(tmp
         time.sleep(rng.uniform(0.0, 0.05))
         proc.send_signal(signal.SIGKILL)
         proc.wait()
+        run_dir = _run_dir(runs, trainer, name)  # it may have appeared since the last look
+        assert run_dir is not None, (
+            f"{name} wrote no run dir (exit {proc.returncode}): {_err(proc)}"
+        )
         if proc.returncode == 0 or (run_dir / "summary.json").exists():
             final = run_dir  # it finished before the kill: nothing left to interrupt
             break
