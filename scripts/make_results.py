@@ -74,16 +74,17 @@ def _ablate(name: str, out: str, *overrides: str, may_stop: bool = False) -> Com
     return Command(["ablate", f"name={name}", *overrides], "ablate", name, out, may_stop)
 
 
-def _fusion_demo(suffix: str, reward: float, out: str = "") -> Command:
-    """fusion {none, weighted} x gaze reward {0, reward} at the demo's task and budget, 3 seeds,
-    50 held-out episodes a run, with the step's newest train-gaze model (`gaze.checkpoint=auto`)."""
+def _fusion_demo(suffix: str, reward: float, out: str = "", seeds: int = 3) -> Command:
+    """fusion {none, weighted} x gaze reward {0, reward} at the demo's task and budget, `seeds`
+    seeds, 50 held-out episodes a run, with the step's newest train-gaze model
+    (`gaze.checkpoint=auto`)."""
     return _ablate(
         f"fusion_demo{suffix}",
         out,
         "ablation=fusion",
         "ablation.base=['gaze=learned','experiment=demo']",
         f"ablation.grid={{fusion: [none, weighted], reward.gaze_scale: [0.0, {reward}]}}",
-        "ablation.seeds=3",
+        f"ablation.seeds={seeds}",
         "ablation.eval_episodes=50",
         "ablation.compare=[{factor: fusion, a: weighted, b: none},"
         f"{{factor: reward.gaze_scale, a: {reward}, b: 0.0}}]",
@@ -130,15 +131,15 @@ STEPS: dict[str, Step] = {
     ),
     "fusion": Step("fusion", 0.5, [_gaze("demo", "experiment=demo"), _fusion_demo("", 0.5)]),
     # the fusion grid again with the default train-gaze data (100 kitchens, 60 epochs) at 64 px,
-    # at gaze reward 0.5 and 0.05; 0.45 h for the first ablate on a 2-core AMD EPYC whose
-    # cores make test-slow shared
+    # at gaze reward 0.5 (3 seeds) and 0.05 (6 seeds); 0.45 h for the first ablate on a 2-core
+    # AMD EPYC whose cores make test-slow shared
     "fusion_gaze100": Step(
         "fusion_gaze100",
-        0.7,
+        1.2,
         [
             _gaze("default64", "env.resolution=64"),
             _fusion_demo("_gaze100", 0.5),
-            _fusion_demo("_gaze100_r005", 0.05, out="r005"),
+            _fusion_demo("_gaze100_r005", 0.05, out="r005", seeds=6),
         ],
     ),
     "fusion_complexity": Step(
