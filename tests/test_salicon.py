@@ -13,7 +13,12 @@ import scipy.io
 import torch
 
 from gazebench.gaze.data import DatasetError
-from gazebench.gaze.data.salicon import SaliconDataset, read_salicon_json, write_salicon_sample
+from gazebench.gaze.data.salicon import (
+    SaliconDataset,
+    read_salicon_fixations,
+    read_salicon_json,
+    write_salicon_sample,
+)
 
 H, W, R = 40, 60, 20  # original images 60 x 40, model resolution 20 x 20
 FIELDS = [("location", object), ("timestamp", object), ("fixations", object)]
@@ -171,6 +176,19 @@ def test_gaze_entry_without_fixations_field(salicon_root):
     scipy.io.savemat(bad, {"gaze": [{"location": np.array([[1.0, 2.0]])}]})
     with pytest.raises(DatasetError, match=r"gaze\(1\) has no 'fixations' field"):
         SaliconDataset(salicon_root, "train", resolution=R, sigma_px=3.0)
+
+
+def test_a_non_numeric_resolution_is_a_dataset_error_and_an_infinite_one_is_ignored(tmp_path):
+    """Found by the fuzz test: `resolution: 'A'` raised numpy's ValueError, and an infinite
+    resolution would overflow int()."""
+    path = tmp_path / "COCO_train_1.mat"
+    fixations = {"gaze": [{"fixations": np.array([[3.0, 4.0]])}]}
+    scipy.io.savemat(path, {**fixations, "resolution": "A"})
+    with pytest.raises(DatasetError, match="COCO_train_1.mat: resolution is not numeric"):
+        read_salicon_fixations(path)
+    scipy.io.savemat(path, {**fixations, "resolution": np.array([np.inf, 640.0])})
+    observers, resolution = read_salicon_fixations(path)
+    assert resolution is None and observers[0].tolist() == [[3.0, 4.0]]
 
 
 def test_corrupt_mat(salicon_root):

@@ -94,8 +94,13 @@ def read_salicon_fixations(
         observers.append(points.reshape(-1, 2))
     resolution = None
     if "resolution" in mat:
-        res = np.asarray(mat["resolution"], dtype=np.float64).ravel()
-        if res.size == 2 and np.all(res > 0):
+        try:
+            res = np.asarray(mat["resolution"], dtype=np.float64).ravel()
+        except (TypeError, ValueError) as e:
+            raise DatasetError(
+                f"{path}: resolution is not numeric (expected [height, width])"
+            ) from e
+        if res.size == 2 and np.all(np.isfinite(res)) and np.all(res > 0):
             resolution = (int(res[0]), int(res[1]))
     return observers, resolution
 
