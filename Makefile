@@ -6,6 +6,12 @@ STAMP  := $(VENV)/.installed
 # The torch/torchvision builds pip takes from this machine's disk (no multi-GB download).
 TORCH_SPEC ?= torch==2.14.1 torchvision==0.29.1
 export MUJOCO_GL ?= egl
+# pytest-xdist workers for `make test` and `make test-slow`, each test file on one worker (its
+# module fixtures built once). On 2 cores 2 workers took the fast suite from 338 s to 209 s and
+# the slow one from 40+ min to 14 min: the tests wait on subprocesses, files and start-up as
+# much as they compute. TEST_JOBS=0 runs them in this process, one after another.
+TEST_JOBS ?= 2
+PYTEST_PARALLEL := $(if $(filter 0,$(TEST_JOBS)),,-n $(TEST_JOBS) --dist loadfile)
 # bash for `set -o pipefail`: a failing stage of `make demo` must fail the target, not be
 # hidden behind its `| tee`.
 SHELL := /bin/bash
@@ -30,11 +36,11 @@ setup-browser: setup ## Debian's chromium + chromedriver and selenium, for the r
 		{ apt-get update && apt-get install -y chromium chromium-driver; }
 	$(BIN)/pip install -q 'selenium>=4.20'
 
-test: setup ## run the fast test suite (tiny configs, in-process; a few minutes on 2 cores)
-	$(BIN)/pytest -q
+test: setup ## run the fast test suite (tiny configs, in-process; about 3.5 min on 2 cores)
+	$(BIN)/pytest -q $(PYTEST_PARALLEL)
 
 test-slow: setup ## run the slow end-to-end tests (subprocesses, ablations, the wheel); CI runs it after `make test`
-	$(BIN)/pytest -q -m 'slow and not heavy'
+	$(BIN)/pytest -q -m 'slow and not heavy' $(PYTEST_PARALLEL)
 
 test-slurm: setup ## bring up a one-node Slurm cluster here (scripts/slurm_local.sh), run grids on it, take it down
 	@set -e; trap 'bash scripts/slurm_local.sh down' EXIT; \
