@@ -38,21 +38,9 @@ def quat_mul(a: Quat, b: Quat) -> Quat:
     )
 
 
-def quat_to_mat(q: Quat) -> np.ndarray:
-    """3x3 rotation matrix of a (not necessarily normalised) quaternion."""
-    w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def quats_to_mats(quats: np.ndarray) -> np.ndarray:
-    """`quat_to_mat` of K quaternions (K x 4) at once: K x 3 x 3. One vectorised pass, for
-    the hundreds of parts of a layout's line-of-sight test."""
+    """3x3 rotation matrices (K x 3 x 3) of K (not necessarily normalised) quaternions (K x 4),
+    in one vectorised pass (a layout's line-of-sight test takes hundreds of parts at once)."""
     q = np.asarray(quats, dtype=np.float64).reshape(-1, 4)
     w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
     return np.stack(
@@ -63,6 +51,11 @@ def quats_to_mats(quats: np.ndarray) -> np.ndarray:
         ],
         axis=1,
     )
+
+
+def quat_to_mat(q: Quat) -> np.ndarray:
+    """3x3 rotation matrix of a (not necessarily normalised) quaternion."""
+    return quats_to_mats([q])[0]
 
 
 def quat_yaw(q: Quat) -> float:
