@@ -119,6 +119,36 @@ def test_a_full_disk_stops_cleanly_and_leaves_the_previous_checkpoint(
     assert load_checkpoint(run_dir)["kind"] == "ppo"
 
 
+def test_a_kill_between_a_checkpoint_and_latest_resumes_from_the_checkpoint(tmp_path):
+    """The numbered file is renamed into place first and latest.pt pointed at it after: a
+    SIGKILL in between (the R1 stress test found one) leaves latest.pt on the checkpoint before,
+    or missing for a run's first one. Resuming the run dir takes the newest numbered file."""
+    saver = ckpt_mod.Checkpointer(tmp_path, "epoch_{:03d}.pt", keep=3)
+    first = tmp_path / "checkpoints" / "epoch_001.pt"
+    ckpt_mod.save_checkpoint(first, {"kind": "gaze", "epoch": 1})  # killed before point_latest
+    assert not (tmp_path / "checkpoints" / "latest.pt").exists()
+    assert load_checkpoint(tmp_path, field="resume")["epoch"] == 1
+    saver.save(2, {"kind": "gaze", "epoch": 2})
+    third = tmp_path / "checkpoints" / "epoch_003.pt"
+    ckpt_mod.save_checkpoint(third, {"kind": "gaze", "epoch": 3})
+    assert load_checkpoint(tmp_path / "checkpoints" / "latest.pt")["epoch"] == 2  # one behind
+    assert load_checkpoint(tmp_path, field="resume")["epoch"] == 3
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ckpt_mod.CheckpointError, match="empty: run dir has no checkpoints/latest"):
+        load_checkpoint(tmp_path / "empty", field="resume")
+
+
+def test_pruning_and_resume_order_checkpoints_by_number_not_by_name(tmp_path):
+    """`epoch_{:03d}` outgrows its width at epoch 1000; `epoch_1000.pt` sorts before
+    `epoch_999.pt` as text, and must neither be pruned first nor lose to it on resume."""
+    saver = ckpt_mod.Checkpointer(tmp_path, "epoch_{:03d}.pt", keep=2)
+    for epoch in (998, 999, 1000, 1001):
+        saver.save(epoch, {"kind": "gaze", "epoch": epoch})
+    left = sorted(p.name for p in (tmp_path / "checkpoints").glob("epoch_*.pt"))
+    assert left == ["epoch_1000.pt", "epoch_1001.pt"]
+    assert load_checkpoint(tmp_path, field="resume")["epoch"] == 1001
+
+
 class _Payload:
     """What a malicious checkpoint carries: unpickling it would run a command."""
 

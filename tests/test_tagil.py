@@ -256,14 +256,14 @@ def test_resume_matches_uninterrupted_run(cfg_for):
 
 def test_a_run_from_before_the_imitation_group_resumes(cfg_for):
     """Runs made while the imitation nets were conf/policy/ recorded them as `policy`."""
-    from gazebench.runtime.checkpoint import save_checkpoint
+    from gazebench.runtime.checkpoint import newest_checkpoint, save_checkpoint
 
     first = cfg_for(["bc.epochs=1"], sub="first")
     train_tagil.run(first)
-    latest = Path(first.paths.output_dir) / "checkpoints" / "latest.pt"
-    state = load_checkpoint(latest)
+    newest = newest_checkpoint(first.paths.output_dir)  # what resume=<run dir> reads
+    state = load_checkpoint(newest)
     state["config"]["policy"] = state["config"].pop("imitation")
-    save_checkpoint(latest.resolve(), state)
+    save_checkpoint(newest, state)
     resumed = cfg_for(["bc.epochs=2", f"resume={first.paths.output_dir}"], sub="resumed")
     assert train_tagil.run(resumed)["train/epochs"] == 2
 

@@ -56,16 +56,44 @@ def save_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
     return path
 
 
+def _step(path: Path) -> int:
+    """The number in a numbered checkpoint's name (`epoch_007.pt` -> 7); -1 for any other."""
+    digits = path.stem.rsplit("_", 1)[-1]
+    return int(digits) if digits.isdigit() else -1
+
+
+def numbered_checkpoints(ckpt_dir: str | Path, pattern: str = "*_*.pt") -> list[Path]:
+    """The numbered checkpoints in `ckpt_dir`, oldest first by their number (not by name:
+    `epoch_1000.pt` comes after `epoch_999.pt`)."""
+    found = [p for p in Path(ckpt_dir).glob(pattern) if p.is_file() and _step(p) >= 0]
+    return sorted(found, key=lambda p: (_step(p), p.name))
+
+
+def newest_checkpoint(run_dir: str | Path) -> Path | None:
+    """A run dir's newest complete checkpoint: the highest-numbered one in checkpoints/, else
+    its latest.pt. Each numbered file appears whole (written to a temp file, then renamed), and
+    latest.pt is pointed at it just after, so a kill between the two leaves latest.pt on the one
+    before it, or missing for a run's first checkpoint; the numbered file is the newer truth."""
+    run_dir = Path(run_dir)
+    numbered = numbered_checkpoints(run_dir / CHECKPOINT_DIR)
+    if numbered:
+        return numbered[-1]
+    for candidate in (run_dir / CHECKPOINT_DIR / LATEST, run_dir / LATEST):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
 def resolve_checkpoint(path: str | Path, field: str = "checkpoint") -> Path:
-    """Accept a run dir or a checkpoint file; return the checkpoint file."""
+    """Accept a run dir (its newest checkpoint) or a checkpoint file; return the file."""
     p = Path(str(path)).expanduser()
     if not p.exists():
         raise CheckpointError(f"{field}={path}: no such file or directory")
     if p.is_dir():
-        for candidate in (p / CHECKPOINT_DIR / LATEST, p / LATEST):
-            if candidate.is_file():
-                return candidate
-        raise CheckpointError(f"{field}={path}: run dir has no {CHECKPOINT_DIR}/{LATEST}")
+        found = newest_checkpoint(p)
+        if found is None:
+            raise CheckpointError(f"{field}={path}: run dir has no {CHECKPOINT_DIR}/{LATEST}")
+        return found
     return p
 
 
@@ -142,7 +170,7 @@ def point_latest(path: Path) -> None:
 
 def prune_checkpoints(ckpt_dir: Path, pattern: str, keep: int) -> None:
     """Keep the newest `keep` numbered checkpoints matching `pattern` (e.g. `update_*.pt`)."""
-    for old in sorted(Path(ckpt_dir).glob(pattern))[:-keep]:
+    for old in numbered_checkpoints(ckpt_dir, pattern)[:-keep]:
         old.unlink(missing_ok=True)
 
 

@@ -167,12 +167,9 @@ def execute(cfg: DictConfig, run: RunFn, validate: ValidateFn = None) -> dict:
         print(f"gazebench: error: {one_line(str(e))}", file=sys.stderr)
         raise SystemExit(e.exit_code) from None
     except TrainingStopped as e:
-        from gazebench.runtime.checkpoint import CHECKPOINT_DIR, LATEST  # torch: only when needed
+        from gazebench.runtime.checkpoint import newest_checkpoint  # torch: only when needed
 
-        ckpts = Path(run_dir) / CHECKPOINT_DIR
-        last = (
-            ckpts / LATEST if (ckpts / LATEST).is_file() else max(ckpts.glob("*.pt"), default=None)
-        )
+        last = newest_checkpoint(run_dir)
         kept = f"its last good checkpoint: {last}" if last else "no checkpoint was written yet"
         print(f"gazebench: stopped: {one_line(str(e))}", file=sys.stderr)
         print(f"run_dir={run_dir} is kept, {kept}", file=sys.stderr)
