@@ -297,3 +297,87 @@ def test_report_of_a_dir_without_finished_runs_exits_2(runs_dir, tmp_path, capsy
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "holds no finished run" in err
     assert not _run_dirs(runs_dir)
+
+
+@pytest.fixture(scope="module")
+def second_seeds(resumed):
+    """The same grid again at seed 2 (one seed a cell): an ablation grown by a second one."""
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gazebench.cli",
+            *[a for a in ARGS if not a.startswith("ablation.seeds=")],
+            "ablation.seeds=1",
+            "seed=2",
+            "ablate.jobs=2",
+            "name=seed2",
+        ],
+        capture_output=True,
+        text=True,
+        env=_env(resumed["runs"]),
+        cwd=resumed["run_dir"].parent.parent.parent,
+        timeout=TIMEOUT_S,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    (found,) = resumed["runs"].glob("ablate/*_seed2")
+    return found
+
+
+def _eval_success(job_dir: Path) -> float:
+    return json.loads((job_dir / "eval" / "summary.json").read_text())["metrics"][
+        "eval/success_rate"
+    ]
+
+
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
+def test_report_pools_an_ablation_run_again_at_other_seeds(resumed, second_seeds, tiny_cfg):
+    from gazebench.tasks import report
+
+    first = resumed["run_dir"]
+    cfg = tiny_cfg([f"dir={first}", f"pool=[{second_seeds}]"], sub="pooled", config_name="report")
+    report.validate(cfg)
+    out = Path(report.run(cfg)["html"]).parent
+    md = (out / "ablation.md").read_text()
+    assert "3 seeds pooled from 2 ablate dirs" in md.splitlines()[0]
+    with (out / "ablation.csv").open() as f:
+        table = {t["env.fov_deg"]: t for t in csv.DictReader(f)}
+    for fov in ("30", "90"):  # each cell: the mean of its 3 runs' own eval summaries
+        runs = [
+            d
+            for base in (first, second_seeds)
+            for d in base.iterdir()
+            if d.name.isdigit()
+            and json.loads((d / ablate.JOB_FILE).read_text())["cell"]["env.fov_deg"] == int(fov)
+        ]
+        seeds = sorted(json.loads((d / ablate.JOB_FILE).read_text())["seed"] for d in runs)
+        assert seeds == [0, 1, 2]
+        expected = sum(_eval_success(d) for d in runs) / 3
+        assert float(table[fov]["success_rate_mean"]) == pytest.approx(expected, abs=5e-4)
+        assert table[fov]["n"] == "3" and table[fov]["episodes"] == "2"
+    page = (out / "report.html").read_text()
+    for d in (first, second_seeds):
+        summary = json.loads((d / "summary.json").read_text())
+        assert html.escape(summary["command_line"]) in page
+    pooled = json.loads((out / "summary.json").read_text())["pooled"]
+    assert [p["dir"] for p in pooled] == [str(second_seeds)] and pooled[0]["git_commit"]
+
+
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
+def test_pooling_a_repeated_seed_or_another_grid_exits_2(
+    resumed, second_seeds, tmp_path, runs_dir, capsys, restore_argv
+):
+    first = resumed["run_dir"]
+    assert cli.main(["report", str(second_seeds), f"pool=[{first},{second_seeds}]"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "need disjoint seeds" in err and "seed 2" in err
+    other = tmp_path / "other"
+    shutil.copytree(second_seeds, other)
+    stored = other / ".hydra" / "config.yaml"
+    stored.write_text(stored.read_text().replace("eval_episodes: 2", "eval_episodes: 3"))
+    assert cli.main(["report", str(first), f"pool=[{other}]"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"pool: {other} ran another grid" in err
+    assert cli.main(["report", str(first), f"pool=[{tmp_path / 'absent'}]"]) == 2
+    assert "absent: no such directory" in capsys.readouterr().err
+    assert not _run_dirs(runs_dir)

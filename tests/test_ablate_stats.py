@@ -80,14 +80,16 @@ def _rows(values: dict[str, list[float]]) -> list[dict]:
     rows, job = [], 0
     for fusion, vs in values.items():
         for seed, v in enumerate(vs):
-            rows.append({"job": job, "seed": seed, "fusion": fusion, "acc": v, "run_dir": ""})
+            rows.append(
+                {"job": job, "seed": seed, "fusion": fusion, "acc": v, "run_dir": f"r{job}"}
+            )
             job += 1
     return rows
 
 
 def test_aggregate_uses_each_runs_episodes_for_the_iqm():
     rows = _rows({"none": [0.5, 0.5], "weighted": [0.2, 0.6]})
-    episodes = {0: {"acc": [0, 1, 0, 1]}, 1: {"acc": [1, 0, 1, 0]}}  # 'none' has episodes
+    episodes = {"r0": {"acc": [0, 1, 0, 1]}, "r1": {"acc": [1, 0, 1, 0]}}  # 'none' has episodes
     table = ablate.aggregate(rows, ["fusion"], ["acc"], episodes=episodes, reps=300)
     none, weighted = table
     assert (none["episodes"], weighted["episodes"]) == (4, 1)

@@ -31,7 +31,7 @@ import signal
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -1049,7 +1049,19 @@ def load_rows(
                 fld = EPISODE_FIELDS.get(str(v))
                 if fld and eps and all(fld in e for e in eps):
                     per[str(k)] = [float(e[fld]) for e in eps]
-            episodes[row["job"]] = per
+            episodes[row["run_dir"]] = per
+    return rows, episodes
+
+
+def pooled_rows(
+    run_dirs: Sequence[Path], name: str, study: DictConfig
+) -> tuple[list[dict[str, Any]], dict[str, dict[str, list[float]]]]:
+    """load_rows of study `name` over several ablate dirs of one grid (`check_pool`), in order."""
+    rows, episodes = [], {}
+    for d in run_dirs:
+        r, e = load_rows(Path(d), name, study)
+        rows += r
+        episodes.update(e)
     return rows, episodes
 
 
@@ -1058,17 +1070,19 @@ def summarise_study(
     study: DictConfig,
     ab: DictConfig,
     opts: DictConfig | dict,
-    run_dir: Path,
+    run_dir: Path | Sequence[Path],
     out_dir: Path,
     echo: bool = True,
 ) -> dict[str, Any]:
     """Tables, bar chart and learning curves of one study's finished runs, written to out_dir.
+    `run_dir`: the ablate dir, or a list of ablate dirs of one grid at disjoint seeds, pooled.
 
     Returns rows, table, tests, runs and the files written ({} and no files with no runs).
     """
     opts = OmegaConf.create(dict(opts)) if not isinstance(opts, DictConfig) else opts
     ci, reps = float(opts.get("ci", 0.95)), int(opts.get("bootstrap_reps", 2000))
-    rows, episodes = load_rows(run_dir, name, study)
+    run_dirs = [Path(run_dir)] if isinstance(run_dir, str | Path) else [Path(d) for d in run_dir]
+    rows, episodes = pooled_rows(run_dirs, name, study)
     if not rows:
         return {"rows": [], "table": [], "tests": [], "runs": 0, "files": {}}
     factors = [str(k) for k in study.grid]
@@ -1077,10 +1091,15 @@ def summarise_study(
     baseline = {str(k): _fmt(v[0]) for k, v in study.grid.items()} if study.kind == "ofat" else None
     tests = comparisons(rows, factors, _compare_specs(study), ci=ci, reps=reps, baseline=baseline)
     stem = "ablation" if name == "main" else f"ablation_{name}"
-    seeds = len({r["seed"] for r in rows})
+    per_cell = [int(t["n"]) for t in table]  # finished seeds of each cell
+    seeds = (
+        f"{per_cell[0]}" if min(per_cell) == max(per_cell) else f"{min(per_cell)}-{max(per_cell)}"
+    )
     title = (
         f"{ab.name}{'' if name == 'main' else ' / ' + name} "
-        f"({study.command}, {_split(study)}, {seeds} seeds)"
+        f"({study.command}, {_split(study)}, {seeds} seeds"
+        + (f" pooled from {len(run_dirs)} ablate dirs" if len(run_dirs) > 1 else "")
+        + ")"
     )
     paper = paper_column(study, table, factors)
     write_tables(
@@ -1129,7 +1148,7 @@ def aggregate(
     """One row per cell: each metric's mean and sample std over seeds (NaN std for one seed),
     the mean's stratified bootstrap CI, and the IQM over seeds × episodes with its CI.
 
-    `episodes[job][metric]` are a run's per-episode scores; runs without them count with
+    `episodes[run_dir][metric]` are a run's per-episode scores; runs without them count with
     their one final value.
     """
     from gazebench.algos.stats import interval_estimates, mean_std_table, score_matrix
@@ -1143,7 +1162,7 @@ def aggregate(
                 table.append({**{f: entry[f] for f in factors}, "n": entry["n"]})
             key = tuple(_fmt(entry[f]) for f in factors)
             runs = [
-                episodes.get(r["job"], {}).get(m) or [r[m]]
+                episodes.get(r["run_dir"], {}).get(m) or [r[m]]
                 for r in rows
                 if tuple(_fmt(r[f]) for f in factors) == key
             ]
@@ -1477,6 +1496,55 @@ def _iter_studies(run_dir: Path) -> Iterator[tuple[str, DictConfig, DictConfig, 
         yield name, study, ab, opts
 
 
+def _grid_spec(path: Path) -> dict[str, Any]:
+    """What must match for two ablate dirs to pool: the preset (by its current name) and every
+    setting of it but `seeds`, and the overrides each run gets."""
+    stored = OmegaConf.load(path / ".hydra" / "config.yaml")
+    spec = {
+        key: OmegaConf.to_container(OmegaConf.create({"v": stored.get(key)}), resolve=True)["v"]
+        for key in ("ablation", "overrides")
+    }
+    spec["ablation"].pop("seeds", None)
+    name = str(spec["ablation"].get("name"))
+    spec["ablation"]["name"] = RENAMED_OPTIONS["ablation"].get(name, name)
+    return spec
+
+
+def check_pool(root: Path, pool: Sequence[Path], field: str = "pool") -> None:
+    """Ablate dirs pooled into `root`'s tables are one grid run at other seeds: the same preset,
+    factors, base, metrics and per-run overrides (all but `ablation.seeds` and the top-level
+    `seed`, which numbers the seeds from), and no study, cell and seed finished in two of them."""
+    if not is_ablate_dir(root):
+        raise ConfigError(f"{field}: dir={root} is not an ablate dir; only ablations pool")
+    ours = _grid_spec(root)
+    seen: dict[tuple, Path] = {}
+    for d in [root, *pool]:
+        if d != root:
+            if not is_ablate_dir(d):
+                raise ConfigError(
+                    f"{field}: {d} is not an ablate dir (no ablate .hydra/config.yaml)"
+                )
+            theirs = _grid_spec(d)
+            for key in ("ablation", "overrides"):
+                if theirs[key] != ours[key]:
+                    raise ConfigError(
+                        f"{field}: {d} ran another grid than dir={root}: its {key} "
+                        f"({_short(theirs[key])}) differ ({_short(ours[key])}); only "
+                        "ablation.seeds and seed may differ"
+                    )
+        for name, study, _, _ in _iter_studies(d):
+            for row in load_rows(d, name, study)[0]:
+                key = (name, tuple(_fmt(row[str(f)]) for f in study.grid), row["seed"])
+                if key in seen:
+                    raise ConfigError(
+                        f"{field}: {seen[key]} and {d} both ran study {name} "
+                        f"{', '.join(f'{f}={v}' for f, v in zip(study.grid, key[1], strict=True))} "
+                        f"seed {row['seed']}; pooled ablations "
+                        "need disjoint seeds (start the next one at seed=<the first unused>)"
+                    )
+                seen[key] = d
+
+
 def is_ablate_dir(path: Path) -> bool:
     record = path / ".hydra" / "config.yaml"
     if not record.is_file():
@@ -1488,12 +1556,13 @@ def is_ablate_dir(path: Path) -> bool:
 
 
 def summarise_dir(
-    run_dir: Path, out_dir: Path, echo: bool = False
+    run_dir: Path, out_dir: Path, echo: bool = False, pool: Sequence[Path] = ()
 ) -> list[tuple[str, dict[str, Any]]]:
-    """Every study of an ablate dir with finished runs, its tables and figures in out_dir."""
+    """Every study of an ablate dir with finished runs, its tables and figures in out_dir;
+    with `pool` (ablate dirs of the same grid at other seeds, `check_pool`) over all their runs."""
     out = []
     for name, study, ab, opts in _iter_studies(run_dir):
-        result = summarise_study(name, study, ab, opts, run_dir, out_dir, echo=echo)
+        result = summarise_study(name, study, ab, opts, [run_dir, *pool], out_dir, echo=echo)
         if result["runs"]:
             out.append((name, result))
     return out
@@ -1503,12 +1572,14 @@ __all__: list[str] = [
     "aggregate",
     "cell_overrides",
     "cells",
+    "check_pool",
     "comparisons",
     "is_ablate_dir",
     "load_rows",
     "measure_ppo_rate",
     "plot",
     "plot_curves",
+    "pooled_rows",
     "resume_args",
     "run",
     "run_job",

@@ -44,19 +44,43 @@ def finished_runs(root: Path, exclude: Path | None = None) -> list[Path]:
     ]
 
 
+def _pool(cfg: DictConfig) -> list[Path]:
+    """`pool=[DIR, ...]`: more ablate dirs of dir's grid at other seeds, tabled with it."""
+    value = cfg.get("pool")
+    if value is None:
+        return []
+    if isinstance(value, str) or not OmegaConf.is_list(value):
+        raise ConfigError(
+            f"pool={value!r}: must be a list of ablate dirs, e.g. pool=[runs/ablate/X]"
+        )
+    out = []
+    for entry in value:
+        path = Path(str(entry)).expanduser()
+        if not path.is_dir():
+            raise ConfigError(f"pool: {entry}: no such directory")
+        out.append(path)
+    return out
+
+
 def validate(cfg: DictConfig) -> None:
+    from gazebench.tasks import ablate
+
     root = _dir(cfg)
     if not finished_runs(root):
         raise ConfigError(f"dir={root}: holds no finished run (no summary.json below it)")
+    pool = _pool(cfg)
+    if pool:
+        ablate.check_pool(root, pool)
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
     from gazebench.tasks import ablate
 
     root = _dir(cfg)
+    pool = _pool(cfg)
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    runs = finished_runs(root, exclude=out)
+    runs = [r for d in [root, *pool] for r in finished_runs(d, exclude=out)]
     columns = list(cfg.columns)
     rows = []
     for r in runs:
@@ -66,7 +90,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         metrics = summary.get("metrics") or {}
         rows.append(
             {
-                "run": str(r.relative_to(root)) if r != root else ".",
+                "run": _relative(r, root, pool),
                 "command": summary.get("command"),
                 "seed": summary.get("seed"),
                 "overrides": " ".join(str(o) for o in overrides),
@@ -98,17 +122,29 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         lines.append("| " + " | ".join(_cell(r[h]) for h in header) + " |")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     _print(rows, header, title=f"{len(rows)} finished runs under {root}")
-    curves = _plot_curves(out / "report.png", root, runs, str(cfg.curve))
-    studies = ablate.summarise_dir(root, out) if ablate.is_ablate_dir(root) else []
-    page = write_html(out / "report.html", root, rows, header, studies, out, curves > 0)
+    curves = _plot_curves(
+        out / "report.png", [_relative(r, root, pool) for r in runs], runs, str(cfg.curve)
+    )
+    studies = ablate.summarise_dir(root, out, pool=pool) if ablate.is_ablate_dir(root) else []
+    page = write_html(out / "report.html", root, rows, header, studies, out, curves > 0, pool)
     write_summary(
         cfg,
         {"runs": len(rows), "curves": curves, "studies": len(studies)},
         dir=str(root),
         html=str(page),
+        pooled=[{"dir": str(d), **_provenance(d)} for d in pool],
     )
     print(f"report: {page}")
     return {"runs": len(rows), "curves": curves, "studies": len(studies), "html": str(page)}
+
+
+def _relative(run: Path, root: Path, pool: list[Path]) -> str:
+    """A run's name in the table: relative to dir, or to its pooled dir (named with it)."""
+    for base in [root, *pool]:
+        if base == run or base in run.parents:
+            rel = "." if run == base else str(run.relative_to(base))
+            return rel if base == root else f"{base.name}/{rel}"
+    return str(run)
 
 
 def _cell(v: Any) -> str:
@@ -129,7 +165,7 @@ def _print(rows: list[dict], header: list[str], title: str) -> None:
     Console(width=max(120, 18 * len(header))).print(table)
 
 
-def _plot_curves(path: Path, root: Path, runs: list[Path], key: str) -> int:
+def _plot_curves(path: Path, names: list[str], runs: list[Path], key: str) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -137,7 +173,7 @@ def _plot_curves(path: Path, root: Path, runs: list[Path], key: str) -> int:
 
     fig, ax = plt.subplots(figsize=(7, 4))
     n = 0
-    for r in runs:
+    for name, r in zip(names, runs, strict=True):
         if not (r / "metrics.jsonl").exists():
             continue
         points = [
@@ -145,7 +181,7 @@ def _plot_curves(path: Path, root: Path, runs: list[Path], key: str) -> int:
         ]
         if points:
             xs, ys = zip(*points, strict=True)
-            ax.plot(xs, ys, label=str(r.relative_to(root)) if r != root else ".")
+            ax.plot(xs, ys, label=name)
             n += 1
     ax.set_xlabel("step (frames or epochs)")
     ax.set_ylabel(key)
@@ -258,11 +294,12 @@ def write_html(
     studies: list[tuple[str, dict[str, Any]]],
     out_dir: Path,
     has_curves: bool,
+    pool: list[Path] = (),
 ) -> Path:
     from gazebench.runtime.machine import machine_info
     from gazebench.runtime.provenance import git_commit
 
-    prov = _provenance(root) if studies else {}
+    provs = [(d, _provenance(d)) for d in [root, *pool]] if studies else []
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -275,11 +312,13 @@ def write_html(
     def item(key: str, value: str) -> None:
         parts.append(f"<dt>{html.escape(key)}</dt><dd>{value}</dd>")
 
-    if studies:
+    from gazebench.tasks.ablate import hms
+
+    for d, prov in provs:
         wall = prov["wall_s"]
         est = prov["estimated_wall_s"]
-        from gazebench.tasks.ablate import hms
-
+        if pool:
+            item("ablate dir", f"<code>{html.escape(str(d))}</code>")
         item("command", f"<code>{html.escape(prov['command'] or 'n/a')}</code>")
         item("git commit", f"<code>{html.escape(prov['git_commit'] or 'n/a')}</code>")
         item(
