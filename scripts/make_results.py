@@ -131,15 +131,17 @@ STEPS: dict[str, Step] = {
     ),
     "fusion": Step("fusion", 0.5, [_gaze("demo", "experiment=demo"), _fusion_demo("", 0.5)]),
     # the fusion grid again with the default train-gaze data (100 kitchens, 60 epochs) at 64 px,
-    # at gaze reward 0.5 (3 seeds) and 0.05 (6 seeds); 0.45 h for the first ablate on a 2-core
-    # AMD EPYC whose cores make test-slow shared
+    # at gaze reward 0.5 (3 seeds) and 0.05 (16 seeds); 0.45 h for the first ablate on a 2-core
+    # AMD EPYC whose cores make test-slow shared. The committed r005 tables pool two ablate
+    # dirs of the same commit (seeds 0-5, then seed=6 ablation.seeds=10: `report pool=`);
+    # one ablate of 16 seeds runs the same 64 runs.
     "fusion_gaze100": Step(
         "fusion_gaze100",
-        1.2,
+        2.6,
         [
             _gaze("default64", "env.resolution=64"),
             _fusion_demo("_gaze100", 0.5),
-            _fusion_demo("_gaze100_r005", 0.05, out="r005", seeds=6),
+            _fusion_demo("_gaze100_r005", 0.05, out="r005", seeds=16),
         ],
     ),
     "fusion_complexity": Step(
