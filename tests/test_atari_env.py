@@ -89,3 +89,21 @@ def test_preprocess_frame_grayscale_and_rgb() -> None:
     assert out.shape == (84, 84) and out.dtype == np.uint8
     assert out[:40].min() == 255 and out[44:].max() == 0
     assert np.array_equal(preprocess_frame(rgb[..., 0]), out)
+
+
+def test_the_flicker_check_finds_ghosts_where_the_ram_puts_them() -> None:
+    """scripts/mspacman_flicker.py (docs/results/tagil): a ghost colour in the patch at a
+    ghost's RAM position counts as drawn; the maze and background alone do not."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "mspacman_flicker.py"
+    spec = importlib.util.spec_from_file_location("mspacman_flicker", path)
+    flicker = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(flicker)
+    frame = np.zeros((210, 160, 3), np.uint8)
+    frame[...] = (0, 28, 136)
+    frame[50:52, :] = (228, 111, 111)
+    assert not flicker.drawn(frame, 80, 50)
+    frame[48:52, 78:82] = (200, 72, 72)  # blinky
+    assert flicker.drawn(frame, 80, 50) and not flicker.drawn(frame, 120, 50)
