@@ -56,7 +56,10 @@ def gaze_cfg(tiny_cfg):
 
 
 def _run(cfg: DictConfig) -> tuple[Path, dict, list[dict]]:
+    from gazebench.runtime.hydra_entry import write_run_config
+
     train_gaze.validate(cfg)
+    write_run_config(cfg)  # as the CLI does: <run dir>/config.yaml, validated
     train_gaze.run(cfg)
     run_dir = Path(cfg.paths.output_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -515,3 +518,23 @@ def test_resume_is_refused_for_another_config_or_a_finished_model(gaze_cfg):
         train_gaze.validate(gaze_cfg(["gaze_train.lr=0.5", f"resume={part}"], "b"))
     with pytest.raises(CheckpointError, match="not a train-gaze epoch checkpoint"):
         train_gaze.validate(gaze_cfg([f"resume={part / 'gaze.pt'}"], "c"))
+
+
+def test_the_head_recall_script_scores_validation_as_the_run_did(tgaze_run):
+    """scripts/difficulty_head_recall.py (docs/results/tagil) rebuilds the run's data and head;
+    on validation it must give the numbers the run logged, so its training-set figures can be
+    read beside them."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "difficulty_head_recall.py"
+    spec = importlib.util.spec_from_file_location("difficulty_head_recall", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    run_dir, summary, _ = tgaze_run
+    got = script.head_recall(str(run_dir))
+    m = summary["metrics"]
+    assert got["val"]["predicted_hard"] == round(m["eval/predicted_hard_fraction"], 3)
+    assert got["val"]["true_hard"] == round(m["eval/hard_fraction"], 3)
+    if m["eval/hard_fraction"] > 0:
+        assert got["val"]["recall"] == round(m["eval/hard_recall"], 3)
+    assert 0.0 <= got["train"]["recall"] <= 1.0 and got["train"]["true_hard"] > 0
