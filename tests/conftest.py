@@ -30,6 +30,17 @@ def make_cfg(config_name: str, overrides: list[str], out_dir: Path) -> DictConfi
     return cfg
 
 
+def load_script(name: str):
+    """scripts/<name>.py as a module (registered in sys.modules: dataclasses look it up)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture
 def tiny_cfg(tmp_path):
     def _make(overrides: list[str] | None = None, sub: str = "run", config_name: str = "train_ppo"):

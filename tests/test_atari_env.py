@@ -94,13 +94,9 @@ def test_preprocess_frame_grayscale_and_rgb() -> None:
 def test_the_flicker_check_finds_ghosts_where_the_ram_puts_them() -> None:
     """scripts/mspacman_flicker.py (docs/results/tagil): a ghost colour in the patch at a
     ghost's RAM position counts as drawn; the maze and background alone do not."""
-    import importlib.util
-    from pathlib import Path
+    from conftest import load_script
 
-    path = Path(__file__).resolve().parent.parent / "scripts" / "mspacman_flicker.py"
-    spec = importlib.util.spec_from_file_location("mspacman_flicker", path)
-    flicker = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(flicker)
+    flicker = load_script("mspacman_flicker")
     frame = np.zeros((210, 160, 3), np.uint8)
     frame[...] = (0, 28, 136)
     frame[50:52, :] = (228, 111, 111)

@@ -5,18 +5,14 @@ is skipped when rerun."""
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("make_results", ROOT / "scripts" / "make_results.py")
-make_results = importlib.util.module_from_spec(spec)
-sys.modules["make_results"] = make_results  # dataclasses look their module up there
-spec.loader.exec_module(make_results)
+make_results = load_script("make_results")
 
 
 def test_every_results_folder_has_a_step_and_the_dry_run_prints_its_commands(capsys):

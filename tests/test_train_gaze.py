@@ -524,12 +524,9 @@ def test_the_head_recall_script_scores_validation_as_the_run_did(tgaze_run):
     """scripts/difficulty_head_recall.py (docs/results/tagil) rebuilds the run's data and head;
     on validation it must give the numbers the run logged, so its training-set figures can be
     read beside them."""
-    import importlib.util
+    from conftest import load_script
 
-    path = Path(__file__).resolve().parent.parent / "scripts" / "difficulty_head_recall.py"
-    spec = importlib.util.spec_from_file_location("difficulty_head_recall", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = load_script("difficulty_head_recall")
     run_dir, summary, _ = tgaze_run
     got = script.head_recall(str(run_dir))
     m = summary["metrics"]

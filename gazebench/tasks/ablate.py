@@ -332,6 +332,16 @@ def _check_source_cell(field_: str, cell: Any, source: DictConfig, name: str) ->
             )
 
 
+def _plain(node: Any) -> Any:
+    """A config node (or a leaf) as plain, resolved Python data, for comparing two configs."""
+    return OmegaConf.to_container(OmegaConf.create({"v": node}), resolve=True)["v"]
+
+
+def _preset_name(name: Any) -> str:
+    """An ablation preset's current name (a run made under an old name is that preset)."""
+    return RENAMED_OPTIONS["ablation"].get(str(name), str(name))
+
+
 def _check_resume(cfg: DictConfig) -> None:
     """`resume=` must name an ablate run dir of this very preset, overrides and seed."""
     value = str(cfg.resume)
@@ -346,19 +356,17 @@ def _check_resume(cfg: DictConfig) -> None:
         raise ConfigError(
             f"resume={value}: a {stored.get('task_name')} run dir, not an ablate run dir"
         )
-    stored_name = RENAMED_OPTIONS["ablation"].get(
-        str(stored.ablation.name), str(stored.ablation.name)
-    )
+    stored_name = _preset_name(stored.ablation.name)
     if stored_name != str(cfg.ablation.name):
         raise ConfigError(
             f"resume={value}: that run is ablation={stored.ablation.name}, not ablation={cfg.ablation.name}; "
             "resume it without ablation=, or start a new ablation"
         )
     for key in ("ablation", "overrides", "seed"):
-        theirs = OmegaConf.to_container(OmegaConf.create({"v": stored[key]}), resolve=True)["v"]
+        theirs = _plain(stored[key])
         if key == "ablation":  # a run made under a preset's old name is that preset
             theirs = {**theirs, "name": stored_name}
-        ours = OmegaConf.to_container(OmegaConf.create({"v": cfg[key]}), resolve=True)["v"]
+        ours = _plain(cfg[key])
         if theirs != ours:
             raise ConfigError(
                 f"resume={value}: its {key} ({_short(theirs)}) differ from this command's ({_short(ours)}); "
@@ -492,7 +500,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                     flush=True,
                 )
                 raise SystemExit(1)
-            summary[name] = summarise_study(name, study, cfg.ablation, opts, run_dir, run_dir)
+            summary[name] = summarise_study(name, study, cfg.ablation, opts, [run_dir], run_dir)
             done[name] = summary[name].pop("rows")
 
     wall_s = time.perf_counter() - started
@@ -1070,18 +1078,17 @@ def summarise_study(
     study: DictConfig,
     ab: DictConfig,
     opts: DictConfig | dict,
-    run_dir: Path | Sequence[Path],
+    run_dirs: Sequence[Path],
     out_dir: Path,
     echo: bool = True,
 ) -> dict[str, Any]:
     """Tables, bar chart and learning curves of one study's finished runs, written to out_dir.
-    `run_dir`: the ablate dir, or a list of ablate dirs of one grid at disjoint seeds, pooled.
+    `run_dirs`: the ablate dir, then any ablate dirs of its grid at other seeds, pooled.
 
     Returns rows, table, tests, runs and the files written ({} and no files with no runs).
     """
     opts = OmegaConf.create(dict(opts)) if not isinstance(opts, DictConfig) else opts
     ci, reps = float(opts.get("ci", 0.95)), int(opts.get("bootstrap_reps", 2000))
-    run_dirs = [Path(run_dir)] if isinstance(run_dir, str | Path) else [Path(d) for d in run_dir]
     rows, episodes = pooled_rows(run_dirs, name, study)
     if not rows:
         return {"rows": [], "table": [], "tests": [], "runs": 0, "files": {}}
@@ -1500,13 +1507,9 @@ def _grid_spec(path: Path) -> dict[str, Any]:
     """What must match for two ablate dirs to pool: the preset (by its current name) and every
     setting of it but `seeds`, and the overrides each run gets."""
     stored = OmegaConf.load(path / ".hydra" / "config.yaml")
-    spec = {
-        key: OmegaConf.to_container(OmegaConf.create({"v": stored.get(key)}), resolve=True)["v"]
-        for key in ("ablation", "overrides")
-    }
+    spec = {key: _plain(stored.get(key)) for key in ("ablation", "overrides")}
     spec["ablation"].pop("seeds", None)
-    name = str(spec["ablation"].get("name"))
-    spec["ablation"]["name"] = RENAMED_OPTIONS["ablation"].get(name, name)
+    spec["ablation"]["name"] = _preset_name(spec["ablation"].get("name"))
     return spec
 
 
@@ -1517,21 +1520,19 @@ def check_pool(root: Path, pool: Sequence[Path], field: str = "pool") -> None:
     if not is_ablate_dir(root):
         raise ConfigError(f"{field}: dir={root} is not an ablate dir; only ablations pool")
     ours = _grid_spec(root)
+    for d in pool:
+        if not is_ablate_dir(d):
+            raise ConfigError(f"{field}: {d} is not an ablate dir (no ablate .hydra/config.yaml)")
+        theirs = _grid_spec(d)
+        for key in ("ablation", "overrides"):
+            if theirs[key] != ours[key]:
+                raise ConfigError(
+                    f"{field}: {d} ran another grid than dir={root}: its {key} "
+                    f"({_short(theirs[key])}) differ ({_short(ours[key])}); only "
+                    "ablation.seeds and seed may differ"
+                )
     seen: dict[tuple, Path] = {}
     for d in [root, *pool]:
-        if d != root:
-            if not is_ablate_dir(d):
-                raise ConfigError(
-                    f"{field}: {d} is not an ablate dir (no ablate .hydra/config.yaml)"
-                )
-            theirs = _grid_spec(d)
-            for key in ("ablation", "overrides"):
-                if theirs[key] != ours[key]:
-                    raise ConfigError(
-                        f"{field}: {d} ran another grid than dir={root}: its {key} "
-                        f"({_short(theirs[key])}) differ ({_short(ours[key])}); only "
-                        "ablation.seeds and seed may differ"
-                    )
         for name, study, _, _ in _iter_studies(d):
             for row in load_rows(d, name, study)[0]:
                 key = (name, tuple(_fmt(row[str(f)]) for f in study.grid), row["seed"])

@@ -122,9 +122,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         lines.append("| " + " | ".join(_cell(r[h]) for h in header) + " |")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     _print(rows, header, title=f"{len(rows)} finished runs under {root}")
-    curves = _plot_curves(
-        out / "report.png", [_relative(r, root, pool) for r in runs], runs, str(cfg.curve)
-    )
+    curves = _plot_curves(out / "report.png", [r["run"] for r in rows], runs, str(cfg.curve))
     studies = ablate.summarise_dir(root, out, pool=pool) if ablate.is_ablate_dir(root) else []
     page = write_html(out / "report.html", root, rows, header, studies, out, curves > 0, pool)
     write_summary(
