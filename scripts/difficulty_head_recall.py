@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """docs/results/tagil: a T-Gaze run's difficulty head on its own training frames and on
-validation: recall of the hard states, the share it calls hard and the true share. A head that
+validation: recall of the hard states, the ROC AUC of its hard-minus-easy logit, the share it calls hard and
+the true share. A head that
 recalls its training hard states but not validation's has memorised them.
 
     scripts/difficulty_head_recall.py runs/train-gaze/<a gaze_model=tgaze run> [...]
@@ -16,7 +17,7 @@ import torch
 from omegaconf import OmegaConf
 
 from gazebench.gaze.models import from_checkpoint
-from gazebench.gaze.train import _forward, atari_inputs
+from gazebench.gaze.train import _forward, atari_inputs, hard_auc
 from gazebench.tasks.train_gaze import _atari_data
 
 
@@ -28,14 +29,16 @@ def head_recall(run_dir: str, batch: int = 64) -> dict[str, dict[str, float]]:
         raise SystemExit(f"{run_dir}: its gaze model has no difficulty head (not tgaze)")
     out = {}
     for name, rows in (("train", data.train_rows), ("val", data.val_rows)):
-        pred = []
+        margins = []
         with torch.no_grad():
             for s in range(0, len(rows), batch):
                 _, logits, _ = _forward(model, atari_inputs(data.arrays, rows[s : s + batch]))
-                pred.append(logits.argmax(1).numpy().astype(bool))
-        called, hard = np.concatenate(pred), data.hard[rows]
+                margins.append((logits[:, 1] - logits[:, 0]).numpy())
+        margin, hard = np.concatenate(margins), data.hard[rows]
+        called = margin > 0  # argmax of the two logits, as the run scores it
         out[name] = {
             "recall": round(float((called & hard).sum() / max(int(hard.sum()), 1)), 3),
+            "auc": round(hard_auc(hard, margin), 3),
             "predicted_hard": round(float(called.mean()), 3),
             "true_hard": round(float(hard.mean()), 3),
         }

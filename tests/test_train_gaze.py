@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from gazebench.gaze.data.atari_synth import write_atari_head_synth
 from gazebench.gaze.data.kitchen_gaze import observer_ceiling, read_observer_maps
@@ -534,4 +534,53 @@ def test_the_head_recall_script_scores_validation_as_the_run_did(tgaze_run):
     assert got["val"]["true_hard"] == round(m["eval/hard_fraction"], 3)
     if m["eval/hard_fraction"] > 0:
         assert got["val"]["recall"] == round(m["eval/hard_recall"], 3)
+        assert got["val"]["auc"] == pytest.approx(round(m["eval/hard_auc"], 3), abs=1e-3)
     assert 0.0 <= got["train"]["recall"] <= 1.0 and got["train"]["true_hard"] > 0
+    assert 0.0 <= got["train"]["auc"] <= 1.0
+
+
+def test_hard_auc_ranks_hard_states_and_is_nan_without_both_classes():
+    from gazebench.gaze.train import hard_auc
+
+    hard = np.array([False, False, True, True])
+    assert hard_auc(hard, np.array([-2.0, -1.0, 1.0, 2.0])) == 1.0
+    assert hard_auc(hard, np.array([2.0, 1.0, -1.0, -2.0])) == 0.0  # ranked backwards
+    assert hard_auc(hard, np.zeros(4)) == 0.5
+    assert math.isnan(hard_auc(np.zeros(4, bool), np.arange(4.0)))
+    assert math.isnan(hard_auc(np.ones(4, bool), np.arange(4.0)))
+
+
+def test_cue_probe_counts_runs_and_replays_the_synthetic_set(tmp_path, tgaze_run):
+    """scripts/difficulty_cue_probe.py (docs/results/tagil): its run counts stop at trial
+    boundaries; its classifier reports AUCs per epoch; its replay of a synthetic set finds the
+    cached set's hard decisions, split by split (same seed, same bytes)."""
+    from conftest import load_script, make_cfg
+
+    script = load_script("difficulty_cue_probe")
+    trial = np.array([1, 1, 1, 2, 2, 2])
+    assert script.runs_of(np.array([1, 1, 0, 1, 1, 0], bool), trial) == 2
+    assert script.runs_of(np.array([0, 1, 1, 1, 0, 1], bool), trial) == 3  # split at 1 -> 2
+
+    run_dir, _, _ = tgaze_run
+    header, *epochs = script.probe(OmegaConf.load(run_dir / "config.yaml"), "grid", 1, 2)
+    assert header["hard_runs"]["train"] <= header["hard_states"]["train"]
+    assert header["hard_runs"]["train"] > 0
+    assert [e["epoch"] for e in epochs] == [0, 1]
+    assert all(0.0 <= e["train_auc"] <= 1.0 for e in epochs)
+
+    cfg = make_cfg(
+        "train_gaze",
+        [
+            "debug=tiny",
+            "dataset=atari_head",
+            "dataset.synth.trials=3",
+            "dataset.synth.frames=40",
+            f"dataset.cache_dir={tmp_path / 'cache'}",
+        ],
+        tmp_path / "run",
+    )
+    got = script.encounters(cfg)
+    _, info = script._atari_data(cfg)
+    for split in ("train", "val"):
+        assert got[split]["hard_decisions"] == info["hard_states"][split]
+        assert 0 <= got[split]["encounters"] <= 40

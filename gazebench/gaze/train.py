@@ -507,6 +507,7 @@ def evaluate_atari_model(
     model.eval()
     mean = _Mean()
     correct = hard_total = hard_found = predicted_hard = 0
+    margins: list[torch.Tensor] = []  # hard minus easy logit, for the head's ROC AUC
     picture = None
     rows = data.val_rows
     for s in range(0, len(rows), batch_size):
@@ -530,6 +531,7 @@ def evaluate_atari_model(
             hard_total += int(hard.sum())
             hard_found += int((pred_hard & hard).sum())
             predicted_hard += int(pred_hard.sum())
+            margins.append((logits[:, 1] - logits[:, 0]).float().cpu())
         if picture is None and n_images > 0:
             k = min(n_images, len(r))
             picture = side_by_side(x["frames"][:k, -1:].cpu(), probs[:k].cpu(), x["gaze"][:k].cpu())
@@ -539,7 +541,20 @@ def evaluate_atari_model(
         metrics["eval/hard_recall"] = hard_found / hard_total if hard_total else math.nan
         metrics["eval/predicted_hard_fraction"] = predicted_hard / len(rows)
         metrics["eval/hard_fraction"] = hard_total / len(rows)
+        metrics["eval/hard_auc"] = hard_auc(data.hard[rows], torch.cat(margins).numpy())
     return metrics, picture
+
+
+def hard_auc(hard: np.ndarray, margin: np.ndarray) -> float:
+    """ROC AUC of the difficulty head's hard-minus-easy logit against the hard labels: how
+    well it ranks hard states above easy ones at any threshold (0.5 is chance, below 0.5 ranks
+    them backwards), where hard_recall reads one threshold. NaN without both classes."""
+    from sklearn.metrics import roc_auc_score
+
+    hard = np.asarray(hard, dtype=bool)
+    if hard.all() or not hard.any():
+        return math.nan
+    return float(roc_auc_score(hard, margin))
 
 
 def train_atari_model(
@@ -742,6 +757,7 @@ __all__ = [
     "atari_inputs",
     "evaluate_atari_model",
     "evaluate_image_model",
+    "hard_auc",
     "image_loss",
     "iou_tagil",
     "side_by_side",

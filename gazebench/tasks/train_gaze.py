@@ -424,10 +424,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         logger.close()
     if "eval/predicted_hard_fraction" in metrics:
         log.info(
-            "difficulty head: predicts %.3f of validation states hard (true %.3f), recall %.3f",
+            "difficulty head: predicts %.3f of validation states hard (true %.3f), recall %.3f, "
+            "ROC AUC %.3f (0.5 is chance)",
             metrics["eval/predicted_hard_fraction"],
             metrics["eval/hard_fraction"],
             metrics["eval/hard_recall"],
+            metrics["eval/hard_auc"],
         )
     if cls.has_difficulty:
         _check_difficulty_head(metrics, cfg.difficulty.get("min_predicted_hard_ratio"))
