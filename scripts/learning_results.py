@@ -137,6 +137,14 @@ def main() -> None:
         help="evaluate the checkpoints written so far without training (a run still going, or "
         "one a session's end stopped); results.json then says how far training had got",
     )
+    ap.add_argument(
+        "--merge",
+        type=Path,
+        nargs="+",
+        default=[],
+        help="results.json files of earlier runs of this script (other seeds, same frames, "
+        "episodes and eval seed) to table and plot with these seeds",
+    )
     ap.add_argument("overrides", nargs="*", help="train-ppo overrides (default: none)")
     args = ap.parse_args()
     args.work = args.work.resolve()
@@ -176,7 +184,41 @@ def main() -> None:
             curve.setdefault(frames, {})[seed] = ev["metrics"]["eval/success_rate"]
             if frames == last:
                 final[seed] = ev["metrics"]
+    args.merged = []
+    for path in args.merge:
+        merge_results(args, path, curve, final)
     write_outputs(args, curve, final)
+
+
+def merge_results(args, path: Path, curve: dict[int, dict[int, float]], final: dict) -> None:
+    """Add the seeds of an earlier results.json to `curve` and `final` (and args.seeds)."""
+    other = json.loads(Path(path).read_text())
+    for key, mine in (
+        ("frames", args.frames),
+        ("episodes", args.episodes),
+        ("eval_seed", args.eval_seed),
+        ("overrides", args.overrides),
+    ):
+        theirs = other.get(key, 0 if key == "eval_seed" else None)  # eval seed 0 before it was kept
+        if theirs != mine:
+            raise SystemExit(f"--merge {path}: its {key} is {theirs!r}, this run's {mine!r}")
+    seeds = [int(s) for s in other["seeds"]]
+    clash = sorted(set(seeds) & set(args.seeds))
+    if clash:
+        raise SystemExit(f"--merge {path}: seeds {clash} are already in this result")
+    for frames, by_seed in other["curve"].items():
+        for seed, value in by_seed.items():
+            curve.setdefault(int(frames), {})[int(seed)] = float(value)
+    final.update({int(s): m for s, m in other["final"].items()})
+    args.seeds = sorted([*args.seeds, *seeds])
+    args.merged.append(
+        {
+            "path": str(path),
+            "seeds": seeds,
+            "commit": other.get("commit"),
+            "machine": other.get("machine"),
+        }
+    )
 
 
 def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dict]) -> None:
@@ -238,7 +280,9 @@ def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dic
         "seeds": args.seeds,
         "frames": args.frames,
         "episodes": args.episodes,
+        "eval_seed": args.eval_seed,
         "overrides": args.overrides,
+        "merged": args.merged,  # seeds from earlier results: their commit and machine
         "curve": {str(f): {str(s): v for s, v in curve[f].items()} for f in xs},
         "final": {str(s): m for s, m in final.items()},
         "frames_to_0.5": reach,
