@@ -10,16 +10,21 @@ It also counts the hard *runs* of each split (maximal runs of consecutive hard d
 a trial): neighbouring frames of one run share their cue, so the runs, not the frames, are the
 independent examples. For a synthetic set (dataset.root=null) `--encounters` replays the
 demonstrator to count its ghost/ball encounters (runs of difficulty > 0.71, where a decision
-is hard half the time) and the ROC AUC of the true difficulty, the ceiling of any head.
+is hard half the time) and the ROC AUC of the true difficulty, the ceiling of any head. For
+MsPacman `--pixel-rule` scores a fixed rule with nothing learned: minus the distance, in the
+160 x 210 colour frame, from Ms. Pac-Man's pixels to the nearest ghost-coloured pixel outside
+the ghost house. If the rule ranks hard states well and the classifier does not, the cue is in
+the pixels and the net fails to learn it from the data.
 
     scripts/difficulty_cue_probe.py runs/train-gaze/<a gaze_model=tgaze run> \
-        [--trials 30] [--pool max|grid] [--epochs 12] [--encounters]
+        [--trials 30] [--pool max|grid] [--epochs 12] [--encounters] [--pixel-rule]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import tempfile
 
 import numpy as np
@@ -139,6 +144,51 @@ def encounters(cfg) -> dict[str, object]:
     return out
 
 
+def ghost_distance(frame: np.ndarray) -> float:
+    """Pixels from Ms. Pac-Man's centre to the nearest ghost-coloured pixel outside the ghost
+    house, in a (210, 160, 3) RGB frame; inf where either is not drawn (sprites flicker)."""
+    from gazebench.gaze.data.atari_synth import MsPacmanDemonstrator as demo
+
+    maze = frame[: demo.maze_rows]
+    player = np.argwhere((maze == demo.player_rgb).all(-1))
+    ghost = np.zeros(maze.shape[:2], dtype=bool)
+    for rgb in demo.ghost_rgb:
+        ghost |= (maze == rgb).all(-1)
+    (x0, x1), (y0, y1) = demo.house_x, demo.house_y
+    ghost[int(y0) : int(y1) + 1, int(x0) : int(x1) + 1] = False
+    ghosts = np.argwhere(ghost)
+    if not len(player) or not len(ghosts):
+        return math.inf
+    return float(np.min(np.linalg.norm(ghosts - player.mean(0), axis=1)))
+
+
+def pixel_rule(cfg) -> dict[str, object]:
+    """ROC AUC of -ghost_distance against the hard labels, per split (MsPacman only)."""
+    from gazebench.gaze.data.atari_head import AtariHeadDataset
+
+    _, info = _atari_data(cfg)
+    if info["game"] != "MsPacman":
+        raise SystemExit(f"--pixel-rule reads MsPacman frames; this run's game is {info['game']}")
+    threshold = float(cfg.dataset.hard_threshold_ms)
+    out: dict[str, object] = {}
+    with AtariHeadDataset(info["root"], info["game"]) as ds:
+        by_id = {t.trial_id: t for t in ds.trials}
+        for split, trial_ids in info["trials"].items():
+            score, hard = [], []
+            for tid in trial_ids:
+                trial = by_id[tid]
+                labels = ds.read_labels(trial)
+                for row, frame in ds.iter_frames(trial, labels):
+                    score.append(-ghost_distance(frame))
+                    hard.append(labels.duration_ms[row] > threshold)
+            score_arr = np.nan_to_num(np.array(score), neginf=-1e6)
+            out[split] = {
+                "frames": len(hard),
+                "rule_auc": round(hard_auc(np.array(hard), score_arr), 3),
+            }
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("run", help="a train-gaze run dir (its config.yaml names the data)")
@@ -148,6 +198,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=150, help="minibatches of 64 an epoch")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--encounters", action="store_true")
+    ap.add_argument("--pixel-rule", action="store_true", help="MsPacman: score the fixed rule")
+    ap.add_argument("--no-probe", action="store_true", help="skip the classifier")
     args = ap.parse_args()
     torch.set_num_threads(1)
     cfg = OmegaConf.load(f"{args.run}/config.yaml")
@@ -157,6 +209,10 @@ def main() -> None:
         if cfg.dataset.root is not None:
             raise SystemExit("--encounters replays a synthetic set; this run's data is real")
         print(json.dumps({"encounters": encounters(cfg)}), flush=True)
+    if args.pixel_rule:
+        print(json.dumps({"pixel_rule": pixel_rule(cfg)}), flush=True)
+    if args.no_probe:
+        return
     for row in probe(cfg, args.pool, args.epochs, args.steps, seed=args.seed):
         print(json.dumps({"pool": args.pool, **row}), flush=True)
 

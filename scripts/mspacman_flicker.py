@@ -15,9 +15,7 @@ import numpy as np
 
 from gazebench.gaze.data import atari_synth
 
-# the ghosts' colours in ALE's MsPacman, frightened blue and flashing white among them
-GHOST_RGB = {(200, 72, 72), (198, 89, 179), (180, 122, 48), (84, 184, 153), (66, 114, 194),
-             (214, 214, 214)}  # fmt: skip
+GHOST_RGB = set(atari_synth.MsPacmanDemonstrator.ghost_rgb)
 
 
 def drawn(frame: np.ndarray, x: float, y: float) -> bool:

@@ -584,3 +584,36 @@ def test_cue_probe_counts_runs_and_replays_the_synthetic_set(tmp_path, tgaze_run
     for split in ("train", "val"):
         assert got[split]["hard_decisions"] == info["hard_states"][split]
         assert 0 <= got[split]["encounters"] <= 40
+
+
+def test_cue_probe_pixel_rule_measures_player_to_ghost_outside_the_house(tmp_path):
+    from conftest import load_script, make_cfg
+
+    from gazebench.gaze.data.atari_synth import MsPacmanDemonstrator as demo
+
+    script = load_script("difficulty_cue_probe")
+    frame = np.zeros((210, 160, 3), np.uint8)
+    assert script.ghost_distance(frame) == math.inf  # nothing drawn
+    frame[20:22, 30:32] = demo.player_rgb  # centre (20.5, 30.5)
+    frame[84, 80] = demo.ghost_rgb[0]  # inside the ghost house: not a threat
+    assert script.ghost_distance(frame) == math.inf
+    frame[20, 40] = demo.ghost_rgb[3]
+    assert script.ghost_distance(frame) == pytest.approx(math.hypot(0.5, 9.5))
+
+    cfg = make_cfg(
+        "train_gaze",
+        [
+            "debug=tiny",
+            "dataset=atari_head",
+            "dataset.game=MsPacman",
+            "dataset.synth.trials=3",
+            "dataset.synth.frames=60",
+            f"dataset.cache_dir={tmp_path / 'cache'}",
+        ],
+        tmp_path / "run",
+    )
+    got = script.pixel_rule(cfg)
+    assert got["train"]["frames"] > 0 and got["val"]["frames"] > 0
+    for split in ("train", "val"):
+        auc = got[split]["rule_auc"]
+        assert math.isnan(auc) or 0.0 <= auc <= 1.0

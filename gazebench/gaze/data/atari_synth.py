@@ -150,6 +150,10 @@ class MsPacmanDemonstrator:
     player_x, player_y = 10, 16
     ghosts_x, ghosts_y = slice(6, 10), slice(12, 16)
     maze_rgb = (228, 111, 111)  # walls and pellets of the first maze
+    player_rgb = (210, 164, 74)  # Ms. Pac-Man's sprite
+    # the ghosts' colours in ALE's MsPacman, frightened blue and flashing white among them
+    ghost_rgb = ((200, 72, 72), (198, 89, 179), (180, 122, 48), (84, 184, 153), (66, 114, 194),
+                 (214, 214, 214))  # fmt: skip
     maze_rows = 172  # below it: score and lives
     # Ghost house in frame pixels (ghosts wait there at (74..86, 79..90)); not a threat.
     house_x, house_y = (64.0, 96.0), (74.0, 94.0)
