@@ -44,7 +44,7 @@ IMAGE_METRICS = (
     "iou@0.3",
 )
 ATARI_METRICS = ("iou@0.3", "kl", "cc", "nss", "auc_judd")
-DIFFICULTY_METRICS = ("difficulty_accuracy", "hard_recall", "predicted_hard_fraction")
+DIFFICULTY_METRICS = ("difficulty_accuracy", "hard_recall", "hard_auc", "predicted_hard_fraction")
 
 
 @pytest.fixture

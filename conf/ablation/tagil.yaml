@@ -46,6 +46,7 @@ studies:
       kl: eval/kl
       cc: eval/cc
       hard_recall: eval/hard_recall
+      hard_auc: eval/hard_auc     # ROC AUC of the difficulty logit: 0.5 is chance
       predicted_hard: eval/predicted_hard_fraction
       true_hard: eval/hard_fraction
     compare:                    # Table 1's question: does T-Gaze predict gaze better than AGIL's net?
