@@ -184,6 +184,14 @@ def main() -> None:
             curve.setdefault(frames, {})[seed] = ev["metrics"]["eval/success_rate"]
             if frames == last:
                 final[seed] = ev["metrics"]
+    # each seed's training threads, from its newest run's config (this process's own torch
+    # thread count says nothing about the runs)
+    from omegaconf import OmegaConf
+
+    args.train_threads = {
+        seed: int(OmegaConf.load(chain[-1] / "config.yaml").train.threads)
+        for seed, chain in chains.items()
+    }
     args.merged = []
     for path in args.merge:
         merge_results(args, path, curve, final)
@@ -211,6 +219,7 @@ def merge_results(args, path: Path, curve: dict[int, dict[int, float]], final: d
             curve.setdefault(int(frames), {})[int(seed)] = float(value)
     final.update({int(s): m for s, m in other["final"].items()})
     args.seeds = sorted([*args.seeds, *seeds])
+    args.train_threads.update({int(s): t for s, t in other.get("train_threads", {}).items()})
     args.merged.append(
         {
             "path": str(path),
@@ -229,7 +238,7 @@ def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dic
     import numpy as np
 
     sys.path.insert(0, str(ROOT))
-    from gazebench.runtime.machine import machine_line
+    from gazebench.runtime.machine import machine_info
 
     args.out.mkdir(parents=True, exist_ok=True)
     xs = sorted(f for f in curve if len(curve[f]) == len(args.seeds))
@@ -290,7 +299,8 @@ def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dic
         "trained_frames": xs[-1] if xs else 0,
         "partial": bool(xs) and xs[-1] < args.frames,
         "commit": commit,
-        "machine": machine_line(),
+        "machine": "{cpu_model}, {cores} cores".format(**machine_info()),
+        "train_threads": {str(s): t for s, t in args.train_threads.items()},
     }
     (args.out / "results.json").write_text(json.dumps(data, indent=2, sort_keys=True))
     print(json.dumps({k: data[k] for k in ("frames_to_0.5", "commit", "machine")}))

@@ -9,7 +9,13 @@ from conftest import load_script
 
 def _args(seeds):
     return SimpleNamespace(
-        seeds=list(seeds), frames=1000, episodes=50, eval_seed=0, overrides=[], merged=[]
+        seeds=list(seeds),
+        frames=1000,
+        episodes=50,
+        eval_seed=0,
+        overrides=[],
+        merged=[],
+        train_threads={1: 1},
     )
 
 
@@ -23,6 +29,7 @@ def _earlier(tmp_path, **changes):
         "final": {"0": {"eval/success_rate": 0.5}},
         "commit": "abc1234",
         "machine": "cpu X",
+        "train_threads": {"0": 2},
     }
     data.update(changes)
     path = tmp_path / "results.json"
@@ -38,6 +45,7 @@ def test_merge_adds_the_earlier_seeds_with_their_provenance(tmp_path):
     assert curve == {500: {1: 0.75, 0: 0.25}, 1000: {1: 1.0, 0: 0.5}}
     assert sorted(final) == [0, 1] and args.seeds == [0, 1]
     assert args.merged[0]["seeds"] == [0] and args.merged[0]["commit"] == "abc1234"
+    assert args.train_threads == {0: 2, 1: 1}
 
 
 @pytest.mark.parametrize(
