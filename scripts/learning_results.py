@@ -192,10 +192,25 @@ def main() -> None:
         seed: int(OmegaConf.load(chain[-1] / "config.yaml").train.threads)
         for seed, chain in chains.items()
     }
+    # the commits that trained each seed (a resumed chain may span several); "commit" below
+    # is this script's, which only tables and plots
+    args.train_commits = {seed: train_commits(chain) for seed, chain in chains.items()}
     args.merged = []
     for path in args.merge:
         merge_results(args, path, curve, final)
     write_outputs(args, curve, final)
+
+
+def train_commits(chain: list[Path]) -> list[str]:
+    """Short git commits of a seed's runs, oldest first, from their summary.json (a run that a
+    session's end stopped has none yet, and is left out)."""
+    out: list[str] = []
+    for d in chain:
+        f = d / "summary.json"
+        commit = json.loads(f.read_text()).get("git_commit") if f.exists() else None
+        if commit and commit[:7] not in out:
+            out.append(commit[:7])
+    return out
 
 
 def merge_results(args, path: Path, curve: dict[int, dict[int, float]], final: dict) -> None:
@@ -220,6 +235,7 @@ def merge_results(args, path: Path, curve: dict[int, dict[int, float]], final: d
     final.update({int(s): m for s, m in other["final"].items()})
     args.seeds = sorted([*args.seeds, *seeds])
     args.train_threads.update({int(s): t for s, t in other.get("train_threads", {}).items()})
+    args.train_commits.update({int(s): c for s, c in other.get("train_commits", {}).items()})
     args.merged.append(
         {
             "path": str(path),
@@ -301,6 +317,7 @@ def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dic
         "commit": commit,
         "machine": "{cpu_model}, {cores} cores".format(**machine_info()),
         "train_threads": {str(s): t for s, t in args.train_threads.items()},
+        "train_commits": {str(s): c for s, c in args.train_commits.items()},
     }
     (args.out / "results.json").write_text(json.dumps(data, indent=2, sort_keys=True))
     print(json.dumps({k: data[k] for k in ("frames_to_0.5", "commit", "machine")}))

@@ -16,6 +16,7 @@ def _args(seeds):
         overrides=[],
         merged=[],
         train_threads={1: 1},
+        train_commits={1: ["def5678"]},
     )
 
 
@@ -30,6 +31,7 @@ def _earlier(tmp_path, **changes):
         "commit": "abc1234",
         "machine": "cpu X",
         "train_threads": {"0": 2},
+        "train_commits": {"0": ["abc1234"]},
     }
     data.update(changes)
     path = tmp_path / "results.json"
@@ -46,6 +48,17 @@ def test_merge_adds_the_earlier_seeds_with_their_provenance(tmp_path):
     assert sorted(final) == [0, 1] and args.seeds == [0, 1]
     assert args.merged[0]["seeds"] == [0] and args.merged[0]["commit"] == "abc1234"
     assert args.train_threads == {0: 2, 1: 1}
+    assert args.train_commits == {0: ["abc1234"], 1: ["def5678"]}
+
+
+def test_train_commits_follow_a_resumed_chain_and_skip_an_unfinished_run(tmp_path):
+    script = load_script("learning_results")
+    chain = [tmp_path / n for n in ("a", "b", "c", "d")]
+    for d, commit in zip(chain, ("1111111aaa", "1111111aaa", "2222222bbb", None), strict=True):
+        d.mkdir()
+        if commit:
+            (d / "summary.json").write_text(json.dumps({"git_commit": commit}))
+    assert script.train_commits(chain) == ["1111111", "2222222"]
 
 
 @pytest.mark.parametrize(
