@@ -1,5 +1,6 @@
 """Train vs held-out AUC-Judd of a train-gaze run, the effect of mixing a centre prior (the
-training set's mean map) into its predictions or blurring them, and where the held-out gap to
+training set's mean map) or each view's Itti-Koch saliency (one of the synthetic observer's
+own components) into its predictions or blurring them, and where the held-out gap to
 the observer's ceiling lies: views with the target in sight and views without it
 (docs/results/gaze).
 
@@ -20,6 +21,7 @@ from gazebench.gaze.data.kitchen_gaze import read_observer_maps
 from gazebench.gaze.data.salicon import SaliconDataset
 from gazebench.gaze.metrics import auc_judd, cc
 from gazebench.gaze.models import from_checkpoint
+from gazebench.gaze.saliency import itti_koch_saliency_batch
 
 
 def _split(root: Path, split: str, resolution: int):
@@ -56,6 +58,16 @@ def main() -> None:
             f"  {float(cc(mv, hv).mean()):6.3f}"
         )
     print(f"the prior alone, val AUC-Judd: {np.nanmean(auc_judd(prior.expand_as(pv), fv)):.3f}")
+    # images are float RGB in [0, 1]; the observer computed saliency on the uint8 view
+    rgb = np.round(xv.permute(0, 2, 3, 1).numpy() * 255).astype(np.uint8)
+    saliency = _normalise(torch.from_numpy(np.asarray(itti_koch_saliency_batch(rgb), np.float32)))
+    print(f"Itti-Koch saliency alone, val AUC-Judd: {np.nanmean(auc_judd(saliency, fv)):.3f}")
+    for eps in (0.05, 0.1, 0.2, 0.3):
+        mv = (1 - eps) * _normalise(pv) + eps * saliency
+        print(
+            f"saliency mix {eps:4.2f}, val AUC-Judd: {np.nanmean(auc_judd(mv, fv)):.3f}"
+            f"  CC {float(cc(mv, hv).mean()):.3f}"
+        )
     for sigma in (1.0, 2.0, 4.0):
         blurred = torch.from_numpy(
             np.stack([cv2.GaussianBlur(m, (0, 0), sigma) for m in pv.numpy()])

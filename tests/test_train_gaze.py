@@ -617,3 +617,25 @@ def test_cue_probe_pixel_rule_measures_player_to_ghost_outside_the_house(tmp_pat
     for split in ("train", "val"):
         auc = got[split]["rule_auc"]
         assert math.isnan(auc) or 0.0 <= auc <= 1.0
+
+
+def test_the_prior_check_script_scores_its_mixes_on_the_runs_own_set(
+    image_run, capsys, monkeypatch
+):
+    """scripts/gaze_prior_check.py (docs/results/gaze) on a run that wrote kitchen_gaze/: its
+    saliency mixes each print an AUC-Judd in [0, 1]."""
+    import sys
+
+    from conftest import load_script
+
+    script = load_script("gaze_prior_check")
+    run_dir, _, _ = image_run
+    monkeypatch.setattr(sys, "argv", ["gaze_prior_check.py", str(run_dir)])
+    script.main()
+    out = capsys.readouterr().out
+    lines = [ln for ln in out.splitlines() if "saliency mix" in ln]
+    assert len(lines) == 4
+    for ln in lines:
+        auc = float(ln.split("AUC-Judd:")[1].split()[0])
+        assert 0.0 <= auc <= 1.0
+    assert "Itti-Koch saliency alone" in out
