@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """docs/results/tagil: a T-Gaze run's difficulty head on its own training frames and on
-validation: recall of the hard states, the ROC AUC of its hard-minus-easy logit, the share it calls hard and
-the true share. A head that
-recalls its training hard states but not validation's has memorised them.
+validation: recall of the hard states, the ROC AUC of its hard-minus-easy logit, the share it
+calls hard and the true share. A head that recalls its training hard states but not
+validation's has memorised them.
 
     scripts/difficulty_head_recall.py runs/train-gaze/<a gaze_model=tgaze run> [...]
 """
