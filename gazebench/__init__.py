@@ -10,6 +10,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # calling thread (`gazebench bench env` times it against LP_NUM_THREADS unset). GPU drivers
 # ignore it.
 os.environ.setdefault("LP_NUM_THREADS", "0")
+# torch's OpenMP (libgomp) keeps each thread spinning for GOMP_SPINCOUNT iterations after a
+# parallel region ends; its default (300,000) is several ms of a busy core per region, which
+# env worker processes rendering beside the main process lose: on 2 cores, 2 workers stepped 16
+# envs at 898 steps/s with it and 1484-1698 with 1,000 (`gazebench bench env`, AMD EPYC). The
+# update's back-to-back kernels still find their threads spinning (train step within noise).
+os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 
 __version__ = "0.1.0"
 

@@ -29,7 +29,8 @@ def cpu_model() -> str:
 
 def machine_info() -> dict[str, object]:
     """cpu_model, cores, torch_threads and gpu (name or null) of this process's machine, its
-    host name, and the Slurm job it runs in (null outside Slurm)."""
+    host name, the Slurm job it runs in (null outside Slurm), and OpenMP's spin count (set by
+    `import gazebench` unless the user set it: it moves throughput with env workers)."""
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
     return {
         "cpu_model": cpu_model(),
@@ -38,6 +39,7 @@ def machine_info() -> dict[str, object]:
         "gpu": gpu,
         "host": socket.gethostname(),
         "slurm_job_id": os.environ.get("SLURM_JOB_ID"),
+        "gomp_spincount": os.environ.get("GOMP_SPINCOUNT"),
     }
 
 
