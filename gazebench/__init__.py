@@ -15,6 +15,8 @@ os.environ.setdefault("LP_NUM_THREADS", "0")
 # env worker processes rendering beside the main process lose: on 2 cores, 2 workers stepped 16
 # envs at 898 steps/s with it and 1484-1698 with 1,000 (`gazebench bench env`, AMD EPYC). The
 # update's back-to-back kernels still find their threads spinning (train step within noise).
+# libgomp reads it when torch loads: a script that imports torch before gazebench keeps the
+# default in its own process (the env workers it spawns still inherit this value).
 os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 
 __version__ = "0.1.0"
