@@ -82,20 +82,12 @@ def compare(runs: dict[str, dict]) -> dict:
     import numpy as np
     from scipy import stats as st
 
-    from gazebench.algos.stats import difference_ci, welch_ttest
+    from gazebench.algos.stats import difference_ci, t_interval, welch_ttest
 
     frames = common_frames(runs)
     if not frames:
         raise InputError("--run: the results share no checkpoint frames")
     seeds = {label: per_seed(d, frames) for label, d in runs.items()}
-
-    def t_interval(v: list[float]) -> tuple[float, float, float]:
-        a = np.asarray(v, dtype=float)
-        m = float(a.mean())
-        if len(a) < 2:
-            return m, math.nan, math.nan
-        h = float(st.t.ppf(0.975, len(a) - 1) * a.std(ddof=1) / math.sqrt(len(a)))
-        return m, m - h, m + h
 
     table = {
         label: [t_interval([s[i] for s in by_seed.values()]) for i in range(len(frames))]

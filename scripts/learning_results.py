@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import re
 import subprocess
@@ -108,15 +107,10 @@ def eval_checkpoint(args, seed: int, frames: int, ckpt: Path, baselines: bool) -
 
 def t_interval(values: list[float]) -> tuple[float, float, float]:
     """Mean and 95% Student-t interval over seeds (NaN half-width for one seed)."""
-    import numpy as np
-    from scipy import stats
+    sys.path.insert(0, str(ROOT))
+    from gazebench.algos.stats import t_interval as interval
 
-    v = np.asarray(values, dtype=float)
-    m = float(v.mean())
-    if len(v) < 2:
-        return m, math.nan, math.nan
-    h = float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
-    return m, m - h, m + h
+    return interval(values)
 
 
 def main() -> None:

@@ -36,6 +36,17 @@ def welch_ttest(a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
     return float(result.statistic), float(result.pvalue)
 
 
+def t_interval(values: Sequence[float], ci: float = 0.95) -> tuple[float, float, float]:
+    """(mean, low, high): the mean and its Student-t interval over the values (e.g. seeds);
+    NaN bounds for fewer than two values."""
+    v = np.asarray(values, dtype=np.float64)
+    m = float(v.mean())
+    if len(v) < 2:
+        return m, math.nan, math.nan
+    h = float(stats.t.ppf(0.5 + ci / 2, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
+    return m, m - h, m + h
+
+
 def holm(pvalues: Sequence[float]) -> list[float]:
     """Holm–Bonferroni adjusted p-values (Holm 1979), in the input order.
 
