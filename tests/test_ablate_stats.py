@@ -27,6 +27,14 @@ def test_holm_adjusts_like_the_step_down_procedure():
     assert stats.holm([0.5, 0.6]) == [1.0, 1.0]  # capped at 1
 
 
+def test_t_interval_is_students():
+    m, lo, hi = stats.t_interval([0.2, 0.4, 0.9])
+    half = sps.t.ppf(0.975, 2) * np.std([0.2, 0.4, 0.9], ddof=1) / math.sqrt(3)
+    assert m == pytest.approx(0.5) and (lo, hi) == pytest.approx((0.5 - half, 0.5 + half))
+    one = stats.t_interval([0.3])
+    assert one[0] == 0.3 and math.isnan(one[1]) and math.isnan(one[2])
+
+
 def test_iqm_is_over_all_seeds_and_episodes_and_the_ci_covers_it():
     rng = np.random.default_rng(0)
     scores = rng.random((4, 10))
