@@ -248,7 +248,7 @@ def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dic
     import numpy as np
 
     sys.path.insert(0, str(ROOT))
-    from gazebench.runtime.machine import machine_info
+    from gazebench.runtime.machine import cpu_text, machine_info
 
     args.out.mkdir(parents=True, exist_ok=True)
     xs = sorted(f for f in curve if len(curve[f]) == len(args.seeds))
@@ -309,7 +309,7 @@ def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dic
         "trained_frames": xs[-1] if xs else 0,
         "partial": bool(xs) and xs[-1] < args.frames,
         "commit": commit,
-        "machine": "{cpu_model}, {cores} cores".format(**machine_info()),
+        "machine": f"{cpu_text(machine_info())}, {os.cpu_count()} cores",
         "train_threads": {str(s): t for s, t in args.train_threads.items()},
         "train_commits": {str(s): c for s, c in args.train_commits.items()},
     }

@@ -65,9 +65,9 @@ def main() -> None:
     p.add_argument("--frames", type=int, default=3072)
     p.add_argument("--resolution", type=int, default=48)
     a = p.parse_args()
-    from gazebench.runtime.machine import cpu_model
+    from gazebench.runtime.machine import cpu_text, machine_info
 
-    print(f"CPU: {cpu_model()}, {os.cpu_count()} cores; load {os.getloadavg()[0]:.1f}")
+    print(f"CPU: {cpu_text(machine_info())}, {os.cpu_count()} cores; load {os.getloadavg()[0]:.1f}")
     results: dict[int, list[dict]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(a.repeats):

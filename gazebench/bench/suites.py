@@ -40,7 +40,7 @@ from gazebench.runtime.hydra_entry import (
     write_json_atomic,
     write_summary,
 )
-from gazebench.runtime.machine import machine_info
+from gazebench.runtime.machine import cpu_text, machine_info
 from gazebench.runtime.paths import CONF_DIR
 from gazebench.runtime.validate import require_choice, require_int, require_number
 
@@ -702,7 +702,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     results: dict[str, float] = {}
     m = machine_info()  # every figure below is of this machine: compare ratios, not rates
     _say(
-        f"machine: {m['cpu_model']}, {m['cores']} cores, {m['torch_threads']} torch threads"
+        f"machine: {cpu_text(m)}, {m['cores']} cores, {m['torch_threads']} torch threads"
         + (f", GPU {m['gpu']}" if m.get("gpu") else "")
     )
     if cfg.suite in ("env", "all"):

@@ -242,10 +242,10 @@ def _provenance(root: Path) -> dict[str, Any]:
 def _machine_text(m: dict | None) -> str:
     if not m:
         return "n/a"
+    from gazebench.runtime.machine import cpu_text
+
     gpu = f", GPU {m['gpu']}" if m.get("gpu") else ""
-    return (
-        f"{m.get('cpu_model')}, {m.get('cores')} cores, {m.get('torch_threads')} torch threads{gpu}"
-    )
+    return f"{cpu_text(m)}, {m.get('cores')} cores, {m.get('torch_threads')} torch threads{gpu}"
 
 
 def _study_html(name: str, result: dict[str, Any], out_dir: Path) -> list[str]:
