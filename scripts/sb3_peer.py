@@ -49,7 +49,7 @@ def main() -> None:
     zip_path = args.work / f"sb3_s{args.seed}.zip"
     wall = None
     if not zip_path.exists():
-        model = sb3_ppo(cfg)
+        model = sb3_ppo(cfg, total_frames=args.frames)
         start = time.perf_counter()
         model.learn(total_timesteps=args.frames)
         wall = time.perf_counter() - start

@@ -359,3 +359,40 @@ def test_advantage_normalisation_is_sb3s_even_for_near_equal_advantages():
     assert not torch.allclose(_standardize(adv), sb3_norm, atol=1e-2)
     one = torch.tensor([[2.5]])
     assert torch.equal(ppo.normalize_advantage(one), one)  # SB3 skips a minibatch of one
+
+
+@pytest.mark.parametrize("kind", ["constant", "linear"])
+def test_sb3_peer_runs_every_update_at_our_learning_rate(kind):
+    """The peer's schedule (bench ppo, scripts/sb3_peer.py): SB3's own learn loop sets each
+    update's lr; it must be the lr that gazebench's `train` gives that update, over a total
+    that is not a multiple of the update (the last update runs past it, as in both loops)."""
+    import math
+
+    from gazebench.bench.suites import sb3_learning_rate
+
+    algo = OmegaConf.create({"lr": {"kind": kind, "start": 3e-4, "end": 1e-5}})
+    n_envs, n_steps, total = 2, 8, 100  # 16 frames an update, 7 updates
+    seen: list[float] = []
+
+    class Recorder(PPO):
+        def train(self) -> None:
+            super().train()
+            seen.append(self.policy.optimizer.param_groups[0]["lr"])
+
+    venv = DummyVecEnv([lambda: gym.make("CartPole-v1")] * n_envs)
+    model = Recorder(
+        "MlpPolicy",
+        venv,
+        n_steps=n_steps,
+        batch_size=16,
+        n_epochs=1,
+        device="cpu",
+        seed=0,
+        learning_rate=sb3_learning_rate(algo, total, n_envs * n_steps),
+    )
+    model.learn(total_timesteps=total)
+    n = math.ceil(total / (n_envs * n_steps))
+    assert len(seen) == n
+    want = [ppo.learning_rate(algo, k / n) for k in range(n)]
+    assert seen == pytest.approx(want, rel=1e-12)
+    assert (kind == "linear") == (seen[-1] < seen[0])

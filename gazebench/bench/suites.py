@@ -564,9 +564,32 @@ def _train_run_fps(cfg: DictConfig, out_dir: Path) -> float:
     return float(json.loads((out_dir / "summary.json").read_text())["fps"])
 
 
-def sb3_ppo(cfg: DictConfig, vec_env: str = "dummy"):
+def sb3_learning_rate(
+    algo: DictConfig, total_frames: int, frames_per_update: int
+) -> float | Callable[[float], float]:
+    """`cfg.algo.lr` as SB3's `learning_rate`: the number, or for a linear schedule a function
+    of SB3's progress_remaining that gives each update the lr gazebench gives it.
+
+    SB3 calls the schedule before update k (0-based) with progress_remaining = 1 - (k + 1) *
+    frames_per_update / total_frames; gazebench's update k runs at progress k / n_updates."""
+    from gazebench.algos.ppo import learning_rate
+
+    if algo.lr.kind == "constant":
+        return float(algo.lr.start)
+    n_updates = max(math.ceil(total_frames / frames_per_update), 1)
+
+    def schedule(progress_remaining: float) -> float:
+        k = round((1.0 - progress_remaining) * total_frames / frames_per_update) - 1
+        return learning_rate(algo, min(max(k, 0), n_updates) / n_updates)
+
+    return schedule
+
+
+def sb3_ppo(cfg: DictConfig, vec_env: str = "dummy", total_frames: int | None = None):
     """Stable-Baselines3 PPO (CnnPolicy) on `cfg.env.num_envs` KitchenSearch envs, at the
-    hyperparameters of `cfg.algo`: the trusted peer of bench ppo and of docs/results."""
+    hyperparameters of `cfg.algo` (its lr schedule over `total_frames`, by default
+    `cfg.train.total_frames`, which `learn` must then be given): the trusted peer of bench ppo
+    and of docs/results."""
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -589,7 +612,11 @@ def sb3_ppo(cfg: DictConfig, vec_env: str = "dummy"):
     return PPO(
         "CnnPolicy",
         venv,
-        learning_rate=algo.lr.start,
+        learning_rate=sb3_learning_rate(
+            algo,
+            int(cfg.train.total_frames if total_frames is None else total_frames),
+            int(cfg.env.num_envs) * int(algo.rollout_steps),
+        ),
         n_steps=algo.rollout_steps,
         batch_size=algo.minibatch_size,
         n_epochs=algo.epochs,
@@ -607,7 +634,7 @@ def sb3_ppo(cfg: DictConfig, vec_env: str = "dummy"):
 
 def _sb3_fps(cfg: DictConfig, frames: int, warmup: int) -> float:
     def run(total: int) -> float:
-        model = sb3_ppo(cfg, str(cfg.bench.sb3_vec_env))
+        model = sb3_ppo(cfg, str(cfg.bench.sb3_vec_env), total)
         model.get_env().reset()  # the envs' GL contexts open outside the clock, as ours
         start = time.perf_counter()
         model.learn(total_timesteps=total)
