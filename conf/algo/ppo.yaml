@@ -1,6 +1,9 @@
 # PPO defaults, as in the seed (and CleanRL/SB3 Atari PPO).
 lr:
-  kind: constant          # constant | linear (anneals from start to end)
+  # constant | linear (anneals from start to end over train.total_frames, as PPO's Atari
+  # setting, Schulman et al. 2017). The seed and SB3 use constant; linear scored 0.69 against
+  # 0.42 held-out success at 100k frames over 5 seeds (docs/results/learning/lr_schedule).
+  kind: linear
   start: 3.0e-4
   end: 0.0
 rollout_steps: 32         # per env (the seed: 128 with 4 envs; the same 512 frames per update)
