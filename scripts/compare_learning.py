@@ -171,10 +171,15 @@ def markdown(result: dict) -> str:
             lo, hi = c["ci95"]
             lines.append(
                 f"| {name} | {score.replace('_', ' ')} | {c['difference']:+.3f} "
-                f"[{lo:+.2f}, {hi:+.2f}] | {c['welch_p']:.3f} | "
-                f"{c['paired_p']:.3f} ({len(c['paired_seeds'])}) |"
+                f"[{lo:+.2f}, {hi:+.2f}] | {fmt_p(c['welch_p'])} | "
+                f"{fmt_p(c['paired_p'])} ({len(c['paired_seeds'])}) |"
             )
     return "\n".join(lines) + "\n"
+
+
+def fmt_p(p: float) -> str:
+    """A p-value to 3 decimals, or in scientific notation below 0.001 (never "0.000")."""
+    return f"{p:.3f}" if math.isnan(p) or p >= 0.001 else f"{p:.1e}"
 
 
 def plot(result: dict, path: Path) -> None:

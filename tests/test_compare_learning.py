@@ -103,3 +103,10 @@ def test_bad_run_arguments_get_one_line(tmp_path, capsys):
         assert mod.main([*argv, "--out", str(tmp_path / "out")]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and message in err, (argv, err)
+
+
+def test_small_p_values_are_not_printed_as_zero():
+    fmt_p = load_script("compare_learning").fmt_p
+    assert fmt_p(0.0468) == "0.047"
+    assert fmt_p(0.00018) == "1.8e-04"
+    assert fmt_p(float("nan")) == "nan"
