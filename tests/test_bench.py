@@ -57,3 +57,33 @@ def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
         saved["bench/gaze_fps_vs_none"]
         == results["bench/ppo_fps_weighted_learned"] / results["bench/ppo_fps_fusion_none"]
     )
+
+
+def test_ppo_timing_is_of_the_steady_state(tiny_cfg, tmp_path, monkeypatch):
+    """ppo_fps times `frames` after one warm-up update of the same run (one env, one model),
+    not the run's start: the clock starts when the warm-up update has finished."""
+    import time
+
+    from gazebench.algos import ppo
+    from gazebench.bench import suites
+
+    cfg = tiny_cfg(["env.num_envs=2", "algo.rollout_steps=4"], config_name="bench")
+    fpu = 2 * 4
+    updates: list[int] = []
+    real_train = ppo.train
+
+    def slow_first_update(*args, on_update=None, **kwargs):
+        def hook(state, metrics):
+            updates.append(state.frames)
+            if state.frames == fpu:
+                time.sleep(2.0)  # a slow warm-up: outside the clock, so it must not count
+            on_update(state, metrics)
+
+        return real_train(*args, on_update=hook, **kwargs)
+
+    monkeypatch.setattr(ppo, "train", slow_first_update)
+    start = time.perf_counter()
+    fps = suites.ppo_fps(cfg, 2 * fpu, tmp_path / "log")
+    wall = time.perf_counter() - start
+    assert updates == [fpu, 2 * fpu, 3 * fpu]  # one warm-up update, then the timed frames
+    assert wall > 2.0 and fps > 2 * fpu / (wall - 2.0) * 0.99

@@ -238,10 +238,11 @@ def _vector_rate(
 
 # -- ppo ------------------------------------------------------------------------------------------
 def ppo_fps(cfg: DictConfig, frames: int, log_dir: Path) -> float:
-    """gazebench PPO training frames/s (env, gaze source, rollout, GAE, updates), after a
-    warm-up update that pays for oneDNN primitive creation and the allocator."""
-    train_once(cfg, int(cfg.env.num_envs) * int(cfg.algo.rollout_steps), log_dir)
-    return train_once(cfg, frames, log_dir)
+    """gazebench PPO training frames/s (env, gaze source, rollout, GAE, updates) in the steady
+    state: timed after a warm-up update on the same env and model, which pays for oneDNN
+    primitive creation, the allocator, the collector's start and the env workers' first steps,
+    as the first of a real run's hundreds of updates does."""
+    return train_once(cfg, frames, log_dir, warmup_updates=1)
 
 
 def train_once(
@@ -250,10 +251,12 @@ def train_once(
     log_dir: Path,
     device: torch.device | None = None,
     around: Callable[[], Any] | None = None,
+    warmup_updates: int = 0,
 ) -> float:
-    """Frames/s of `ppo.train` on a fresh env and actor-critic of `cfg` (on `device`), timed
-    from the first rollout to the last update; `around()` gives a context manager to run the
-    timed part in (bench/gpu_share.py's profiler)."""
+    """Frames/s of `ppo.train` on a fresh env and actor-critic of `cfg` (on `device`) over
+    `frames`, after `warmup_updates` untimed updates of the same run (timed from the first
+    rollout when 0); `around()` gives a context manager to run the whole run in
+    (bench/gpu_share.py's profiler)."""
     import contextlib
 
     from gazebench.algos import ppo
@@ -266,29 +269,42 @@ def train_once(
     env = make_ppo_env(cfg, seed=int(cfg.seed), device=device or "cpu", frozen=frozen)
     ac = make_actor_critic(cfg, int(env.action_spec.space.n), device=device, frozen=frozen)
     opt = ppo.make_optimizer(ac.parameters(), cfg.algo)
+    warmup_frames = warmup_updates * int(env.batch_size.numel()) * int(cfg.algo.rollout_steps)
+    marks: dict[str, float] = {}
+
+    def synchronize() -> None:
+        if device is not None and device.type == "cuda":
+            torch.cuda.synchronize(device)
+
+    def on_update(state: ppo.PPOState, _metrics: dict) -> None:
+        marks["frames"] = state.frames - warmup_frames  # the last update may pass `frames`
+        if state.frames == warmup_frames:
+            synchronize()
+            marks["start"] = time.perf_counter()
+
     # The first reset opens every env's GL context: a run's start-up, which its summary.json
     # fps leaves out too (train_vs_bench); the SB3 contender pays it before its clock as well.
     env.reset()
     with MetricLogger(log_dir, tensorboard=False) as logger:
         with around() if around is not None else contextlib.nullcontext():
-            start = time.perf_counter()
+            marks["start"] = time.perf_counter()
             ppo.train(
                 env,
                 ac,
                 cfg.algo,
-                frames,
+                warmup_frames + frames,
                 logger,
                 ppo.PPOState(),
                 opt,
                 lambda s: None,
                 10**9,
+                on_update=on_update,
                 device=device,
             )
-            if device is not None and device.type == "cuda":
-                torch.cuda.synchronize(device)
-            elapsed = time.perf_counter() - start
+            synchronize()
+            elapsed = time.perf_counter() - marks["start"]
     env.close()
-    return frames / elapsed
+    return marks["frames"] / elapsed
 
 
 def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
@@ -453,7 +469,7 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     frames = max(frames, frames_per_update)
     _say(
         f"ppo: {n_envs} envs x {algo.rollout_steps} steps, minibatch {algo.minibatch_size}, {algo.epochs} epochs, "
-        f"{cfg.env.resolution}x{cfg.env.resolution}, {frames} frames each after one warm-up update"
+        f"{cfg.env.resolution}x{cfg.env.resolution}, {frames} frames each after one warm-up update of the same run"
     )
 
     # The two contenders interleaved, bench.repeats rounds, medians with their ranges: the VM's
@@ -633,17 +649,29 @@ def sb3_ppo(cfg: DictConfig, vec_env: str = "dummy", total_frames: int | None = 
 
 
 def _sb3_fps(cfg: DictConfig, frames: int, warmup: int) -> float:
-    def run(total: int) -> float:
-        model = sb3_ppo(cfg, str(cfg.bench.sb3_vec_env), total)
-        model.get_env().reset()  # the envs' GL contexts open outside the clock, as ours
-        start = time.perf_counter()
-        model.learn(total_timesteps=total)
-        elapsed = time.perf_counter() - start
-        model.get_env().close()
-        return total / elapsed
+    """SB3's training frames/s over `frames`, timed as ours (`ppo_fps`): after `warmup` frames
+    of the same `learn` call, from the rollout that follows the warm-up's update to the end."""
+    from stable_baselines3.common.callbacks import BaseCallback
 
-    run(warmup)
-    return run(frames)
+    class RolloutClock(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.starts: list[float] = []
+
+        def _on_rollout_start(self) -> None:
+            self.starts.append(time.perf_counter())
+
+        def _on_step(self) -> bool:
+            return True
+
+    fpu = int(cfg.env.num_envs) * int(cfg.algo.rollout_steps)
+    model = sb3_ppo(cfg, str(cfg.bench.sb3_vec_env), warmup + frames)
+    model.get_env().reset()  # the envs' GL contexts open outside the clock, as ours
+    clock = RolloutClock()
+    model.learn(total_timesteps=warmup + frames, callback=clock)
+    elapsed = time.perf_counter() - clock.starts[warmup // fpu]
+    model.get_env().close()
+    return (model.num_timesteps - warmup // fpu * fpu) / elapsed
 
 
 def _compute_limit(cfg: DictConfig) -> tuple[float, float, dict[str, float]]:
