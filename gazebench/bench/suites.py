@@ -277,10 +277,14 @@ def train_once(
             torch.cuda.synchronize(device)
 
     def on_update(state: ppo.PPOState, _metrics: dict) -> None:
+        # The clock runs from the end of the warm-up update to the end of the last update: a
+        # run's collector shutdown (joining env workers: about 1 s with 2) is its end, not its
+        # rate, as SB3's clock ends when `learn` returns and before its envs close.
+        synchronize()
         marks["frames"] = state.frames - warmup_frames  # the last update may pass `frames`
+        marks["end"] = time.perf_counter()
         if state.frames == warmup_frames:
-            synchronize()
-            marks["start"] = time.perf_counter()
+            marks["start"] = marks["end"]
 
     # The first reset opens every env's GL context: a run's start-up, which its summary.json
     # fps leaves out too (train_vs_bench); the SB3 contender pays it before its clock as well.
@@ -301,10 +305,8 @@ def train_once(
                 on_update=on_update,
                 device=device,
             )
-            synchronize()
-            elapsed = time.perf_counter() - marks["start"]
     env.close()
-    return marks["frames"] / elapsed
+    return marks["frames"] / (marks["end"] - marks["start"])
 
 
 def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
