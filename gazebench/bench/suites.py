@@ -518,10 +518,13 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     )
     train_fps = _train_run_fps(cfg, run_dir / "train_ppo_run")
     _say(f"ppo: gazebench train-ppo, same config   {train_fps:8.1f} frames/s (its summary.json)")
-    _say(f"ppo_fps_vs_sb3={ours / sb3:.3f}")
+    # Against SB3's SubprocVecEnv the ratios carry its name (issue 10: ppo_fps_vs_sb3_subproc);
+    # plain ppo_fps_vs_sb3 is against DummyVecEnv, SB3's default and seed 000's setting.
+    vs = "vs_sb3" if vec == "dummy" else f"vs_sb3_{vec}"
+    _say(f"ppo_fps_{vs}={ours / sb3:.3f}")
     if db is not None:
-        _say(f"ppo_fps_vs_sb3_double_buffer={db / sb3:.3f}")
-    _say(f"ppo_limit_vs_sb3={parallel / sb3:.3f}")
+        _say(f"ppo_fps_{vs}_double_buffer={db / sb3:.3f}")
+    _say(f"ppo_limit_{vs}={parallel / sb3:.3f}")
     _say(f"ppo_fraction_of_compute_limit={ours / parallel:.3f}")
     _say(f"train_vs_bench={train_fps / ours:.3f}")
     return {
@@ -535,15 +538,15 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
             {
                 "bench/gazebench_ppo_fps_double_buffer": db,
                 "bench/gazebench_ppo_fps_double_buffer_runs": runs["db"],
-                "bench/ppo_fps_vs_sb3_double_buffer": db / sb3,
+                f"bench/ppo_fps_{vs}_double_buffer": db / sb3,
             }
             if db is not None
             else {}
         ),
-        "bench/ppo_fps_vs_sb3": ours / sb3,
+        f"bench/ppo_fps_{vs}": ours / sb3,
         "bench/compute_limit_fps": parallel,
         "bench/compute_limit_serial_fps": serial,
-        "bench/ppo_limit_vs_sb3": parallel / sb3,
+        f"bench/ppo_limit_{vs}": parallel / sb3,
         "bench/ppo_fraction_of_compute_limit": ours / parallel,
         **{f"bench/limit_{k}": v for k, v in parts.items()},
     }
