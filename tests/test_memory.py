@@ -51,7 +51,8 @@ def test_segments_recomputed_in_recurrent_mode_give_the_rollouts_log_probs(tiny_
 
 
 def test_a_memory_run_resumes_bitwise_and_evals(tiny_cfg):
-    over = ["policy.memory=lstm", *SHORT]
+    # extended from a shorter run: a constant lr (test_ppo resumes a linear one exactly)
+    over = ["policy.memory=lstm", "algo.lr.kind=constant", *SHORT]
     full = tiny_cfg(over, sub="full")
     train_ppo.validate(full)
     train_ppo.run(full)

@@ -71,6 +71,9 @@ def test_tiny_run_writes_summary_metrics_and_two_checkpoints(tiny_cfg):
     ],
 )
 def test_resume_matches_uninterrupted_run(tiny_cfg, layout):
+    # The first part is a shorter run, extended on resume: a constant lr (a linear one anneals
+    # over train.total_frames, and such an extension is refused: the test below).
+    layout = ["algo.lr.kind=constant", *layout]
     full = tiny_cfg(layout, sub="full")
     train_ppo.run(full)
     full_dir = Path(full.paths.output_dir)
@@ -82,6 +85,30 @@ def test_resume_matches_uninterrupted_run(tiny_cfg, layout):
     assert _metrics_close(metrics, json.loads((full_dir / "summary.json").read_text())["metrics"])
     rows = read_metrics(Path(resumed.paths.output_dir) / "metrics.jsonl")
     assert [r["step"] for r in rows] == [64, 128, 192, 256]
+
+
+def test_a_linear_lr_run_resumes_exactly_from_a_mid_run_checkpoint(tiny_cfg):
+    """The default linear lr: a run resumed from its update-2 checkpoint, toward the same
+    total, ends with the uninterrupted run's weights; extending it to another total is refused
+    (the first part annealed toward the old one)."""
+    full = tiny_cfg(["algo.lr.kind=linear"], sub="full")
+    train_ppo.run(full)
+    full_dir = Path(full.paths.output_dir)
+    mid = full_dir / "checkpoints" / "update_000002.pt"
+    resumed = tiny_cfg([f"resume={mid}", "algo.lr.kind=linear"], sub="resumed")
+    train_ppo.run(resumed)
+    _assert_same_weights(_weights(full_dir), _weights(Path(resumed.paths.output_dir)))
+    rows = read_metrics(Path(resumed.paths.output_dir) / "metrics.jsonl")
+    lrs = [r["train/lr"] for r in rows]
+    assert lrs == sorted(lrs, reverse=True) and lrs[0] > lrs[-1] > 0
+    longer = tiny_cfg(
+        [f"resume={mid}", "algo.lr.kind=linear", "train.total_frames=512"], sub="longer"
+    )
+    with pytest.raises(ConfigError, match=r"train.total_frames=512: .* toward 256 on algo.lr"):
+        train_ppo.validate(longer)  # the CLI's check, before anything is written
+    assert not Path(longer.paths.output_dir).exists()
+    with pytest.raises(ConfigError, match="train.total_frames=512"):
+        train_ppo.run(longer)
 
 
 def _metrics_close(a: dict, b: dict) -> bool:

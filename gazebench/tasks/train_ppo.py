@@ -60,7 +60,25 @@ def validate(cfg: DictConfig) -> None:
     resolve_device(cfg.train.get("device"), "train.device")
     ppo.validate_algo(cfg)
     validate_gaze(cfg)
-    Checkpointer.load_resume(cfg, _RESUME_FREE_KEYS, kind=CHECKPOINT_KIND)
+    load_resume(cfg)
+
+
+def load_resume(cfg: DictConfig) -> dict | None:
+    """The checkpoint `resume=` names, its config checked against this one. A run may be
+    extended (a larger train.total_frames), except on a linear lr: that anneals over
+    train.total_frames, so the first part would have followed another schedule."""
+    resume = Checkpointer.load_resume(cfg, _RESUME_FREE_KEYS, kind=CHECKPOINT_KIND)
+    if resume is None or cfg.algo.lr.kind == "constant":
+        return resume
+    saved = (resume.get("config") or {}).get("train", {}).get("total_frames")
+    if saved is not None and int(saved) != int(cfg.train.total_frames):
+        raise ConfigError(
+            f"train.total_frames={cfg.train.total_frames}: resume={cfg.resume} was trained "
+            f"toward {saved} on algo.lr.kind={cfg.algo.lr.kind}, which anneals over "
+            f"train.total_frames; resume with train.total_frames={saved}, or start a run "
+            "with the new total (algo.lr.kind=constant runs can be extended)"
+        )
+    return resume
 
 
 def validate_gaze(cfg: DictConfig) -> None:
@@ -105,7 +123,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     seed_everything(int(cfg.seed))
     resolve_gaze(cfg)  # a no-op after validate: the config already names the gaze.pt
-    resume = Checkpointer.load_resume(cfg, _RESUME_FREE_KEYS, kind=CHECKPOINT_KIND)
+    resume = load_resume(cfg)
 
     device = resolve_device(cfg.train.get("device"), "train.device")
     frozen = make_frozen_features(cfg, device=device)  # None unless backbone.frozen=true
