@@ -105,14 +105,6 @@ def eval_checkpoint(args, seed: int, frames: int, ckpt: Path, baselines: bool) -
     return json.loads(out.read_text())
 
 
-def t_interval(values: list[float]) -> tuple[float, float, float]:
-    """Mean and 95% Student-t interval over seeds (NaN half-width for one seed)."""
-    sys.path.insert(0, str(ROOT))
-    from gazebench.algos.stats import t_interval as interval
-
-    return interval(values)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -248,6 +240,7 @@ def write_outputs(args, curve: dict[int, dict[int, float]], final: dict[int, dic
     import numpy as np
 
     sys.path.insert(0, str(ROOT))
+    from gazebench.algos.stats import t_interval
     from gazebench.runtime.machine import cpu_text, machine_info
 
     args.out.mkdir(parents=True, exist_ok=True)

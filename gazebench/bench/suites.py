@@ -40,7 +40,7 @@ from gazebench.runtime.hydra_entry import (
     write_json_atomic,
     write_summary,
 )
-from gazebench.runtime.machine import cpu_text, machine_info
+from gazebench.runtime.machine import machine_line
 from gazebench.runtime.paths import CONF_DIR
 from gazebench.runtime.validate import require_choice, require_int, require_number
 
@@ -482,7 +482,7 @@ def bench_ppo(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     runs: dict[str, list[float]] = {"ours": [], "sb3": [], **({"db": []} if buffered else {})}
     for i in range(max(1, int(cfg.bench.repeats))):
         runs["ours"].append(ppo_fps(cfg, frames, run_dir / f"gazebench_ppo_{i}"))
-        runs["sb3"].append(_sb3_fps(cfg, frames, frames_per_update))
+        runs["sb3"].append(_sb3_fps(cfg, frames))
         if buffered is not None:
             runs["db"].append(ppo_fps(buffered, frames, run_dir / f"gazebench_ppo_db_{i}"))
     ours, sb3 = (statistics.median(runs[k]) for k in ("ours", "sb3"))
@@ -653,9 +653,9 @@ def sb3_ppo(cfg: DictConfig, vec_env: str = "dummy", total_frames: int | None = 
     )
 
 
-def _sb3_fps(cfg: DictConfig, frames: int, warmup: int) -> float:
-    """SB3's training frames/s over `frames`, timed as ours (`ppo_fps`): after `warmup` frames
-    of the same `learn` call, from the rollout that follows the warm-up's update to the end."""
+def _sb3_fps(cfg: DictConfig, frames: int, warmup_updates: int = 1) -> float:
+    """SB3's training frames/s over `frames`, timed as ours (`ppo_fps`): after `warmup_updates`
+    updates of the same `learn` call, from the rollout that follows the last of them."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class RolloutClock(BaseCallback):
@@ -669,14 +669,14 @@ def _sb3_fps(cfg: DictConfig, frames: int, warmup: int) -> float:
         def _on_step(self) -> bool:
             return True
 
-    fpu = int(cfg.env.num_envs) * int(cfg.algo.rollout_steps)
+    warmup = warmup_updates * int(cfg.env.num_envs) * int(cfg.algo.rollout_steps)
     model = sb3_ppo(cfg, str(cfg.bench.sb3_vec_env), warmup + frames)
     model.get_env().reset()  # the envs' GL contexts open outside the clock, as ours
     clock = RolloutClock()
     model.learn(total_timesteps=warmup + frames, callback=clock)
-    elapsed = time.perf_counter() - clock.starts[warmup // fpu]
+    elapsed = time.perf_counter() - clock.starts[warmup_updates]
     model.get_env().close()
-    return (model.num_timesteps - warmup // fpu * fpu) / elapsed
+    return (model.num_timesteps - warmup) / elapsed
 
 
 def _compute_limit(cfg: DictConfig) -> tuple[float, float, dict[str, float]]:
@@ -760,11 +760,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg.train.threads or os.cpu_count() or 1))
     results: dict[str, float] = {}
-    m = machine_info()  # every figure below is of this machine: compare ratios, not rates
-    _say(
-        f"machine: {cpu_text(m)}, {m['cores']} cores, {m['torch_threads']} torch threads"
-        + (f", GPU {m['gpu']}" if m.get("gpu") else "")
-    )
+    _say(f"machine: {machine_line()}")  # every figure below is of this machine: compare ratios
     if cfg.suite in ("env", "all"):
         results.update(bench_env(cfg))
     if cfg.suite in ("ppo", "all"):

@@ -89,7 +89,8 @@ def machine_info() -> dict[str, object]:
     }
 
 
-def machine_line() -> str:
-    m = machine_info()
-    gpu = f", GPU {m['gpu']}" if m["gpu"] else ""
-    return f"{cpu_text(m)}, {m['cores']} cores, {m['torch_threads']} torch threads{gpu}"
+def machine_line(m: dict | None = None) -> str:
+    """A machine_info() dict (this machine's by default) as one line: CPU, cores, threads, GPU."""
+    m = machine_info() if m is None else m
+    gpu = f", GPU {m['gpu']}" if m.get("gpu") else ""
+    return f"{cpu_text(m)}, {m.get('cores')} cores, {m.get('torch_threads')} torch threads{gpu}"

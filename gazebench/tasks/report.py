@@ -242,10 +242,9 @@ def _provenance(root: Path) -> dict[str, Any]:
 def _machine_text(m: dict | None) -> str:
     if not m:
         return "n/a"
-    from gazebench.runtime.machine import cpu_text
+    from gazebench.runtime.machine import machine_line
 
-    gpu = f", GPU {m['gpu']}" if m.get("gpu") else ""
-    return f"{cpu_text(m)}, {m.get('cores')} cores, {m.get('torch_threads')} torch threads{gpu}"
+    return machine_line(m)
 
 
 def _study_html(name: str, result: dict[str, Any], out_dir: Path) -> list[str]:
