@@ -210,11 +210,13 @@ def test_a_fresh_process_evaluates_a_checkpoint(tiny_cfg, tmp_path):
 @pytest.mark.parametrize(
     "policy",
     [
-        ["env.double_buffer=true"],  # PipelinedCollector
-        [],  # lock-step (TorchRL's Collector)
-        ["policy.memory=lstm", "policy.memory_size=16", "env.max_steps=10"],  # lock-step
+        ["env.double_buffer=true"],  # PipelinedCollector, two groups, two worker processes
+        [],  # lock-step (PipelinedCollector, one group): this process and one worker process
+        ["env.main_envs=0"],  # lock-step over two worker processes
+        # lock-step through TorchRL's Collector
+        ["policy.memory=lstm", "policy.memory_size=16", "env.max_steps=10"],
     ],
-    ids=["feedforward-double-buffered", "feedforward", "lstm"],
+    ids=["feedforward-double-buffered", "feedforward", "feedforward-workers-only", "lstm"],
 )
 def test_a_killed_env_worker_is_restarted_and_the_run_equals_an_uninterrupted_one(
     tiny_cfg, monkeypatch, caplog, policy
@@ -245,9 +247,9 @@ def test_a_killed_env_worker_is_restarted_and_the_run_equals_an_uninterrupted_on
         def count() -> None:
             calls["n"] += 1
             if calls["n"] == 40:  # rollouts are 32 steps: this is update 2's 8th step
-                pid = pool.worker_pids()[1]
+                pid = pool.worker_pids()[-1]
                 os.kill(pid, signal.SIGKILL)
-                pool._procs[1].join(timeout=10)
+                pool._procs[-1].join(timeout=10)
                 killed["pid"] = pid
 
         def step(td):  # lock-step: one call a step

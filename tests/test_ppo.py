@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import os
 import signal
 import subprocess
@@ -241,3 +242,78 @@ def test_batchnorm_policy_starts_each_update_at_ratio_one():
     # plain train mode: off by ~0.5% even with the near-uniform first policy (actor gain 0.01)
     assert (ratio(ac.modules().train) - 1).abs().max() > 1e-3
     assert ac.modules().training  # update mode is train mode but for the norm layers
+
+
+_NO_CXX = shutil.which("g++") is None and shutil.which("c++") is None
+
+
+def test_compile_values_are_checked(tiny_cfg):
+    cfg = tiny_cfg(["train.compile=maybe"])
+    with pytest.raises(ConfigError, match=r"train.compile='maybe': must be true or false"):
+        train_ppo.validate(cfg)
+    cfg = tiny_cfg(["train.compile=true", "policy.memory=lstm", "policy.memory_size=16"])
+    with pytest.raises(ConfigError, match=r"train.compile=true: feed-forward policies only"):
+        train_ppo.validate(cfg)
+
+
+def test_compile_without_a_cxx_compiler_is_a_clear_error(tiny_cfg, monkeypatch):
+    monkeypatch.setattr(shutil, "which", lambda name: None)  # no compiler on PATH
+    with pytest.raises(ConfigError, match=r"train.compile=true: .* needs a C\+\+ compiler"):
+        train_ppo.validate(tiny_cfg(["train.compile=true"]))
+
+
+@pytest.mark.slow  # torch.compile: seconds of inductor codegen
+@pytest.mark.skipif(_NO_CXX, reason="torch.compile's CPU backend needs a C++ compiler")
+@pytest.mark.parametrize("fusion", ["none", "weighted"])
+def test_compiled_minibatch_loss_and_gradients_equal_eager(tiny_cfg, fusion):
+    from tensordict import TensorDict
+
+    from gazebench.algos import ppo
+    from gazebench.models.factory import make_actor_critic
+
+    over = ["fusion=weighted", "gaze=saliency"] if fusion == "weighted" else []
+    cfg = tiny_cfg(over)
+    torch.manual_seed(0)
+    ac = make_actor_critic(cfg, 8)
+    res, mb = int(cfg.env.resolution), 32
+    inp = {"pixels": torch.randint(0, 256, (mb, res, res, 3), dtype=torch.uint8)}
+    if fusion == "weighted":
+        inp["gaze"] = torch.randint(0, 256, (mb, 1, res, res), dtype=torch.uint8)
+    with torch.no_grad():
+        sample = ac.policy(TensorDict(inp, [mb])).exclude("hidden", "logits")
+    sample["action_log_prob"] = sample["action_log_prob"] + 0.1 * torch.randn(mb)  # ratios != 1
+    sample["advantage"], sample["value_target"] = torch.randn(mb, 1), torch.randn(mb, 1)
+    loss_module = ppo.make_loss(ac, cfg.algo)
+    ac.update_mode()
+    params = [p for p in ac.parameters() if p.requires_grad]
+
+    def grads(fn):
+        loss, terms = fn(sample.clone())
+        g = torch.autograd.grad(loss, params)
+        return loss.detach(), {k: v.detach() for k, v in terms.items()}, g
+
+    eager = grads(lambda td: ppo.minibatch_loss(loss_module, ac, td, True))
+    compiled = grads(ppo.compiled_minibatch_loss(loss_module, ac, True))
+    torch.testing.assert_close(compiled[0], eager[0], rtol=1e-5, atol=1e-6)
+    for k in eager[1]:
+        torch.testing.assert_close(compiled[1][k], eager[1][k], rtol=1e-5, atol=1e-6)
+    for a, b in zip(compiled[2], eager[2], strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)
+    assert any(float(g.abs().max()) > 0 for g in eager[2])
+
+
+@pytest.mark.slow  # torch.compile in three tiny runs
+@pytest.mark.skipif(_NO_CXX, reason="torch.compile's CPU backend needs a C++ compiler")
+def test_a_compiled_run_repeats_itself_and_resumes_exactly(tiny_cfg):
+    over = ["train.compile=true"]
+    a = tiny_cfg(over, sub="a")
+    train_ppo.run(a)
+    b = tiny_cfg(over, sub="b")
+    train_ppo.run(b)
+    _assert_same_weights(_weights(Path(a.paths.output_dir)), _weights(Path(b.paths.output_dir)))
+    mid = Path(a.paths.output_dir) / "checkpoints" / "update_000002.pt"
+    resumed = tiny_cfg([f"resume={mid}", *over], sub="resumed")
+    train_ppo.run(resumed)
+    _assert_same_weights(
+        _weights(Path(a.paths.output_dir)), _weights(Path(resumed.paths.output_dir))
+    )

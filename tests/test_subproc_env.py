@@ -84,12 +84,62 @@ class _Greedy(torch.nn.Module):
         return a, torch.zeros(a.shape), torch.zeros(a.shape[0], 1)
 
 
+def test_layouts_put_every_row_in_one_process_and_group():
+    from gazebench.envs.subproc import layout
+
+    assert layout(16, 2) == ([], [[slice(0, 8)], [slice(8, 16)]])
+    # this process first, the worker processes share the rest
+    assert layout(16, 1, main_envs=6) == ([], [[slice(0, 6)], [slice(6, 16)]])
+    groups, parts = layout(16, 1, main_envs=8, double_buffer=True)
+    assert groups == [slice(0, 8), slice(8, 16)]
+    assert parts == [[slice(0, 4), slice(8, 12)], [slice(4, 8), slice(12, 16)]]
+    groups, parts = layout(12, 2, main_envs=4, double_buffer=True)
+    rows = sorted(r for p in parts for s in p for r in range(s.start, s.stop))
+    assert rows == list(range(12))
+    for bad in (dict(n=16, workers=3), dict(n=16, workers=1, main_envs=16)):
+        with pytest.raises(ValueError, match="divide"):
+            layout(bad["n"], bad["workers"], bad.get("main_envs", 0))
+    with pytest.raises(ValueError, match="halves"):
+        layout(16, 1, main_envs=7, double_buffer=True)
+
+
+@pytest.mark.parametrize(
+    "over, message",
+    [
+        (["env.main_envs=16"], "env.main_envs=16: must be auto or an integer from 0 to"),
+        (["env.main_envs=x"], "env.main_envs='x'"),
+        (["env.main_envs=4"], "with env.workers=1 this process steps every env"),
+        (["env.workers=4", "env.main_envs=5"], "the other 11 envs must divide over the"),
+    ],
+)
+def test_bad_main_envs_are_named(tiny_cfg, over, message):
+    from gazebench.envs.factory import validate_env_config
+    from gazebench.runtime.errors import ConfigError
+
+    cfg = tiny_cfg(["env.num_envs=16", *over])
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(")):
+        validate_env_config(cfg.env)
+
+
 @pytest.mark.slow  # env worker processes (spawn)
-@pytest.mark.parametrize("workers", [1, 2])
-def test_double_buffered_rollouts_equal_lock_step_ones_and_states_cross_layouts(tiny_cfg, workers):
-    """PipelinedCollector over a double-buffered pool gives the batches (every key, episode
-    ends and resets included) of TorchRL's Collector over the in-process envs, for a policy
-    that does not sample; and an in-process state loads into the pool and continues the same."""
+@pytest.mark.parametrize(
+    "workers, double_buffer, main_envs",
+    [
+        (1, True, "auto"),  # one worker process renders while this process runs the policy
+        (2, True, "auto"),  # two worker processes, double-buffered
+        (2, False, "auto"),  # lock-step: this process steps 2 envs beside one worker process
+        (2, True, 2),  # double-buffered: 1 env a group here, 1 in the worker process
+        (2, False, 0),  # lock-step over two worker processes
+    ],
+    ids=["1-db", "2-db", "2-main", "2-db-main", "2-workers-only"],
+)
+def test_pooled_rollouts_equal_in_process_ones_and_states_cross_layouts(
+    tiny_cfg, workers, double_buffer, main_envs
+):
+    """PipelinedCollector over a pool (double-buffered or lock-step, this process stepping a
+    share or not) gives the batches (every key, episode ends and resets included) of TorchRL's
+    Collector over the in-process envs, for a policy that does not sample; and an in-process
+    state loads into the pool and continues the same."""
     from tensordict.nn import TensorDictModule
 
     from gazebench.algos.pipeline import PipelinedCollector
@@ -109,8 +159,13 @@ def test_double_buffered_rollouts_equal_lock_step_ones_and_states_cross_layouts(
         ]
     )
     single = make_ppo_env(cfg, seed=3)
-    cfg.env.workers, cfg.env.double_buffer = workers, True
+    cfg.env.workers, cfg.env.double_buffer, cfg.env.main_envs = workers, double_buffer, main_envs
     pooled = make_ppo_env(cfg, seed=3)
+    pool = pooled.base_env
+    assert len(pool.groups) == (2 if double_buffer else 1)
+    expect_main = (0 if double_buffer else 2) if main_envs == "auto" else main_envs
+    assert pool.main_envs == expect_main
+    assert len(pool.worker_pids()) == (1 if workers == 1 else workers - bool(expect_main))
     ref = make_collector(single, policy, 4 * 10, memory=False)
     got = make_collector(pooled, policy, 4 * 10, memory=False)
     assert isinstance(got, PipelinedCollector) and not isinstance(ref, PipelinedCollector)

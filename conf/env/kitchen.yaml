@@ -1,5 +1,5 @@
 # KitchenSearch: find a target object in procedural MuJoCo kitchens (gazebench/KitchenSearch-v0).
-# envs per update, and worker processes they are split over (1 = all in this process).
+# envs per update, and the processes that step them (1 = all in this process; main_envs below).
 # 16 (the seed used 4): more layouts per update; docs/results/learning.
 num_envs: 16
 workers: 1
@@ -8,6 +8,11 @@ workers: 1
 # process. Needs an even number of envs a worker and a policy without memory (else lock-step).
 # Off by default: on 2 cores it speeds env stepping (bench env) but not PPO (docs/results/bench).
 double_buffer: false
+# envs this (the main) process steps itself with workers >= 2. auto: an equal share in
+# lock-step, beside workers - 1 worker processes (one pipe round trip a step, and no core left
+# waiting: docs/results/bench), none when double-buffered (it runs the policy meanwhile);
+# 0: every env in `workers` worker processes; k: k here, the rest in workers - 1 processes.
+main_envs: auto
 resolution: 84            # square frames; env.width/env.height override it for wide ones
 width: null               # null = resolution; e.g. 1024 x 128 for detectors (Peek-a-bot)
 height: null

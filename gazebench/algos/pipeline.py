@@ -60,8 +60,11 @@ class PipelinedCollector:
         self.device = device if device is not None and device.type != "cpu" else None
         self._roots: list[TensorDictBase] | None = None  # each group's current step
         self._out: TensorDictBase | None = None  # the rollout being written
-        # torch threads while collecting: the cores the workers leave free, at least one
-        self.threads = max(1, (os.cpu_count() or 1) - self.pool.workers)
+        # torch threads while collecting double-buffered: the cores the workers leave free, at
+        # least one (in lock-step the workers wait while the policy runs: all of them)
+        self.threads = (
+            max(1, (os.cpu_count() or 1) - self.pool.workers) if len(self.groups) > 1 else None
+        )
 
     # -- one group's step ------------------------------------------------------------------------
     def _act(self, g: int) -> None:
@@ -105,7 +108,7 @@ class PipelinedCollector:
         threads = torch.get_num_threads()
         # The policy runs while the workers render: with the torch threads of the update as
         # well, the cores are oversubscribed and OpenMP's spinning threads stall the workers.
-        torch.set_num_threads(self.threads)
+        torch.set_num_threads(self.threads or threads)
         try:
             return self._collect()
         finally:

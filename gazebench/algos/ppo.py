@@ -6,6 +6,7 @@ that tests call in-process. Its parts are marked `# rollout`, `# advantages`, `#
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import signal
@@ -112,6 +113,7 @@ def validate_algo(cfg: DictConfig) -> None:
             f"algo.minibatch_size={cfg.algo.minibatch_size}: must be <= "
             f"env.num_envs*algo.rollout_steps={frames_per_batch}"
         )
+    validate_compile(cfg)
 
 
 def make_loss(ac: ActorCritic, algo: DictConfig) -> ClipPPOLoss:
@@ -164,6 +166,52 @@ def minibatch_loss(
         "clip": out["clip_fraction"],
     }
     return loss, terms
+
+
+def compiled_minibatch_loss(
+    loss_module: ClipPPOLoss, ac: ActorCritic, normalize: bool
+) -> Callable[[TensorDictBase], tuple[torch.Tensor, dict[str, torch.Tensor]]]:
+    """`minibatch_loss` through torch.compile (inductor): the encoder, both heads and the
+    clipped loss as one graph, whose backward is compiled with it (`train.compile=true`).
+
+    The same arithmetic in fused kernels: losses and gradients equal the eager ones to float
+    rounding (tests/test_ppo.py), and one seed still gives one run. On 2 Zen 5 cores the
+    NatureCNN train step at minibatch 64 took 11% less time, 13% with weighted fusion
+    (docs/results/bench). The first minibatch pays the compile (seconds; inductor caches it
+    on disk for the next run). Feed-forward policies only: `validate_compile`."""
+
+    def loss(mb: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        return minibatch_loss(loss_module, ac, mb, normalize)
+
+    return torch.compile(loss, dynamic=False)
+
+
+def validate_compile(cfg: DictConfig) -> None:
+    """`train.compile`: true or false; true needs a feed-forward policy and a C++ compiler
+    (inductor's CPU backend builds its kernels with one)."""
+    import shutil
+
+    value = OmegaConf.select(cfg, "train.compile", default=False)
+    if not isinstance(value, bool):
+        raise ConfigError(f"train.compile={value!r}: must be true or false")
+    if not value:
+        return
+    memory = OmegaConf.select(cfg, "policy.memory", default="none")
+    if memory not in (None, "none"):
+        raise ConfigError(
+            f"train.compile=true: feed-forward policies only (policy.memory={memory}); "
+            "set train.compile=false"
+        )
+    from torch._inductor import config as inductor_config
+
+    cxx = inductor_config.cpp.cxx
+    names = [c for c in (cxx if isinstance(cxx, tuple | list) else (cxx,)) if c] or ["g++"]
+    if not any(shutil.which(str(c)) for c in names) and not shutil.which("g++"):
+        raise ConfigError(
+            "train.compile=true: torch.compile's CPU backend needs a C++ compiler "
+            f"({' or '.join(map(str, names))}) and none is on PATH; install one "
+            "(apt-get install g++) or set train.compile=false"
+        )
 
 
 def make_optimizer(params, algo: DictConfig) -> torch.optim.Optimizer:
@@ -278,8 +326,11 @@ def train(
     on_update: Callable[[PPOState, dict], None] | None = None,
     rng: dict | None = None,
     device: torch.device | None = None,
+    compile_update: bool = False,
 ) -> dict[str, float]:
     """Run PPO from `state` until `total_frames`; returns the final train metrics.
+
+    `compile_update` runs each minibatch's loss through `compiled_minibatch_loss`.
 
     `rng` (from a checkpoint) is restored once the collector exists, so a resumed run draws
     the same actions and minibatches as the uninterrupted one. With a non-CPU `device` (where
@@ -292,6 +343,11 @@ def train(
         return summarise(state, {})
     n_updates_total = math.ceil(total_frames / frames_per_batch)
     loss_module = make_loss(ac, algo)
+    normalize = algo.advantage_norm == "minibatch"
+    if compile_update and not ac.state_keys:
+        update_loss = compiled_minibatch_loss(loss_module, ac, normalize)
+    else:
+        update_loss = functools.partial(minibatch_loss, loss_module, ac, normalize=normalize)
     params = [p for p in ac.parameters() if p.requires_grad]
     carry = memory_carry_of(env) if ac.state_keys else None
     if carry is not None:
@@ -382,9 +438,7 @@ def train(
             for epoch in range(algo.epochs):
                 for i, idx in enumerate(torch.randperm(flat.shape[0]).split(per_minibatch)):
                     with set_recurrent_mode(bool(ac.state_keys)):
-                        loss, terms = minibatch_loss(
-                            loss_module, ac, flat[idx], algo.advantage_norm == "minibatch"
-                        )
+                        loss, terms = update_loss(flat[idx])
                     optimizer_step(
                         optimizer,
                         loss,

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
@@ -116,31 +117,37 @@ def bench_env(cfg: DictConfig) -> dict[str, float]:
     # rollouts with a uniform-random policy through the collector that training uses for it,
     # interleaved `repeats` times so load drift hits all alike; medians.
     workers = int(cfg.bench.workers)
+    # (stepping processes, double-buffered, env.main_envs): lock-step by default lets this
+    # process step a share beside workers - 1 worker processes; "workers only" is the layout
+    # of `workers` worker processes with this process waiting (env.main_envs=0).
     modes = {
-        "1 worker": (1, False),
-        "lock-step": (workers, False),
-        "double-buffered": (workers, True),
+        "1 worker": (1, False, "auto"),
+        "lock-step": (workers, False, "auto"),
+        "workers only": (workers, False, 0),
+        "double-buffered": (workers, True, "auto"),
     }
     if workers == 1:
-        del modes["lock-step"]
+        del modes["lock-step"], modes["workers only"]
     # one number of envs for every layout: a multiple of 2 per worker (double buffering)
     n_envs = 2 * workers * max(1, int(cfg.env.num_envs) // (2 * workers))
     rates: dict[str, list[float]] = {m: [] for m in modes}
     for _ in range(int(cfg.bench.repeats)):
-        for mode, (w, db) in modes.items():
-            rates[mode].append(_vector_rate(cfg, n_envs, w, db, float(cfg.bench.seconds)))
+        for mode, (w, db, main) in modes.items():
+            rates[mode].append(_vector_rate(cfg, n_envs, w, db, float(cfg.bench.seconds), main))
     batch = {m: statistics.median(r) for m, r in rates.items()}
-    for mode, (w, _) in modes.items():
+    for mode, (w, _, _) in modes.items():
         _say(
             f"env: {n_envs} envs, {w} worker(s), {mode:<15} "
             f"{batch[mode]:8.0f} steps/s (range {min(rates[mode]):.0f}-{max(rates[mode]):.0f})"
         )
     lock = batch.get("lock-step", batch["1 worker"])
     scaling, buffered = lock / batch["1 worker"], batch["double-buffered"] / batch["1 worker"]
+    apart = batch.get("workers only", batch["1 worker"]) / batch["1 worker"]
     ceiling = _workers_ceiling(cfg, n_envs, workers)
     _say(f"env_step_vs_raw_render={ratio:.3f}")
     _say(f"env: all workers ({workers}) over 1 worker, same envs; lock-step, double-buffered:")
     _say(f"env_workers_scaling={scaling:.3f}")
+    _say(f"env_workers_scaling_workers_only={apart:.3f}")
     _say(f"env_workers_scaling_double_buffer={buffered:.3f}")
     _say(f"env: the machine's ceiling, {workers} independent processes over 1 (raw calls):")
     _say(f"env_workers_ceiling={ceiling:.3f}")
@@ -151,6 +158,7 @@ def bench_env(cfg: DictConfig) -> dict[str, float]:
         "bench/env_step_vs_raw_render": ratio,
         "bench/env_workers_scaling": scaling,
         "bench/env_workers_scaling_double_buffer": buffered,
+        "bench/env_workers_scaling_workers_only": apart,
         **{
             f"bench/batched_env_fps_{m.replace(' ', '_').replace('-', '_')}": v
             for m, v in batch.items()
@@ -162,7 +170,6 @@ def _workers_ceiling(cfg: DictConfig, n_envs: int, workers: int) -> float:
     """`workers` independent processes each stepping n_envs / workers envs alone, over the
     n_envs in this process, through the same raw calls (gazebench/bench/env_ceiling.py);
     interleaved `repeats` times, medians."""
-    import functools
 
     from gazebench.bench.env_ceiling import independent_rate, raw_rate
     from gazebench.envs.vector import InProcessVectorEnv
@@ -208,7 +215,12 @@ class _UniformPolicy(torch.nn.Module):
 
 
 def _vector_rate(
-    cfg: DictConfig, num_envs: int, workers: int, double_buffer: bool, seconds: float
+    cfg: DictConfig,
+    num_envs: int,
+    workers: int,
+    double_buffer: bool,
+    seconds: float,
+    main_envs: int | str = "auto",
 ) -> float:
     """Env steps/s of rollout collection (num_envs x algo.rollout_steps a batch) with a
     uniform-random policy, through the collector PPO would use for this layout."""
@@ -221,6 +233,7 @@ def _vector_rate(
         env_cfg.workers = workers
         env_cfg.double_buffer = double_buffer
         env_cfg.num_envs = num_envs
+        env_cfg.main_envs = main_envs
     env = make_vector_env(env_cfg, cfg.reward, seed=int(cfg.seed))
     policy = TensorDictModule(
         _UniformPolicy(int(env.action_spec.space.n)),
@@ -304,6 +317,7 @@ def train_once(
                 10**9,
                 on_update=on_update,
                 device=device,
+                compile_update=bool(cfg.train.get("compile", False)),
             )
     env.close()
     return marks["frames"] / (marks["end"] - marks["start"])
@@ -735,9 +749,15 @@ def _compute_limit(cfg: DictConfig) -> tuple[float, float, dict[str, float]]:
     sample["value_target"] = torch.randn(mb, 1)
     sample = sample.exclude("hidden", "logits")
 
+    # training's loss path: minibatch_loss, compiled with train.compile
+    normalize = algo.advantage_norm == "minibatch"
+    if bool(cfg.train.get("compile", False)):
+        update_loss = ppo.compiled_minibatch_loss(loss_module, ac, normalize)
+    else:
+        update_loss = functools.partial(ppo.minibatch_loss, loss_module, ac, normalize=normalize)
+
     def train_step() -> int:
-        out = loss_module(ac.encoder(sample.clone()))
-        loss = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+        loss, _ = update_loss(sample.clone())
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)

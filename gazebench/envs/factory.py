@@ -20,7 +20,7 @@ log = logging.getLogger(__name__)
 
 # Keys of `env:` that configure the batch, not a single env.
 # "id": a key of configs saved before it was removed (never read); old checkpoints still load
-_BATCH_KEYS = ("id", "num_envs", "workers", "double_buffer")
+_BATCH_KEYS = ("id", "num_envs", "workers", "double_buffer", "main_envs")
 # Keys of `reward:` that the main process applies (gaze reward), not the env's reward object.
 _MAIN_PROCESS_REWARD_KEYS = ("gaze_scale", "gaze_threshold")
 
@@ -85,6 +85,23 @@ def validate_env_config(env_cfg: DictConfig) -> None:
         raise ConfigError(
             f"env.workers={workers!r}: must be a positive divisor of env.num_envs={num_envs}"
         )
+    main = OmegaConf.select(env_cfg, "main_envs", default=0)
+    if main != "auto":
+        if not isinstance(main, int) or isinstance(main, bool) or not 0 <= main < num_envs:
+            raise ConfigError(
+                f"env.main_envs={main!r}: must be auto or an integer from 0 to "
+                f"env.num_envs-1={num_envs - 1}"
+            )
+        if main and workers == 1:
+            raise ConfigError(
+                f"env.main_envs={main}: with env.workers=1 this process steps every env "
+                "(or, double-buffered, one worker process does); use auto or 0"
+            )
+        if main and (num_envs - main) % (workers - 1):
+            raise ConfigError(
+                f"env.main_envs={main}: the other {num_envs - main} envs must divide over the "
+                f"env.workers-1={workers - 1} worker processes"
+            )
     if not isinstance(env_cfg.get("double_buffer", False), bool):
         raise ConfigError(f"env.double_buffer={env_cfg.double_buffer!r}: must be true or false")
     frames = env_cfg.get("curriculum_frames", 0)
@@ -96,6 +113,25 @@ def validate_env_config(env_cfg: DictConfig) -> None:
         raise ConfigError(str(e)) from e
 
 
+def worker_layout(
+    env_cfg: DictConfig, num_envs: int, workers: int, buffered: bool
+) -> tuple[int, int]:
+    """(worker processes, envs this process steps) for `env.workers` stepping processes.
+
+    `env.main_envs`: auto (the default) lets this process step an equal share in lock-step,
+    beside workers-1 worker processes, and none when double-buffered (it runs the policy while
+    the workers render); 0 puts every env in `workers` worker processes; k > 0 steps k here
+    and the rest in workers-1 worker processes. Configs recorded before it existed read 0, the
+    layout they ran (the steps are the same under every layout; only the speed differs). One
+    stepping process in lock-step is this process alone: (0, num_envs)."""
+    main = OmegaConf.select(env_cfg, "main_envs", default=0)
+    if workers == 1:
+        return (1, 0) if buffered else (0, num_envs)
+    if main == "auto":
+        main = 0 if buffered else num_envs // workers
+    return (workers - 1, main) if main else (workers, 0)
+
+
 def double_buffer(env_cfg: DictConfig, num_envs: int, workers: int) -> bool:
     """Whether this config's envs run double-buffered in worker processes (envs/subproc.py):
     `env.double_buffer` (false in configs recorded before it existed, so their runs resume as
@@ -103,11 +139,14 @@ def double_buffer(env_cfg: DictConfig, num_envs: int, workers: int) -> bool:
     one worker process rendering while this process runs the policy."""
     if not OmegaConf.select(env_cfg, "double_buffer", default=False):
         return False
-    if (num_envs // workers) % 2:
+    procs, main = worker_layout(env_cfg, num_envs, workers, buffered=True)
+    if main % 2 or ((num_envs - main) // procs) % 2:
         log.info(
-            "env.double_buffer: %d envs over %d workers is an odd number a worker; lock-step",
+            "env.double_buffer: %d envs over %d workers (main_envs %d) is an odd number for a "
+            "process; lock-step",
             num_envs,
             workers,
+            main,
         )
         return False
     return True
@@ -129,7 +168,8 @@ def make_vector_env(
     n = int(num_envs or env_cfg.num_envs)
     workers = int(env_cfg.workers) if num_envs is None else 1
     buffered = num_envs is None and double_buffer(env_cfg, n, workers)
-    if workers == 1 and not buffered:
+    procs, main = worker_layout(env_cfg, n, workers, buffered)
+    if not procs:
         env: EnvBase = _vector(kwargs, reward, n, with_mask, with_segmentation)
     else:
         from gazebench.envs.subproc import SubprocVectorEnv
@@ -137,8 +177,9 @@ def make_vector_env(
         fns = [functools.partial(make_single_env, kwargs, reward) for _ in range(n)]
         env = SubprocVectorEnv(
             fns,
-            workers,
+            procs,
             double_buffer=buffered,
+            main_envs=main,
             with_mask=with_mask,
             with_segmentation=with_segmentation,
         )

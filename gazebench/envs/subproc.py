@@ -44,6 +44,65 @@ class WorkerDied(RuntimeError):
     pool; the caller restores a state it saved (`get_state`) and redoes the rollout."""
 
 
+class _Part:
+    """The envs one process steps: runs of consecutive env rows (one, or one per double-buffer
+    group), each an InProcessVectorEnv writing into its own rows of the shared buffers. A
+    worker process runs one; with `main_envs` the main process runs one as well."""
+
+    def __init__(
+        self,
+        parts: Sequence[Sequence[EnvFactory]],
+        kwargs: dict[str, Any],
+        step_bufs: Sequence[TensorDictBase],
+        reset_bufs: Sequence[TensorDictBase],
+    ):
+        self.envs = [InProcessVectorEnv(fns, **kwargs) for fns in parts]
+        self.step_bufs, self.reset_bufs = step_bufs, reset_bufs
+
+    def _reset(self, h: int, flags: Sequence[bool] | None) -> None:
+        td = None
+        if flags is not None:
+            td = self.reset_bufs[h].empty()
+            td.set("_reset", torch.tensor(flags, dtype=torch.bool).reshape(-1, 1))
+        self.reset_bufs[h].update_(self.envs[h].reset_raw(td))
+
+    def _step(self, h: int, actions: Sequence[int]) -> TensorDictBase:
+        td = self.step_bufs[h].empty()
+        td.set("action", torch.tensor(actions, dtype=torch.int64))
+        out = self.envs[h].step_raw(td)
+        self.step_bufs[h].update_(out)
+        return out
+
+    def handle(self, cmd: str, arg: Any) -> Any:
+        """One command (see SubprocVectorEnv); its reply."""
+        if cmd == "step":  # arg: each part's actions, as lists of ints
+            for h, actions in enumerate(arg):
+                self._step(h, actions)
+        elif cmd == "step_half":  # arg: (part, its actions); done envs reset at once
+            h, actions = arg
+            done = self._step(h, actions)["done"].reshape(-1)
+            if bool(done.any()):
+                self._reset(h, done.tolist())
+        elif cmd == "reset":  # arg: None (every env) or each part's flags (which envs)
+            for h in range(len(self.envs)):
+                self._reset(h, None if arg is None else arg[h])
+        elif cmd == "seed":  # arg: each part's base seed (env i of a part gets base + i)
+            for h, base in enumerate(arg):
+                self.envs[h].seed_raw(base)
+        elif cmd == "get_state":
+            return [e.get_state() for e in self.envs]
+        elif cmd == "load_state":  # arg: each part's state
+            for e, part in zip(self.envs, arg, strict=True):
+                e.load_state(part)
+        else:
+            raise ValueError(f"unknown env worker command {cmd!r}")
+        return "ok"
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close(raise_if_closed=False)
+
+
 def _worker(
     conn: multiprocessing.connection.Connection,
     parts: Sequence[Sequence[EnvFactory]],
@@ -51,61 +110,54 @@ def _worker(
     step_bufs: Sequence[TensorDictBase],
     reset_bufs: Sequence[TensorDictBase],
 ) -> None:
-    """Steps its parts (runs of consecutive env rows: one, or one per double-buffer group),
-    each an InProcessVectorEnv writing into its own rows of the shared buffers."""
     torch.set_num_threads(1)  # the main process owns the torch threads
-    envs = [InProcessVectorEnv(fns, **kwargs) for fns in parts]
-
-    def reset(h: int, flags: Sequence[bool] | None) -> None:
-        td = None
-        if flags is not None:
-            td = reset_bufs[h].empty()
-            td.set("_reset", torch.tensor(flags, dtype=torch.bool).reshape(-1, 1))
-        reset_bufs[h].update_(envs[h].reset_raw(td))
-
-    def step(h: int, actions: Sequence[int]) -> TensorDictBase:
-        td = step_bufs[h].empty()
-        td.set("action", torch.tensor(actions, dtype=torch.int64))
-        out = envs[h].step_raw(td)
-        step_bufs[h].update_(out)
-        return out
-
+    part = _Part(parts, kwargs, step_bufs, reset_bufs)
     try:
         while True:
             try:
                 cmd, arg = conn.recv()
             except _DEAD_PIPE:  # the parent is gone, or dropped the pool without close()
                 break
-            if cmd == "step":  # arg: each part's actions, as lists of ints
-                for h, actions in enumerate(arg):
-                    step(h, actions)
-                conn.send("ok")
-            elif cmd == "step_half":  # arg: (part, its actions); done envs reset at once
-                h, actions = arg
-                done = step(h, actions)["done"].reshape(-1)
-                if bool(done.any()):
-                    reset(h, done.tolist())
-                conn.send("ok")
-            elif cmd == "reset":  # arg: None (every env) or each part's flags (which envs)
-                for h in range(len(envs)):
-                    reset(h, None if arg is None else arg[h])
-                conn.send("ok")
-            elif cmd == "seed":  # arg: each part's base seed (env i of a part gets base + i)
-                for h, base in enumerate(arg):
-                    envs[h].seed_raw(base)
-                conn.send("ok")
-            elif cmd == "get_state":
-                conn.send([e.get_state() for e in envs])
-            elif cmd == "load_state":  # arg: each part's state
-                for e, part in zip(envs, arg, strict=True):
-                    e.load_state(part)
-                conn.send("ok")
-            elif cmd == "close":
+            if cmd == "close":
                 break
+            conn.send(part.handle(cmd, arg))
     finally:
-        for e in envs:
-            e.close(raise_if_closed=False)
+        part.close()
         conn.close()
+
+
+def layout(
+    n: int, workers: int, main_envs: int = 0, double_buffer: bool = False
+) -> tuple[list[slice], list[list[slice]]]:
+    """(groups, parts): the double-buffer groups (none in lock-step) and each stepping
+    process's runs of env rows, the main process's first when `main_envs` > 0.
+
+    The main process steps rows [0, main_envs) (in double buffering, main_envs / 2 rows at the
+    start of each group) and the `workers` worker processes an equal share of the rest, in
+    order. Raises ValueError, naming what does not divide."""
+    rest = n - main_envs
+    if workers < 1 or not 0 <= main_envs < n or rest % workers:
+        raise ValueError(
+            f"{n} envs: {workers} workers must divide the {rest} envs beside main_envs="
+            f"{main_envs} (0 <= main_envs < {n})"
+        )
+    shares = ([main_envs] if main_envs else []) + [rest // workers] * workers
+    if not double_buffer:
+        starts = [sum(shares[:i]) for i in range(len(shares))]
+        return [], [[slice(a, a + s)] for a, s in zip(starts, shares, strict=True)]
+    if any(s % 2 for s in shares):
+        raise ValueError(
+            f"double buffering splits each process's envs in two halves: {n} envs as "
+            f"{'main ' + str(main_envs) + ' + ' if main_envs else ''}{workers} x {rest // workers}"
+        )
+    half = n // 2
+    groups = [slice(0, half), slice(half, n)]
+    parts, offsets = [], [0, half]
+    for s in shares:
+        q = s // 2
+        parts.append([slice(o, o + q) for o in offsets])
+        offsets = [o + q for o in offsets]
+    return groups, parts
 
 
 class SubprocVectorEnv(EnvBase):
@@ -116,25 +168,27 @@ class SubprocVectorEnv(EnvBase):
     = rows [g * n/2, (g + 1) * n/2), and worker w steps the w-th run of n / (2 workers) rows
     of each, so that each group is one block of rows for `send_group`/`recv_group` (no gather)
     and every worker renders in both. TorchRL's `step`/`reset` work as before, on all envs.
+
+    With `main_envs` > 0 this process steps the first `main_envs` rows itself (half of them at
+    the start of each group when double-buffered), after sending the workers theirs, and the
+    workers share the rest (`layout`). In lock-step this process would otherwise sit waiting
+    while the workers render: on 2 cores, this process and one worker render side by side with
+    one pipe round trip a step instead of two, and a smaller share here balances this
+    process's own per-step work (docs/results/bench).
+
     `get_state` is an InProcessVectorEnv's state of all n envs in row order, whatever the
-    layout, so a state saved under one number of workers loads under another."""
+    layout, so a state saved under one layout loads under another."""
 
     def __init__(
         self,
         env_fns: Sequence[EnvFactory],
         workers: int,
         double_buffer: bool = False,
+        main_envs: int = 0,
         **kwargs: Any,
     ):
         n = len(env_fns)
-        if workers < 1 or n % workers:
-            raise ValueError(f"workers={workers} must divide the number of envs ({n})")
-        per = n // workers
-        if double_buffer and per % 2:
-            raise ValueError(
-                f"double buffering splits each worker's envs in two halves: "
-                f"{n} envs over {workers} workers is {per} a worker"
-            )
+        groups, parts = layout(n, workers, main_envs, double_buffer)
         # Specs from an unstarted copy in this process (KitchenSearch opens GL only on reset).
         proto = InProcessVectorEnv(env_fns, **kwargs)
         super().__init__(device="cpu", batch_size=torch.Size([n]))
@@ -142,26 +196,30 @@ class SubprocVectorEnv(EnvBase):
         self.action_spec = proto.action_spec.clone()
         self.reward_spec = proto.reward_spec.clone()
         proto.close(raise_if_closed=False)
-        self.num_envs, self.workers = n, workers
-        if double_buffer:
-            q = per // 2
-            self.groups = [slice(g * n // 2, (g + 1) * n // 2) for g in range(2)]
-            self._parts = [
-                [slice(g.start + w * q, g.start + (w + 1) * q) for g in self.groups]
-                for w in range(workers)
-            ]
-        else:
-            self.groups: list[slice] = []
-            self._parts = [[slice(w * per, (w + 1) * per)] for w in range(workers)]
+        self.num_envs, self.workers, self.main_envs = n, workers, main_envs
+        # Lock-step is one group of every row: PipelinedCollector steps it in one command a
+        # step, resets included, as TorchRL's Collector would in one or two.
+        self.groups: list[slice] = groups or [slice(0, n)]
+        self.double_buffered = bool(groups)
+        self._parts = parts  # every stepping process's rows, this process's first if main_envs
         self._step_buf = self._step_template(proto, n).share_memory_()
         self._reset_buf = self._reset_template(proto, n).share_memory_()
         self._env_fns, self._kwargs = list(env_fns), kwargs
         self._conns: list[multiprocessing.connection.Connection] = []
         self._procs: list[Any] = []
+        self._local: _Part | None = None
         self._start()
         # EnvBase starts "closed" (only its wrappers open): open, a collector's shutdown and
         # garbage collection close the workers
         self.is_closed = False
+
+    def _part_args(self, parts: list[slice]) -> tuple:
+        return (
+            [self._env_fns[r] for r in parts],
+            self._kwargs,
+            [self._step_buf[r] for r in parts],
+            [self._reset_buf[r] for r in parts],
+        )
 
     def _start(self) -> None:
         if mp.get_start_method(allow_none=True) not in (None, "spawn", "fork", "forkserver"):
@@ -170,34 +228,31 @@ class SubprocVectorEnv(EnvBase):
             # context for 'loky'"): the workers must start under plain spawn.
             mp.set_start_method("spawn", force=True)
         ctx = mp.get_context("spawn")
-        for parts in self._parts:
+        remote = self._parts
+        if self.main_envs:
+            self._local = _Part(*self._part_args(self._parts[0]))
+            remote = self._parts[1:]
+        for parts in remote:
             parent, child = ctx.Pipe()
-            p = ctx.Process(
-                target=_worker,
-                args=(
-                    child,
-                    [self._env_fns[r] for r in parts],
-                    self._kwargs,
-                    [self._step_buf[r] for r in parts],
-                    [self._reset_buf[r] for r in parts],
-                ),
-                daemon=True,
-            )
+            p = ctx.Process(target=_worker, args=(child, *self._part_args(parts)), daemon=True)
             p.start()
             child.close()
             self._conns.append(parent)
             self._procs.append(p)
 
     def restart(self) -> None:
-        """Replace every worker with a fresh one (their envs start unseeded and unreset): what
-        follows a WorkerDied, before `load_state` of a state saved earlier."""
+        """Replace every worker with a fresh one (their envs start unseeded and unreset), and
+        this process's envs too: what follows a WorkerDied, before `load_state` of a state
+        saved earlier."""
         for p in self._procs:
             if p.is_alive():
                 p.kill()
             p.join(timeout=5)
         for conn in self._conns:
             conn.close()
-        self._conns, self._procs = [], []
+        if self._local is not None:
+            self._local.close()
+        self._conns, self._procs, self._local = [], [], None
         self._start()
 
     def worker_pids(self) -> list[int]:
@@ -224,14 +279,19 @@ class SubprocVectorEnv(EnvBase):
         p = self._procs[i]
         return WorkerDied(f"env worker {i} (pid {p.pid}) died (exit code {p.exitcode})")
 
-    def _send(self, messages: Sequence[tuple[str, Any]]) -> None:
-        """One message to each worker, in worker order."""
+    def _send(self, messages: Sequence[tuple[str, Any]]) -> Any:
+        """One message to each stepping process, in `_parts` order: the workers' go out first,
+        then this process handles its own (when main_envs) and returns its reply."""
+        mine = None
+        if self._local is not None:
+            mine, messages = messages[0], messages[1:]
         i = 0  # the worker being talked to, for the message
         try:
             for i, (conn, message) in enumerate(zip(self._conns, messages, strict=True)):  # noqa: B007
                 conn.send(message)
         except _DEAD_PIPE as e:
             raise self._died(i) from e
+        return None if mine is None else self._local.handle(*mine)
 
     def _recv(self) -> list[Any]:
         """One reply from each worker, in worker order."""
@@ -244,13 +304,16 @@ class SubprocVectorEnv(EnvBase):
         return out
 
     def _call(self, make: Callable[[int, list[slice]], tuple[str, Any]]) -> list[Any]:
-        self._send([make(i, parts) for i, parts in enumerate(self._parts)])
-        return self._recv()
+        """Each stepping process's reply to its `make(i, its parts)`, in `_parts` order."""
+        mine = self._send([make(i, parts) for i, parts in enumerate(self._parts)])
+        theirs = self._recv()
+        return theirs if self._local is None else [mine, *theirs]
 
     # -- double buffering ----------------------------------------------------------------------
     def send_group(self, g: int, actions: Sequence[int]) -> None:
         """Start stepping group g (rows `groups[g]`) with `actions`, one per row; the envs that
-        end an episode are reset in the same command."""
+        end an episode are reset in the same command. This process's own rows of the group
+        (main_envs) are stepped before it returns."""
         start = self.groups[g].start
         self._send(
             [
@@ -313,5 +376,7 @@ class SubprocVectorEnv(EnvBase):
                 pass
         for p in self._procs:
             p.join(timeout=5)
-        self._conns, self._procs = [], []
+        if self._local is not None:
+            self._local.close()
+        self._conns, self._procs, self._local = [], [], None
         super().close(raise_if_closed=False)

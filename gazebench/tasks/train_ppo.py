@@ -191,6 +191,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 on_update=progress.update,
                 rng=rng,
                 device=device,
+                compile_update=bool(cfg.train.get("compile", False)),
             )
     finally:
         logger.close()
