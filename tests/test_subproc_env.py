@@ -190,3 +190,30 @@ def test_pooled_rollouts_equal_in_process_ones_and_states_cross_layouts(
     assert torch.equal(next(iter(again))["next", "pixels"], ref_next["next", "pixels"])
     ref.shutdown()
     again.shutdown()
+
+
+@pytest.mark.slow  # env worker processes (spawn), three tiny runs
+def test_a_run_trains_the_same_weights_under_every_layout(tiny_cfg):
+    """A sampling policy, resets and updates included: in-process envs, this process beside a
+    worker process, and two worker processes end with the same weights (the layout changes
+    where envs step, not what a run learns)."""
+    from pathlib import Path
+
+    from gazebench.runtime.checkpoint import load_checkpoint
+    from gazebench.tasks import train_ppo
+
+    weights = {}
+    for name, over in {
+        "in-process": [],
+        "main-and-worker": ["env.workers=2"],
+        "workers-only": ["env.workers=2", "env.main_envs=0"],
+    }.items():
+        cfg = tiny_cfg(over, sub=name)
+        train_ppo.run(cfg)
+        weights[name] = load_checkpoint(Path(cfg.paths.output_dir) / "checkpoints" / "latest.pt")[
+            "model"
+        ]
+    ref = weights.pop("in-process")
+    for name, got in weights.items():
+        for key, value in ref.items():
+            assert torch.equal(value, got[key]), (name, key)

@@ -1,6 +1,11 @@
-"""PPO's rollouts over a double-buffered worker pool (`env.double_buffer=true`).
+"""PPO's rollouts over a worker pool: double-buffered (`env.double_buffer=true`) or lock-step.
 
-The pool's envs are two groups, half of each worker's envs in each. The collector sends group
+In lock-step the pool is one group of every env: each step is one policy call on all envs
+and one command to each stepping process, in which the envs that end an episode are reset as
+well (TorchRL's Collector sends a second command for the resets, and does more per-step
+bookkeeping while the envs wait; its batches are the same, tests/test_subproc_env.py).
+
+Double-buffered, the pool's envs are two groups, half of each worker's envs in each. The collector sends group
 0's actions, then group 1's; while the workers render group 1 it takes group 0's results, puts
 them through the env's transforms (gaze, frozen features), runs the policy on them and sends
 their next actions, which the workers find queued when they finish group 1; and so on. The
@@ -31,8 +36,8 @@ _STEP_ONLY = ("reward",)
 
 
 def can_pipeline(env: EnvBase, memory: bool) -> bool:
-    """A pool built with double buffering, and a policy without memory (whose recurrent state
-    moves through the collector's carried step: lock-step keeps that in TorchRL's hands)."""
+    """A worker pool (envs/subproc.py), and a policy without memory (whose recurrent state
+    moves through the collector's carried step: that stays in TorchRL's Collector)."""
     pool = getattr(env, "base_env", env)
     return bool(getattr(pool, "groups", None)) and not memory
 

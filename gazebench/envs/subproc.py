@@ -7,8 +7,8 @@ far more per-step machinery, enough that on 2 cores it stepped KitchenSearch slo
 process alone (`gazebench bench env` prints the 1-worker and the all-workers rates).
 
 Rendering is single-threaded and CPU-bound, so W workers render W frames at once. In lock-step
-(TorchRL's `step`) the main process waits while they render, and they wait while it runs the
-policy. With `double_buffer=True` each worker's envs are two halves (groups 0 and 1): the main
+the main process waits while they render, and they wait while it runs the policy; with
+`main_envs` it steps a share of the envs itself meanwhile instead of waiting. With `double_buffer=True` each worker's envs are two halves (groups 0 and 1): the main
 process sends group 0's actions and then group 1's, and while the workers render group 1 it
 handles group 0's results and runs the policy on them (EnvPool-style; `send_group` /
 `recv_group`, driven by `gazebench.algos.pipeline.PipelinedCollector`). Each env's action
