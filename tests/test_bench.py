@@ -39,6 +39,7 @@ def test_bench_env_ppo_gaze_print_ratios(tiny_cfg, capsys):
         "gaze_fps_vs_none",
         "env_workers_scaling",
         "env_workers_scaling_double_buffer",
+        "env_workers_scaling_workers_only",
         "env_workers_ceiling",
         "frozen_fps_vs_finetune",
         "preprocess_cold_fps",
