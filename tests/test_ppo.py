@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import json
-import shutil
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -247,6 +248,23 @@ def test_batchnorm_policy_starts_each_update_at_ratio_one():
 _NO_CXX = shutil.which("g++") is None and shutil.which("c++") is None
 
 
+@functools.cache
+def _inductor_failure() -> str | None:
+    """Why torch.compile cannot build a CPU kernel on this machine (no compiler, no Python
+    headers, ...), tried once on a trivial function; None where it can."""
+    try:
+        torch.compile(lambda x: x * 2 + 1)(torch.ones(3))
+    except Exception as e:  # an environment without a working toolchain, not our code
+        return f"torch.compile cannot build CPU kernels here: {str(e).splitlines()[0][:200]}"
+    return None
+
+
+def _require_inductor() -> None:
+    reason = _inductor_failure()
+    if reason:
+        pytest.skip(reason)
+
+
 def test_compile_values_are_checked(tiny_cfg):
     cfg = tiny_cfg(["train.compile=maybe"])
     with pytest.raises(ConfigError, match=r"train.compile='maybe': must be true or false"):
@@ -268,6 +286,7 @@ def test_compile_without_a_cxx_compiler_is_a_clear_error(tiny_cfg, monkeypatch):
 def test_compiled_minibatch_loss_and_gradients_equal_eager(tiny_cfg, fusion):
     from tensordict import TensorDict
 
+    _require_inductor()
     from gazebench.algos import ppo
     from gazebench.models.factory import make_actor_critic
 
@@ -305,6 +324,7 @@ def test_compiled_minibatch_loss_and_gradients_equal_eager(tiny_cfg, fusion):
 @pytest.mark.slow  # torch.compile in three tiny runs
 @pytest.mark.skipif(_NO_CXX, reason="torch.compile's CPU backend needs a C++ compiler")
 def test_a_compiled_run_repeats_itself_and_resumes_exactly(tiny_cfg):
+    _require_inductor()
     over = ["train.compile=true"]
     a = tiny_cfg(over, sub="a")
     train_ppo.run(a)
