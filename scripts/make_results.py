@@ -11,7 +11,7 @@ their numbers come from; compare them with the regenerated tables.
 Resumable: a step whose ablation stopped is resumed (`ablate resume=<dir>`), a train-gaze run
 that finished is kept, and a step that finished is skipped (`--force` reruns it).
 
-    scripts/make_results.py                      # everything: about 9 h on 2 cores
+    scripts/make_results.py                      # everything: about 15 h on 2 cores (--dry-run sums the steps)
     scripts/make_results.py --only gaze bench    # some steps
     scripts/make_results.py --dry-run            # the commands and each step's estimated time
 """
@@ -113,20 +113,24 @@ STEPS: dict[str, Step] = {
         1.5,
         script=["scripts/learning_results.py", "--seeds", "0", "1", "2", "--jobs", "2"],
     ),
-    # seed 0 to 1M frames, scored every 50k (about 45 min of training with the cores alone)
+    # the default (linear lr over the 1M) to 1M frames, seeds 0-2, scored every 50k: about
+    # 1.7 h on a 2-core Zen 5 EPYC (twelfth session). The constant-lr curve beside it in
+    # learning/curve_1m* is the earlier default's (`--only learning_1m algo.lr.kind=constant`).
     "learning_1m": Step(
-        "learning/curve_1m",
-        1.2,
+        "learning/curve_1m_linear",
+        1.7,
         script=[
             "scripts/learning_results.py",
             "--seeds",
             "0",
+            "1",
+            "2",
             "--frames",
             "1000000",
             "--eval-every",
             "50000",
             "--jobs",
-            "1",
+            "2",
         ],
     ),
     "fusion": Step("fusion", 0.5, [_gaze("demo", "experiment=demo"), _fusion_demo("", 0.5)]),
