@@ -245,9 +245,6 @@ def test_batchnorm_policy_starts_each_update_at_ratio_one():
     assert ac.modules().training  # update mode is train mode but for the norm layers
 
 
-_NO_CXX = shutil.which("g++") is None and shutil.which("c++") is None
-
-
 @functools.cache
 def _inductor_failure() -> str | None:
     """Why torch.compile cannot build a CPU kernel on this machine (no compiler, no Python
@@ -281,7 +278,6 @@ def test_compile_without_a_cxx_compiler_is_a_clear_error(tiny_cfg, monkeypatch):
 
 
 @pytest.mark.slow  # torch.compile: seconds of inductor codegen
-@pytest.mark.skipif(_NO_CXX, reason="torch.compile's CPU backend needs a C++ compiler")
 @pytest.mark.parametrize("fusion", ["none", "weighted"])
 def test_compiled_minibatch_loss_and_gradients_equal_eager(tiny_cfg, fusion):
     from tensordict import TensorDict
@@ -322,7 +318,6 @@ def test_compiled_minibatch_loss_and_gradients_equal_eager(tiny_cfg, fusion):
 
 
 @pytest.mark.slow  # torch.compile in three tiny runs
-@pytest.mark.skipif(_NO_CXX, reason="torch.compile's CPU backend needs a C++ compiler")
 def test_a_compiled_run_repeats_itself_and_resumes_exactly(tiny_cfg):
     _require_inductor()
     over = ["train.compile=true"]

@@ -186,6 +186,18 @@ def compiled_minibatch_loss(
     return torch.compile(loss, dynamic=False)
 
 
+def update_loss_fn(
+    loss_module: ClipPPOLoss, ac: ActorCritic, algo: DictConfig, compile_update: bool = False
+) -> Callable[[TensorDictBase], tuple[torch.Tensor, dict[str, torch.Tensor]]]:
+    """The minibatch loss the update runs (`ppo.train`, and bench's compute limit times the
+    same): `minibatch_loss`, through `compiled_minibatch_loss` with `compile_update` for a
+    feed-forward policy."""
+    normalize = algo.advantage_norm == "minibatch"
+    if compile_update and not ac.state_keys:
+        return compiled_minibatch_loss(loss_module, ac, normalize)
+    return functools.partial(minibatch_loss, loss_module, ac, normalize=normalize)
+
+
 def validate_compile(cfg: DictConfig) -> None:
     """`train.compile`: true or false; true needs a feed-forward policy and a C++ compiler
     (inductor's CPU backend builds its kernels with one)."""
@@ -205,8 +217,8 @@ def validate_compile(cfg: DictConfig) -> None:
     from torch._inductor import config as inductor_config
 
     cxx = inductor_config.cpp.cxx
-    names = [c for c in (cxx if isinstance(cxx, tuple | list) else (cxx,)) if c] or ["g++"]
-    if not any(shutil.which(str(c)) for c in names) and not shutil.which("g++"):
+    names = [str(c) for c in (cxx if isinstance(cxx, tuple | list) else (cxx,)) if c] or ["g++"]
+    if not any(shutil.which(c) for c in names):
         raise ConfigError(
             "train.compile=true: torch.compile's CPU backend needs a C++ compiler "
             f"({' or '.join(map(str, names))}) and none is on PATH; install one "
@@ -343,11 +355,7 @@ def train(
         return summarise(state, {})
     n_updates_total = math.ceil(total_frames / frames_per_batch)
     loss_module = make_loss(ac, algo)
-    normalize = algo.advantage_norm == "minibatch"
-    if compile_update and not ac.state_keys:
-        update_loss = compiled_minibatch_loss(loss_module, ac, normalize)
-    else:
-        update_loss = functools.partial(minibatch_loss, loss_module, ac, normalize=normalize)
+    update_loss = update_loss_fn(loss_module, ac, algo, compile_update)
     params = [p for p in ac.parameters() if p.requires_grad]
     carry = memory_carry_of(env) if ac.state_keys else None
     if carry is not None:

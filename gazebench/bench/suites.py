@@ -749,12 +749,7 @@ def _compute_limit(cfg: DictConfig) -> tuple[float, float, dict[str, float]]:
     sample["value_target"] = torch.randn(mb, 1)
     sample = sample.exclude("hidden", "logits")
 
-    # training's loss path: minibatch_loss, compiled with train.compile
-    normalize = algo.advantage_norm == "minibatch"
-    if bool(cfg.train.get("compile", False)):
-        update_loss = ppo.compiled_minibatch_loss(loss_module, ac, normalize)
-    else:
-        update_loss = functools.partial(ppo.minibatch_loss, loss_module, ac, normalize=normalize)
+    update_loss = ppo.update_loss_fn(loss_module, ac, algo, bool(cfg.train.get("compile", False)))
 
     def train_step() -> int:
         loss, _ = update_loss(sample.clone())

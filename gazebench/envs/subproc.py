@@ -200,7 +200,6 @@ class SubprocVectorEnv(EnvBase):
         # Lock-step is one group of every row: PipelinedCollector steps it in one command a
         # step, resets included, as TorchRL's Collector would in one or two.
         self.groups: list[slice] = groups or [slice(0, n)]
-        self.double_buffered = bool(groups)
         self._parts = parts  # every stepping process's rows, this process's first if main_envs
         self._step_buf = self._step_template(proto, n).share_memory_()
         self._reset_buf = self._reset_template(proto, n).share_memory_()
