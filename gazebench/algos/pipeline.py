@@ -65,11 +65,12 @@ class PipelinedCollector:
         self.device = device if device is not None and device.type != "cpu" else None
         self._roots: list[TensorDictBase] | None = None  # each group's current step
         self._out: TensorDictBase | None = None  # the rollout being written
-        # torch threads while collecting double-buffered: the cores the workers leave free, at
-        # least one (in lock-step the workers wait while the policy runs: all of them)
-        self.threads = (
-            max(1, (os.cpu_count() or 1) - self.pool.workers) if len(self.groups) > 1 else None
-        )
+        # torch threads while collecting: the cores the worker processes leave free, at least
+        # one. In lock-step the workers wait while the policy runs, but this process's second
+        # OpenMP thread (spinning, then waking) still lands on a rendering worker's core: on
+        # 2 cores one thread stepped 1.61-1.73x one process against 1.49-1.55x with two
+        # (docs/results/bench). `pool.workers` counts the worker processes.
+        self.threads = max(1, (os.cpu_count() or 1) - self.pool.workers)
 
     # -- one group's step ------------------------------------------------------------------------
     def _act(self, g: int) -> None:
@@ -79,22 +80,17 @@ class PipelinedCollector:
         self.policy(root)
         self.pool.send_group(g, root["action"].reshape(-1).tolist())
 
-    def _receive(self, g: int, t: int) -> None:
-        """Group g's step t, completed with `next`, written into the rollout's rows; the group's
-        next root is carried, as views of that `next` (copied only where envs were reset)."""
-        root, rows = self._roots[g], self.groups[g]
-        nxt, fresh = self.pool.recv_group(g, copy=False)  # read before this group's next send
+    def _take(self, g: int) -> TensorDictBase:
+        """Group g's next step from the pool: its root with `next`, as views of the pool's
+        shared slot (intact until this group's step after next is sent); the group's next
+        root is carried from it, copied only where envs were reset."""
+        root = self._roots[g]
+        nxt, fresh = self.pool.recv_group(g, copy=False)
         if self.transform is not None:
             # the shared rows are locked and the transforms add keys: a shallow copy
             nxt = self.transform._step(root, nxt.clone(recurse=False))
         step = root.set("next", nxt.to(self.device) if self.device is not None else nxt)
-        if self._out is None:
-            n, steps = self.env.batch_size.numel(), self.steps
-            self._out = step.apply(
-                lambda x: x.new_empty((n, steps, *x.shape[1:])), batch_size=[n, steps]
-            )
-        self._out[rows, t] = step  # the rollout's one copy of the step
-        carried = self._out.get("next")[rows, t].exclude(*_STEP_ONLY)
+        carried = step.get("next").exclude(*_STEP_ONLY)
         done = nxt["done"].reshape(-1)
         if bool(done.any()):
             idx = done.nonzero().squeeze(-1)
@@ -104,6 +100,16 @@ class PipelinedCollector:
                 reset = self.transform._reset(carried[idx], reset)
             carried[idx] = reset.select(*carried.keys(True, True))
         self._roots[g] = carried
+        return step
+
+    def _write(self, g: int, t: int, step: TensorDictBase) -> None:
+        """Group g's step t into the rollout's rows: the rollout's one copy of the step."""
+        if self._out is None:
+            n, steps = self.env.batch_size.numel(), self.steps
+            self._out = step.apply(
+                lambda x: x.new_empty((n, steps, *x.shape[1:])), batch_size=[n, steps]
+            )
+        self._out[self.groups[g], t] = step
 
     # -- rollouts --------------------------------------------------------------------------------
     def _rollout(self) -> TensorDictBase:
@@ -113,25 +119,28 @@ class PipelinedCollector:
         threads = torch.get_num_threads()
         # The policy runs while the workers render: with the torch threads of the update as
         # well, the cores are oversubscribed and OpenMP's spinning threads stall the workers.
-        torch.set_num_threads(self.threads or threads)
+        torch.set_num_threads(self.threads)
         try:
             return self._collect()
         finally:
             torch.set_num_threads(threads)
 
     def _collect(self) -> TensorDictBase:
-        """Each half step goes straight into a [envs, T] rollout allocated at its first step:
-        no per-step clones, stacks or concatenations (the roots are views of the last step's
-        `next`, except the rows just reset)."""
+        """Each group's step goes straight into a [envs, T] rollout allocated at its first
+        step: no per-step clones, stacks or concatenations (the roots are views of the last
+        step's `next`, except the rows just reset). The copy into the rollout comes after the
+        group's next actions are sent, so that it overlaps with their rendering: in lock-step
+        the workers would otherwise wait for it (docs/results/bench)."""
         self._out = None
         with torch.no_grad():
             for g in range(len(self.groups)):
                 self._act(g)
             for t in range(self.steps):
                 for g in range(len(self.groups)):
-                    self._receive(g, t)
+                    step = self._take(g)
                     if t + 1 < self.steps:
                         self._act(g)
+                    self._write(g, t, step)
         out, self._out = self._out, None
         # The next rollout's roots outlive this one (PPO may change it in place): own copies.
         self._roots = [root.clone() for root in self._roots]

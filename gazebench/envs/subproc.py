@@ -38,6 +38,13 @@ from gazebench.envs.vector import (
 # ConnectionResetError are OSErrors).
 _DEAD_PIPE = (EOFError, OSError)
 
+# Shared step (and reset) buffers that `send_group` rotates through, per group. The collector
+# keeps a group's step t as views of its slot while step t + 1 renders into the next one, and
+# copies it into the rollout then, so that the copy overlaps with the workers' rendering
+# instead of following it (algos/pipeline.py): step t - 1's slot (the root of step t), step
+# t's and step t + 1's are in use at once.
+SLOTS = 3
+
 
 class WorkerDied(RuntimeError):
     """An env worker process died (e.g. SIGKILL, the OOM killer). `restart()` replaces the
@@ -53,24 +60,27 @@ class _Part:
         self,
         parts: Sequence[Sequence[EnvFactory]],
         kwargs: dict[str, Any],
-        step_bufs: Sequence[TensorDictBase],
-        reset_bufs: Sequence[TensorDictBase],
+        step_bufs: Sequence[Sequence[TensorDictBase]],
+        reset_bufs: Sequence[Sequence[TensorDictBase]],
     ):
         self.envs = [InProcessVectorEnv(fns, **kwargs) for fns in parts]
+        # [slot][part]: each part's rows of each shared slot
         self.step_bufs, self.reset_bufs = step_bufs, reset_bufs
 
-    def _reset(self, h: int, flags: Sequence[bool] | None) -> None:
+    def _reset(self, h: int, flags: Sequence[bool] | None, slot: int = 0) -> None:
+        buf = self.reset_bufs[slot][h]
         td = None
         if flags is not None:
-            td = self.reset_bufs[h].empty()
+            td = buf.empty()
             td.set("_reset", torch.tensor(flags, dtype=torch.bool).reshape(-1, 1))
-        self.reset_bufs[h].update_(self.envs[h].reset_raw(td))
+        buf.update_(self.envs[h].reset_raw(td))
 
-    def _step(self, h: int, actions: Sequence[int]) -> TensorDictBase:
-        td = self.step_bufs[h].empty()
+    def _step(self, h: int, actions: Sequence[int], slot: int = 0) -> TensorDictBase:
+        buf = self.step_bufs[slot][h]
+        td = buf.empty()
         td.set("action", torch.tensor(actions, dtype=torch.int64))
         out = self.envs[h].step_raw(td)
-        self.step_bufs[h].update_(out)
+        buf.update_(out)
         return out
 
     def handle(self, cmd: str, arg: Any) -> Any:
@@ -78,11 +88,11 @@ class _Part:
         if cmd == "step":  # arg: each part's actions, as lists of ints
             for h, actions in enumerate(arg):
                 self._step(h, actions)
-        elif cmd == "step_half":  # arg: (part, its actions); done envs reset at once
-            h, actions = arg
-            done = self._step(h, actions)["done"].reshape(-1)
+        elif cmd == "step_half":  # arg: (part, slot, its actions); done envs reset at once
+            h, slot, actions = arg
+            done = self._step(h, actions, slot)["done"].reshape(-1)
             if bool(done.any()):
-                self._reset(h, done.tolist())
+                self._reset(h, done.tolist(), slot)
         elif cmd == "reset":  # arg: None (every env) or each part's flags (which envs)
             for h in range(len(self.envs)):
                 self._reset(h, None if arg is None else arg[h])
@@ -201,8 +211,11 @@ class SubprocVectorEnv(EnvBase):
         # step, resets included, as TorchRL's Collector would in one or two.
         self.groups: list[slice] = groups or [slice(0, n)]
         self._parts = parts  # every stepping process's rows, this process's first if main_envs
-        self._step_buf = self._step_template(proto, n).share_memory_()
-        self._reset_buf = self._reset_template(proto, n).share_memory_()
+        self._step_bufs = [self._step_template(proto, n).share_memory_() for _ in range(SLOTS)]
+        self._reset_bufs = [self._reset_template(proto, n).share_memory_() for _ in range(SLOTS)]
+        # slot 0 serves TorchRL's step/reset and every command but send_group's
+        self._step_buf, self._reset_buf = self._step_bufs[0], self._reset_bufs[0]
+        self._slots = [0] * len(self.groups)  # each group's slot of its step in flight
         self._env_fns, self._kwargs = list(env_fns), kwargs
         self._conns: list[multiprocessing.connection.Connection] = []
         self._procs: list[Any] = []
@@ -216,8 +229,8 @@ class SubprocVectorEnv(EnvBase):
         return (
             [self._env_fns[r] for r in parts],
             self._kwargs,
-            [self._step_buf[r] for r in parts],
-            [self._reset_buf[r] for r in parts],
+            [[buf[r] for r in parts] for buf in self._step_bufs],
+            [[buf[r] for r in parts] for buf in self._reset_bufs],
         )
 
     def _start(self) -> None:
@@ -312,11 +325,14 @@ class SubprocVectorEnv(EnvBase):
     def send_group(self, g: int, actions: Sequence[int]) -> None:
         """Start stepping group g (rows `groups[g]`) with `actions`, one per row; the envs that
         end an episode are reset in the same command. This process's own rows of the group
-        (main_envs) are stepped before it returns."""
+        (main_envs) are stepped before it returns. Each send writes the next of `SLOTS`
+        shared slots, so the rows `recv_group` gave for this group's last two steps stay
+        intact meanwhile."""
         start = self.groups[g].start
+        slot = self._slots[g] = (self._slots[g] + 1) % SLOTS
         self._send(
             [
-                ("step_half", (g, list(actions[r.start - start : r.stop - start])))
+                ("step_half", (g, slot, list(actions[r.start - start : r.stop - start])))
                 for r in (parts[g] for parts in self._parts)
             ]
         )
@@ -325,11 +341,11 @@ class SubprocVectorEnv(EnvBase):
         """Wait for group g's step (groups are received in the order sent): its rows' next
         observations, rewards and done flags (a copy, or with `copy=False` the shared rows
         themselves), and the shared reset rows, where the envs that were done hold their first
-        observation (read shared rows before the group's next send)."""
+        observation. Shared rows stay intact until this group's third send from now."""
         self._recv()
-        rows = self.groups[g]
-        step = self._step_buf[rows]
-        return (step.clone() if copy else step), self._reset_buf[rows]
+        rows, slot = self.groups[g], self._slots[g]
+        step = self._step_bufs[slot][rows]
+        return (step.clone() if copy else step), self._reset_bufs[slot][rows]
 
     def _set_seed(self, seed: int | None) -> None:
         base = 0 if seed is None else int(seed)
