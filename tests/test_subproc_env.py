@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 import torch
 
@@ -77,9 +79,15 @@ def test_env_states_merge_and_split_by_rows():
 
 
 class _Greedy(torch.nn.Module):
-    """A deterministic policy of the pixels, so two collectors must see the same steps."""
+    """A deterministic policy of the pixels, so two collectors must see the same steps. It
+    records the torch threads it runs with."""
+
+    def __init__(self):
+        super().__init__()
+        self.threads: set[int] = set()
 
     def forward(self, pixels):
+        self.threads.add(torch.get_num_threads())
         a = (pixels.float().mean(dim=(-1, -2, -3)) * 1000).long() % 7
         return a, torch.zeros(a.shape), torch.zeros(a.shape[0], 1)
 
@@ -146,8 +154,9 @@ def test_pooled_rollouts_equal_in_process_ones_and_states_cross_layouts(
     from gazebench.algos.ppo import make_collector
     from gazebench.algos.ppo_env import make_ppo_env
 
+    greedy = _Greedy()
     policy = TensorDictModule(
-        _Greedy(), in_keys=["pixels"], out_keys=["action", "action_log_prob", "state_value"]
+        greedy, in_keys=["pixels"], out_keys=["action", "action_log_prob", "state_value"]
     )
     cfg = tiny_cfg(
         [
@@ -171,7 +180,13 @@ def test_pooled_rollouts_equal_in_process_ones_and_states_cross_layouts(
     assert isinstance(got, PipelinedCollector) and not isinstance(ref, PipelinedCollector)
     a, b = iter(ref), iter(got)
     for _ in range(3):  # 30 steps: episodes of 6 steps end and reset inside rollouts
-        x, y = next(a), next(b)
+        greedy.threads.clear()
+        x = next(a)
+        assert greedy.threads == {torch.get_num_threads()}  # in-process: all of them
+        greedy.threads.clear()
+        y = next(b)
+        # over a pool, the cores its worker processes leave (lock-step as double-buffered)
+        assert greedy.threads == {max(1, (os.cpu_count() or 1) - len(pool.worker_pids()))}
         assert set(x.keys(True, True)) == set(y.keys(True, True))
         assert x["next", "done"].any()
         for key in x.keys(True, True):
