@@ -153,7 +153,9 @@ STEPS: dict[str, Step] = {
         3.7,
         [
             _gaze("default"),
-            _ablate("fusion_complexity", "", "ablation=fusion_complexity"),
+            # at the train-ppo defaults (the linear lr since e2798a1): linear_lr/. The table at
+            # the folder's top is the constant-lr record of df3b862, kept as it was
+            _ablate("fusion_complexity", "linear_lr", "ablation=fusion_complexity"),
             # channel and bottleneck fusion in complex kitchens, same gaze model
             _ablate("fusion_complexity_conv", "conv", "ablation=fusion_complexity_conv"),
         ],

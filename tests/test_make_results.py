@@ -50,12 +50,12 @@ def test_a_step_runs_copies_its_tables_and_is_skipped_when_rerun(tmp_path, capsy
     assert make_results.main(args) == 0
     out = tmp_path / "docs" / "fusion_complexity"
     for name in ("ablation.md", "ablation.csv", "ablation_tests.csv", "runs.csv"):
-        assert (out / name).is_file(), name
+        assert (out / ablation.out / name).is_file(), name  # the grid's sub-folder
     assert (out / "default_summary.json").is_file()  # the train-gaze run's
     record = json.loads((out / "make_results.json").read_text())
     assert record["extra_overrides"] == ["debug=tiny"] and record["wall_s"] > 0
     assert record["machine"]["cpu_model"]
-    summary = json.loads((out / "ablate_summary.json").read_text())
+    summary = json.loads((out / ablation.out / "ablate_summary.json").read_text())
     assert summary["runs_this_session"] == 4  # 2 fusions x 2 gaze rewards
     capsys.readouterr()
     assert make_results.main(args) == 0
