@@ -107,6 +107,7 @@ ROWS = [
     (["train-tagil", "dataset.root={bad}/atari_bad_meta"], "meta_data.csv"),
     (["train-tagil", "dataset.game=NoSuchGame"], "dataset.game"),
     (["train-tagil", "dataset=salicon"], "use dataset=atari_head"),
+    (["train-ppo", "reward.gaze_shaping=sparse"], "reward.gaze_shaping"),
     # weights files
     (["train-ppo", "backbone=resnet18", "backbone.weights={bad}/weights.pt"], "weights.pt"),
     (["train-ppo", "backbone=resnet18", "backbone.weights={bad}/nope.pt"], "nope.pt"),

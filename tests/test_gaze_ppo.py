@@ -54,6 +54,75 @@ def test_gaze_reward_is_scale_times_iou_on_non_success_steps():
     assert gaze_iou(heat.expand(2, 4, 4), ~mask, 0.3).tolist() == pytest.approx([0.0, 0.0])
 
 
+@pytest.mark.parametrize("gamma", [1.0, 0.9])
+def test_potential_gaze_shaping_is_a_difference_of_potentials_that_telescopes(gamma):
+    """reward.gaze_shaping=potential: each step adds gamma * Φ(s') - Φ(s), Φ = scale * IoU and
+    0 at success; so an episode that ends in success gets -Φ(s_0) in all (gamma 1), however
+    long it kept the target in view."""
+    from gazebench.gaze.provider import POTENTIAL_KEY
+
+    heat = torch.zeros(4, 4)
+    heat[:2, :2] = 1.0  # gaze on the top-left 2x2 block
+    full, half = torch.zeros(1, 4, 4, dtype=torch.bool), torch.zeros(1, 4, 4, dtype=torch.bool)
+    full[:, :2, :2] = True  # IoU 1
+    half[:, :2, :] = True  # IoU 0.5
+    t = GazeTransform(FixedGaze(heat), 2.0, 0.3, shaping="potential", gamma=gamma)
+
+    def obs(mask, success=False):
+        return TensorDict(
+            {
+                "pixels": torch.zeros(1, 4, 4, 3, dtype=torch.uint8),
+                "target_mask": mask,
+                "success": torch.tensor([success]),
+                "reward": torch.tensor([[0.1]]),
+            },
+            [1],
+        )
+
+    root = t._reset(TensorDict({}, [1]), obs(full).exclude("reward", "success"))
+    assert root[POTENTIAL_KEY].tolist() == [[2.0]]
+    shaped = []
+    for mask, success in ((half, False), (full, False), (half, True)):
+        nxt = t._step(root, obs(mask, success))
+        shaped.append(nxt["reward"].item() - 0.1)
+        root = nxt.exclude("reward")
+    expected = [gamma * 1.0 - 2.0, gamma * 2.0 - 1.0, 0.0 - 2.0]
+    assert shaped == pytest.approx(expected)
+    if gamma == 1.0:
+        assert sum(shaped) == pytest.approx(-2.0)  # -Φ(s_0)
+    # Φ is an observation of the potential form only; the dense (seed's) one is as before
+    assert POTENTIAL_KEY in t.transform_observation_spec(_pixels_spec()).keys()
+    dense = GazeTransform(FixedGaze(heat), 2.0, 0.3)
+    assert POTENTIAL_KEY not in dense.transform_observation_spec(_pixels_spec()).keys()
+
+
+def _pixels_spec():
+    from torchrl.data import Bounded, Composite
+
+    return Composite(
+        pixels=Bounded(0, 255, shape=(1, 4, 4, 3), dtype=torch.uint8), shape=torch.Size([1])
+    )
+
+
+def test_a_run_trains_with_the_potential_gaze_reward(tiny_cfg):
+    from gazebench.algos.ppo_env import make_ppo_env
+    from gazebench.gaze.provider import POTENTIAL_KEY
+
+    cfg = tiny_cfg(["gaze=saliency", "reward.gaze_scale=0.5", "reward.gaze_shaping=potential"])
+    env = make_ppo_env(cfg, seed=0)
+    assert POTENTIAL_KEY in env.observation_spec.keys()
+    td = env.rollout(5, break_when_any_done=False)
+    # Φ travels with every observation, root and next, shaped like the reward
+    assert td[POTENTIAL_KEY].shape == td["next", POTENTIAL_KEY].shape == td["next", "reward"].shape
+    kept = ~td["next", "done"][..., :-1, :]  # where no reset came between the two
+    assert torch.equal(
+        td[POTENTIAL_KEY][..., 1:, :][kept], td["next", POTENTIAL_KEY][..., :-1, :][kept]
+    )
+    env.close()
+    metrics = train_ppo.run(cfg)
+    assert (Path(cfg.paths.output_dir) / "summary.json").is_file() and metrics
+
+
 def test_train_and_eval_with_weighted_fusion_and_learned_gaze(tiny_cfg, tmp_path):
     gaze_pt = _gaze_file(tmp_path, FastHeatmap(resolution=32))
     cfg = tiny_cfg(

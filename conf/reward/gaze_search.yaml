@@ -16,6 +16,9 @@ scale: 0.1
 geodesic_shaping: 0.0
 shaping_gamma: 1.0
 # Gaze reward, applied in the main process: + gaze_scale * IoU(gaze >= gaze_threshold, target
-# mask) on every non-success step. 0 turns it off.
+# mask) on every non-success step. 0 turns it off. gaze_shaping: dense (that, the seed's) |
+# potential (+ shaping_gamma * Φ(s') - Φ(s), Φ = that term and 0 at success: Ng et al. 1999;
+# dense can be farmed by keeping the target in view, docs/results/fusion_complexity).
 gaze_scale: 0.0
 gaze_threshold: 0.3
+gaze_shaping: dense

@@ -7,3 +7,4 @@ proximity: 0.001
 # Gaze reward (see gaze_search.yaml); 0 turns it off.
 gaze_scale: 0.0
 gaze_threshold: 0.3
+gaze_shaping: dense        # dense | potential (shaping_gamma 1), see gaze_search.yaml

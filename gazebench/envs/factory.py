@@ -22,7 +22,7 @@ log = logging.getLogger(__name__)
 # "id": a key of configs saved before it was removed (never read); old checkpoints still load
 _BATCH_KEYS = ("id", "num_envs", "workers", "double_buffer", "main_envs")
 # Keys of `reward:` that the main process applies (gaze reward), not the env's reward object.
-_MAIN_PROCESS_REWARD_KEYS = ("gaze_scale", "gaze_threshold")
+_MAIN_PROCESS_REWARD_KEYS = ("gaze_scale", "gaze_threshold", "gaze_shaping")
 
 
 def env_kwargs(env_cfg: DictConfig, **overrides: Any) -> dict[str, Any]:

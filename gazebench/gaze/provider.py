@@ -3,7 +3,8 @@
 `GazeTransform` puts the source on top of the batched env in the main process (never in an
 env worker): it writes `gaze` (uint8, B x 1 x H x W; 255 = the heatmap's 1.0) next to
 `pixels`, and when `reward.gaze_scale > 0` adds scale * IoU(gaze, target mask) to the reward
-of every non-success step (the seed's `_augment_reward`).
+of every non-success step (the seed's `_augment_reward`; `reward.gaze_shaping: dense`), or,
+with `reward.gaze_shaping: potential`, the potential-based form of the same term.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 from tensordict import TensorDictBase
-from torchrl.data import Bounded, Composite
+from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import Transform
 
 from gazebench.gaze.metrics import iou_at
@@ -25,6 +26,11 @@ from gazebench.runtime.errors import CheckpointError, ConfigError
 
 log = logging.getLogger(__name__)
 SOURCES = ("none", "learned", "observer", "saliency")
+GAZE_SHAPINGS = ("dense", "potential")
+# Φ(s) = gaze_scale * IoU(gaze, target) of an observation, (..., 1) like the reward: kept with
+# each observation under `reward.gaze_shaping=potential`, so that a step's shaping needs no
+# state in the transform (rollouts, resets and exact resume carry it).
+POTENTIAL_KEY = "gaze_potential"
 AUTO = "auto"  # train-ppo's default gaze.source, see resolve_auto_source
 
 
@@ -263,15 +269,36 @@ def gaze_iou(gaze: torch.Tensor, mask: torch.Tensor, threshold: float) -> torch.
 
 
 class GazeTransform(Transform):
-    """Adds `gaze` to every observation and, optionally, the gaze-alignment reward."""
+    """Adds `gaze` to every observation and, optionally, the gaze-alignment reward.
 
-    def __init__(self, source: GazeSource, reward_scale: float = 0.0, threshold: float = 0.3):
-        super().__init__(in_keys=["pixels"], out_keys=["gaze"])
+    `shaping="dense"` (the seed's): + scale * IoU(gaze, target) on every non-success step. An
+    agent can collect that by keeping the target in view without ever reaching it, which pays
+    more than the success bonus once the gaze model is good (docs/results/fusion_complexity).
+    `shaping="potential"`: + gamma * Φ(s') - Φ(s) with Φ = scale * IoU and Φ = 0 at success, a
+    potential-based shaping (Ng et al. 1999) of the same signal: over an episode it sums to
+    -Φ(s_0) plus, where the episode is cut by the time limit, gamma * Φ of its last frame, so
+    it cannot be farmed and leaves the optimal policy unchanged. Φ(s) travels with each
+    observation (`POTENTIAL_KEY`)."""
+
+    def __init__(
+        self,
+        source: GazeSource,
+        reward_scale: float = 0.0,
+        threshold: float = 0.3,
+        shaping: str = "dense",
+        gamma: float = 1.0,
+    ):
+        if shaping not in GAZE_SHAPINGS:
+            raise ValueError(f"shaping={shaping!r}: must be one of {', '.join(GAZE_SHAPINGS)}")
+        self.potential = shaping == "potential" and float(reward_scale) > 0
+        out_keys = ["gaze", POTENTIAL_KEY] if self.potential else ["gaze"]
+        super().__init__(in_keys=["pixels"], out_keys=out_keys)
         self.source, self.reward_scale, self.threshold = (
             source,
             float(reward_scale),
             float(threshold),
         )
+        self.shaping, self.gamma = shaping, float(gamma)
 
     def annotate(self, td: TensorDictBase) -> torch.Tensor:
         """Write `gaze` (uint8) next to `pixels` in `td`; return the float heatmaps (N, H, W)
@@ -283,8 +310,29 @@ class GazeTransform(Transform):
         td["gaze"] = quantize_gaze(heat).reshape(*pixels.shape[:-3], 1, *pixels.shape[-3:-1])
         return heat
 
+    def _phi(self, td: TensorDictBase, heat: torch.Tensor) -> torch.Tensor:
+        """Φ of each observation in td, shaped like its reward: (..., 1)."""
+        mask = td["target_mask"].reshape(heat.shape)
+        phi = self.reward_scale * gaze_iou(heat, mask, self.threshold)
+        return phi.reshape(*td.batch_size, 1)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        if not self.potential:
+            return self._call(next_tensordict)
+        heat = self.annotate(next_tensordict)
+        phi = self._phi(next_tensordict, heat)
+        success = next_tensordict["success"].reshape(phi.shape)
+        shaping = torch.where(success, torch.zeros_like(phi), self.gamma * phi)
+        shaping = shaping - tensordict[POTENTIAL_KEY].reshape(phi.shape)
+        reward = next_tensordict["reward"]
+        next_tensordict["reward"] = reward + shaping.reshape(reward.shape)
+        next_tensordict[POTENTIAL_KEY] = phi
+        return next_tensordict
+
     def _call(self, next_td: TensorDictBase) -> TensorDictBase:
         heat = self.annotate(next_td)
+        if self.potential:
+            raise RuntimeError("reward.gaze_shaping=potential needs each step's observation: _step")
         if self.reward_scale > 0:
             mask = next_td["target_mask"].reshape(heat.shape)
             bonus = self.reward_scale * gaze_iou(heat, mask, self.threshold)
@@ -297,7 +345,9 @@ class GazeTransform(Transform):
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
-        self.annotate(tensordict_reset)
+        heat = self.annotate(tensordict_reset)
+        if self.potential:
+            tensordict_reset[POTENTIAL_KEY] = self._phi(tensordict_reset, heat)
         return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
@@ -306,6 +356,10 @@ class GazeTransform(Transform):
         observation_spec["gaze"] = Bounded(
             0, 255, shape=(*lead, 1, h, w), dtype=torch.uint8, device=pix.device
         )
+        if self.potential:
+            observation_spec[POTENTIAL_KEY] = Unbounded(
+                shape=(*lead, 1), dtype=torch.float32, device=pix.device
+            )
         return observation_spec
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -329,7 +383,13 @@ def make_gaze_transform(
     if source is None:
         return None
     reward = cfg.reward
-    return GazeTransform(source, reward.get("gaze_scale", 0.0), reward.get("gaze_threshold", 0.3))
+    return GazeTransform(
+        source,
+        reward.get("gaze_scale", 0.0),
+        reward.get("gaze_threshold", 0.3),
+        shaping=reward.get("gaze_shaping", "dense"),
+        gamma=reward.get("shaping_gamma", 1.0),
+    )
 
 
 def needs(cfg: DictConfig) -> dict[str, Any]:

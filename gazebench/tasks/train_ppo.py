@@ -85,7 +85,7 @@ def validate_gaze(cfg: DictConfig) -> None:
     """Fusion, gaze source and gaze reward must fit together; a learned source must load."""
     from hydra.utils import get_class
 
-    from gazebench.gaze.provider import SOURCES, gaze_class, make_gaze_source
+    from gazebench.gaze.provider import GAZE_SHAPINGS, SOURCES, gaze_class, make_gaze_source
     from gazebench.models.factory import frame_resolution, validate_fusion
 
     resolve_gaze(cfg)
@@ -96,6 +96,8 @@ def validate_gaze(cfg: DictConfig) -> None:
         gaze_class(cfg.gaze)
     scale = require_number(cfg, "reward.gaze_scale", low=0.0)
     require_number(cfg, "reward.gaze_threshold", 0.0, 1.0)
+    if cfg.reward.get("gaze_shaping") is not None:  # configs recorded before it: dense
+        require_choice(cfg, "reward.gaze_shaping", GAZE_SHAPINGS)
     validate_fusion(cfg)
     if source != "none" and not isinstance(frame_resolution(cfg), int):
         raise ConfigError(
