@@ -5,10 +5,10 @@ and one command to each stepping process, in which the envs that end an episode 
 well (TorchRL's Collector sends a second command for the resets, and does more per-step
 bookkeeping while the envs wait; its batches are the same, tests/test_subproc_env.py).
 
-Double-buffered, the pool's envs are two groups, half of each worker's envs in each. The collector sends group
-0's actions, then group 1's; while the workers render group 1 it takes group 0's results, puts
-them through the env's transforms (gaze, frozen features), runs the policy on them and sends
-their next actions, which the workers find queued when they finish group 1; and so on. The
+Double-buffered, the pool's envs are two groups, half of each worker's envs in each. The
+collector sends group 0's actions, then group 1's; while the workers render group 1 it takes
+group 0's results, puts them through the env's transforms (gaze, frozen features), runs the
+policy on them and sends their next actions, which the workers find queued when they finish group 1; and so on. The
 workers never wait for the main process while it has the other half to work on, and the main
 process's per-step work (transforms, the policy forward, TorchRL's bookkeeping) is hidden
 behind rendering instead of added to it.

@@ -8,9 +8,10 @@ process alone (`gazebench bench env` prints the 1-worker and the all-workers rat
 
 Rendering is single-threaded and CPU-bound, so W workers render W frames at once. In lock-step
 the main process waits while they render, and they wait while it runs the policy; with
-`main_envs` it steps a share of the envs itself meanwhile instead of waiting. With `double_buffer=True` each worker's envs are two halves (groups 0 and 1): the main
-process sends group 0's actions and then group 1's, and while the workers render group 1 it
-handles group 0's results and runs the policy on them (EnvPool-style; `send_group` /
+`main_envs` it steps a share of the envs itself meanwhile instead of waiting. With
+`double_buffer=True` each worker's envs are two halves (groups 0 and 1): the main process
+sends group 0's actions and then group 1's, and while the workers render group 1 it handles
+group 0's results and runs the policy on them (EnvPool-style; `send_group` /
 `recv_group`, driven by `gazebench.algos.pipeline.PipelinedCollector`). Each env's action
 still comes from the current policy; only the batch the policy sees is half as large.
 """
@@ -211,8 +212,9 @@ class SubprocVectorEnv(EnvBase):
         # step, resets included, as TorchRL's Collector would in one or two.
         self.groups: list[slice] = groups or [slice(0, n)]
         self._parts = parts  # every stepping process's rows, this process's first if main_envs
-        self._step_bufs = [self._step_template(proto, n).share_memory_() for _ in range(SLOTS)]
-        self._reset_bufs = [self._reset_template(proto, n).share_memory_() for _ in range(SLOTS)]
+        step, reset = self._step_template(proto, n), self._reset_template(proto, n)
+        self._step_bufs = [step.clone().share_memory_() for _ in range(SLOTS)]
+        self._reset_bufs = [reset.clone().share_memory_() for _ in range(SLOTS)]
         # slot 0 serves TorchRL's step/reset and every command but send_group's
         self._step_buf, self._reset_buf = self._step_bufs[0], self._reset_bufs[0]
         self._slots = [0] * len(self.groups)  # each group's slot of its step in flight

@@ -298,7 +298,7 @@ class GazeTransform(Transform):
             float(reward_scale),
             float(threshold),
         )
-        self.shaping, self.gamma = shaping, float(gamma)
+        self.gamma = float(gamma)
 
     def annotate(self, td: TensorDictBase) -> torch.Tensor:
         """Write `gaze` (uint8) next to `pixels` in `td`; return the float heatmaps (N, H, W)
@@ -330,12 +330,11 @@ class GazeTransform(Transform):
         return next_tensordict
 
     def _call(self, next_td: TensorDictBase) -> TensorDictBase:
-        heat = self.annotate(next_td)
         if self.potential:
             raise RuntimeError("reward.gaze_shaping=potential needs each step's observation: _step")
+        heat = self.annotate(next_td)
         if self.reward_scale > 0:
-            mask = next_td["target_mask"].reshape(heat.shape)
-            bonus = self.reward_scale * gaze_iou(heat, mask, self.threshold)
+            bonus = self._phi(next_td, heat).reshape(-1)
             not_success = ~next_td["success"].reshape(-1)
             next_td["reward"] = next_td["reward"] + (bonus * not_success).reshape(
                 next_td["reward"].shape
