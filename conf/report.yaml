@@ -11,7 +11,8 @@ name: report
 seed: 0
 dir: ???                  # a runs dir, a command's dir, or a sweep/ablation dir
 # More ablate dirs of dir's grid run at other seeds (`gazebench ablate ... seed=6`), tabled with
-# it: pool=[runs/ablate/X]. Only ablation.seeds and seed may differ; a cell's seed may not repeat.
+# it: pool=[runs/ablate/X]. Only ablation.seeds, seed and the grid may differ, the grid only to a
+# subset of dir's cells (more seeds for some cells); a cell's seed may not repeat.
 pool: []
 # Final metrics shown as columns (when a run has them); the curves plot `curve` over steps.
 columns: [train/success_rate, train/spl, train/episode_reward, eval/success_rate, eval/spl, eval/accuracy, eval/iou@0.3]

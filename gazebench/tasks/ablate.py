@@ -18,6 +18,7 @@ p-values. `ablation.png` has bars with CIs; `ablation_curve_<metric>.png` learni
 
 from __future__ import annotations
 
+import copy
 import csv
 import ctypes
 import importlib
@@ -1513,33 +1514,68 @@ def _grid_spec(path: Path) -> dict[str, Any]:
     return spec
 
 
+def _grids_apart(ablation: dict[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, list]]]:
+    """A stored ablation without its grids, and the grids by study (`main`, then `studies.*`)."""
+    rest = copy.deepcopy(ablation)
+    grids = {"main": dict(rest.pop("grid", None) or {})}
+    for name, study in (rest.get("studies") or {}).items():
+        if isinstance(study, dict):
+            grids[str(name)] = dict(study.pop("grid", None) or {})
+    return rest, grids
+
+
 def check_pool(root: Path, pool: Sequence[Path], field: str = "pool") -> None:
-    """Ablate dirs pooled into `root`'s tables are one grid run at other seeds: the same preset,
-    factors, base, metrics and per-run overrides (all but `ablation.seeds` and the top-level
-    `seed`, which numbers the seeds from), and no study, cell and seed finished in two of them."""
+    """Ablate dirs pooled into `root`'s tables are the same preset run again: the same factors,
+    base, metrics and per-run overrides (all but `ablation.seeds` and the top-level `seed`,
+    which numbers the seeds from). A pooled dir may run a subset of `root`'s cells (each
+    factor's values a subset of root's: more seeds for the cells a claim rests on), never a
+    cell `root`'s grid lacks; and no study, cell and seed is finished in two of the dirs."""
     if not is_ablate_dir(root):
         raise ConfigError(f"{field}: dir={root} is not an ablate dir; only ablations pool")
     ours = _grid_spec(root)
+    ours_rest, ours_grids = _grids_apart(ours["ablation"])
     for d in pool:
         if not is_ablate_dir(d):
             raise ConfigError(f"{field}: {d} is not an ablate dir (no ablate .hydra/config.yaml)")
         theirs = _grid_spec(d)
-        for key in ("ablation", "overrides"):
-            if theirs[key] != ours[key]:
+        theirs_rest, theirs_grids = _grids_apart(theirs["ablation"])
+        for key, a, b in (
+            ("ablation", theirs_rest, ours_rest),
+            ("overrides", theirs["overrides"], ours["overrides"]),
+        ):
+            if a != b:
                 raise ConfigError(
                     f"{field}: {d} ran another grid than dir={root}: its {key} "
-                    f"({_short(theirs[key])}) differ ({_short(ours[key])}); only "
-                    "ablation.seeds and seed may differ"
+                    f"({_short(a)}) differ ({_short(b)}); only ablation.seeds, seed and a "
+                    "subset of the grid's values may differ"
                 )
+        for study, grid in theirs_grids.items():
+            mine = ours_grids.get(study, {})
+            where = "" if study == "main" else f"study {study}: "
+            if set(grid) != set(mine):
+                raise ConfigError(
+                    f"{field}: {d} ran another grid than dir={root}: {where}its factors "
+                    f"({', '.join(map(str, grid))}) differ ({', '.join(map(str, mine))})"
+                )
+            for factor, values in grid.items():
+                held = [_fmt(v) for v in mine[factor]]
+                for v in values:
+                    if _fmt(v) not in held:
+                        raise ConfigError(
+                            f"{field}: {d} ran {where}{factor}={_fmt(v)}, a value dir={root}'s "
+                            f"grid lacks ({', '.join(held)}); a pooled dir may run a subset of "
+                            "dir's cells: give the dir with the fuller grid as dir="
+                        )
     seen: dict[tuple, Path] = {}
     for d in [root, *pool]:
         for name, study, _, _ in _iter_studies(d):
             for row in load_rows(d, name, study)[0]:
-                key = (name, tuple(_fmt(row[str(f)]) for f in study.grid), row["seed"])
+                cell = tuple(sorted((str(f), _fmt(row[str(f)])) for f in study.grid))
+                key = (name, cell, row["seed"])
                 if key in seen:
                     raise ConfigError(
                         f"{field}: {seen[key]} and {d} both ran study {name} "
-                        f"{', '.join(f'{f}={v}' for f, v in zip(study.grid, key[1], strict=True))} "
+                        f"{', '.join(f'{f}={v}' for f, v in cell)} "
                         f"seed {row['seed']}; pooled ablations "
                         "need disjoint seeds (start the next one at seed=<the first unused>)"
                     )

@@ -45,7 +45,8 @@ def finished_runs(root: Path, exclude: Path | None = None) -> list[Path]:
 
 
 def _pool(cfg: DictConfig) -> list[Path]:
-    """`pool=[DIR, ...]`: more ablate dirs of dir's grid at other seeds, tabled with it."""
+    """`pool=[DIR, ...]`: more ablate dirs of dir's grid (or a subset of its cells) at other
+    seeds, tabled with it."""
     value = cfg.get("pool")
     if value is None:
         return []

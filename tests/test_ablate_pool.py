@@ -1,0 +1,97 @@
+"""Pooling ablate dirs (`gazebench report dir=A pool=[B]`): B may run a subset of A's cells at
+other seeds (more seeds where a claim needs them), never a cell A lacks. Fast: the ablate dirs
+are written here as an ablation leaves them (its stored config, each run's job record and
+summary), without training anything."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from gazebench.runtime.errors import ConfigError
+from gazebench.tasks import ablate
+
+GRID = {"fusion": ["none", "weighted"], "reward.gaze_scale": [0.0, 0.05]}
+
+
+def _ablate_dir(root: Path, grid: dict, seeds: list[int], success) -> Path:
+    """An ablate dir of `grid` whose run of each cell and seed finished with success(cell, seed)."""
+    (root / ".hydra").mkdir(parents=True)
+    ablation = {
+        "name": "fusion_complexity",
+        "command": "train-ppo",
+        "kind": "grid",
+        "base": ["gaze=learned"],
+        "grid": grid,
+        "seeds": len(seeds),
+        "eval_episodes": 0,
+        "metrics": {"success_rate": "eval/success_rate"},
+        "compare": [{"factor": "fusion", "a": "weighted", "b": "none"}],
+    }
+    config = {"task_name": "ablate", "seed": seeds[0], "overrides": [], "ablation": ablation}
+    (root / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
+    k = 0
+    for cell in ablate.cells(ablate.OmegaConf.create(ablation)):
+        for seed in seeds:
+            run = root / str(k)
+            run.mkdir()
+            record = {"job": k, "study": "main", "cell": cell, "seed": seed}
+            (run / ablate.JOB_FILE).write_text(json.dumps(record))
+            metrics = {"train/success_rate": success(cell, seed)}
+            (run / "summary.json").write_text(json.dumps({"metrics": metrics}))
+            k += 1
+    return root
+
+
+def _success(cell: dict, seed: int) -> float:
+    return (
+        0.1 * seed
+        + (0.5 if cell["fusion"] == "weighted" else 0.2)
+        + cell.get("reward.gaze_scale", 0.0)
+    )
+
+
+def test_a_pooled_subset_grid_adds_seeds_to_its_cells_only(tmp_path):
+    full = _ablate_dir(tmp_path / "full", GRID, [0, 1, 2], _success)
+    sub = {"fusion": ["none", "weighted"], "reward.gaze_scale": [0.05]}
+    more = _ablate_dir(tmp_path / "more", sub, [3, 4, 5], _success)
+    ablate.check_pool(full, [more])
+    out = tmp_path / "out"
+    out.mkdir()
+    ((name, result),) = ablate.summarise_dir(full, out, pool=[more])
+    assert name == "main" and result["runs"] == 12 + 6
+    with (out / "ablation.csv").open() as f:
+        table = {(t["fusion"], t["reward.gaze_scale"]): t for t in csv.DictReader(f)}
+    for fusion in ("none", "weighted"):
+        for scale, seeds in (("0.0", [0, 1, 2]), ("0.05", [0, 1, 2, 3, 4, 5])):
+            t = table[(fusion, scale)]
+            expected = sum(
+                _success({"fusion": fusion, "reward.gaze_scale": float(scale)}, s) for s in seeds
+            )
+            assert int(t["n"]) == len(seeds)
+            assert float(t["success_rate_mean"]) == pytest.approx(expected / len(seeds), abs=5e-4)
+    assert (
+        "3-6 seeds pooled from 2 ablate dirs" in (out / "ablation.md").read_text().splitlines()[0]
+    )
+
+
+def test_a_pooled_dir_with_a_cell_the_first_lacks_is_refused(tmp_path):
+    small = {"fusion": ["none", "weighted"], "reward.gaze_scale": [0.05]}
+    first = _ablate_dir(tmp_path / "small", small, [0, 1], _success)
+    full = _ablate_dir(tmp_path / "full", GRID, [2, 3], _success)
+    with pytest.raises(ConfigError, match=r"reward.gaze_scale=0.0, a value dir=.*lacks \(0.05\)"):
+        ablate.check_pool(first, [full])
+    other = _ablate_dir(
+        tmp_path / "other", {"fusion": ["none"], "env.fov_deg": [30]}, [4], _success
+    )
+    with pytest.raises(
+        ConfigError, match=r"ran another grid .*its factors \(env.fov_deg, fusion\) differ"
+    ):
+        ablate.check_pool(full, [other])
+    again = _ablate_dir(tmp_path / "again", small, [3], _success)  # seed 3 of a cell full has
+    with pytest.raises(ConfigError, match="both ran study main .*seed 3; pooled ablations need"):
+        ablate.check_pool(full, [again])
