@@ -1,7 +1,8 @@
 """Pooling ablate dirs (`gazebench report dir=A pool=[B]`): B may run a subset of A's cells at
-other seeds (more seeds where a claim needs them), never a cell A lacks. Fast: the ablate dirs
-are written here as an ablation leaves them (its stored config, each run's job record and
-summary), without training anything."""
+other seeds (more seeds where a claim needs them), never a cell A lacks; and
+scripts/fusion_claims.py, which pools any fusion_complexity-style dirs for the seed's claims.
+Fast: the ablate dirs are written here as an ablation leaves them (its stored config, each
+run's job record and summary), without training anything."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import load_script
 
 from gazebench.runtime.errors import ConfigError
 from gazebench.tasks import ablate
@@ -18,14 +20,16 @@ from gazebench.tasks import ablate
 GRID = {"fusion": ["none", "weighted"], "reward.gaze_scale": [0.0, 0.05]}
 
 
-def _ablate_dir(root: Path, grid: dict, seeds: list[int], success) -> Path:
+def _ablate_dir(
+    root: Path, grid: dict, seeds: list[int], success, base: tuple[str, ...] = ("gaze=learned",)
+) -> Path:
     """An ablate dir of `grid` whose run of each cell and seed finished with success(cell, seed)."""
     (root / ".hydra").mkdir(parents=True)
     ablation = {
         "name": "fusion_complexity",
         "command": "train-ppo",
         "kind": "grid",
-        "base": ["gaze=learned"],
+        "base": list(base),
         "grid": grid,
         "seeds": len(seeds),
         "eval_episodes": 0,
@@ -95,3 +99,39 @@ def test_a_pooled_dir_with_a_cell_the_first_lacks_is_refused(tmp_path):
     again = _ablate_dir(tmp_path / "again", small, [3], _success)  # seed 3 of a cell full has
     with pytest.raises(ConfigError, match="both ran study main .*seed 3; pooled ablations need"):
         ablate.check_pool(full, [again])
+
+
+def test_fusion_claims_pools_dirs_and_keeps_the_potential_shaped_reward_apart(tmp_path, capsys):
+    claims = load_script("fusion_claims")
+    grid = {"env.complexity": ["complex"], **GRID}
+    first = _ablate_dir(tmp_path / "a", grid, [0, 1, 2], _success)
+    more = _ablate_dir(
+        tmp_path / "b", {**grid, "fusion": ["none"], "reward.gaze_scale": [0.0]}, [3], _success
+    )
+    pot = _ablate_dir(
+        tmp_path / "p",
+        {**grid, "fusion": ["weighted"], "reward.gaze_scale": [0.05]},
+        [0, 1],
+        lambda cell, seed: 0.9 + 0.01 * seed,
+        base=("gaze=learned", "reward.gaze_shaping=potential"),
+    )
+    cells = claims.load_cells([first, more, pot])
+    assert sorted(cells[("complex", "none", 0.0, "dense")]) == [0, 1, 2, 3]
+    assert [
+        r["success_rate"] for r in cells[("complex", "weighted", 0.05, "potential")].values()
+    ] == [0.9, 0.91]
+    assert len(cells[("complex", "weighted", 0.05, "dense")]) == 3
+    tests = {(t["a"], t["b"]): t for t in claims.contrasts(cells, 0.05)}
+    t = tests[("weighted/0.05, potential", "none/0")]
+    none0 = [_success({"fusion": "none", "reward.gaze_scale": 0.0}, s) for s in range(4)]
+    assert t["n"] == [2, 4] and t["diff"] == pytest.approx(0.905 - sum(none0) / 4)
+    assert ("weighted/0", "none/0") in tests and len(tests) == len(claims.contrasts(cells, 0.05))
+    m = len(tests)
+    assert all(min(1.0, x["p"] * m) >= x["p_holm"] >= x["p"] for x in tests.values())
+    assert claims.main([str(first), str(more), str(pot)]) == 0
+    assert (
+        "| complex | weighted/0.05, potential | 0.905 ± 0.007 | 2 | 0.90, 0.91 |"
+        in capsys.readouterr().out
+    )
+    with pytest.raises(SystemExit, match="seed 1 is also in another dir"):
+        claims.load_cells([first, _ablate_dir(tmp_path / "c", grid, [1], _success)])

@@ -1,0 +1,189 @@
+#!/usr/bin/env python3
+"""The gaze-search seed's claims, tested on the finished runs of fusion_complexity-style ablate
+dirs (any mix: other seeds, other fusions, the potential-shaped gaze reward).
+
+Each run is one cell (complexity, fusion, gaze reward, shaping) and one seed; runs of a cell
+are pooled over the dirs given (a cell and seed in two dirs is an error). Prints, as markdown:
+the per-cell table (mean ± std over seeds, each seed, SPL, episode length, gaze-object IoU) and
+the claims' contrasts, each with Welch's t-test on per-seed success, a 95% bootstrap CI of the
+difference and the Holm-adjusted p over the contrasts listed (one family). `--json` also writes
+them as JSON.
+
+    scripts/fusion_claims.py runs/ablate/A runs/ablate/B ... [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from omegaconf import OmegaConf
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from gazebench.algos.stats import difference_ci, holm, welch_ttest  # noqa: E402
+from gazebench.tasks import ablate  # noqa: E402
+
+METRICS = ("success_rate", "spl", "episode_length", "gaze_iou")
+DENSE, POTENTIAL = "dense", "potential"
+
+
+def _shaping(ablate_dir: Path) -> str:
+    """The gaze reward's form every run of an ablate dir had: its base or overrides name it."""
+    stored = OmegaConf.load(ablate_dir / ".hydra" / "config.yaml")
+    given = [*map(str, stored.ablation.get("base") or []), *map(str, stored.get("overrides") or [])]
+    return POTENTIAL if "reward.gaze_shaping=potential" in given else DENSE
+
+
+def load_cells(dirs: list[Path]) -> dict[tuple, dict[int, dict[str, float]]]:
+    """(complexity, fusion, gaze_scale, shaping) -> seed -> metrics, over every finished run."""
+    cells: dict[tuple, dict[int, dict[str, float]]] = {}
+    for d in dirs:
+        shaping = _shaping(d)
+        stored = OmegaConf.load(d / ".hydra" / "config.yaml")
+        for name, study in ablate._studies(stored.ablation):
+            for row in ablate.load_rows(d, name, study)[0]:
+                scale = float(row["reward.gaze_scale"])
+                key = (
+                    str(row["env.complexity"]),
+                    str(row["fusion"]),
+                    scale,
+                    shaping if scale > 0 else DENSE,  # no gaze reward: the two forms are one cell
+                )
+                seeds = cells.setdefault(key, {})
+                if row["seed"] in seeds:
+                    raise SystemExit(f"{d}: cell {key} seed {row['seed']} is also in another dir")
+                seeds[row["seed"]] = {m: float(row[m]) for m in METRICS if m in row}
+    return cells
+
+
+def _values(cells, key, metric="success_rate") -> list[float]:
+    runs = cells.get(key, {})
+    return [runs[s].get(metric, float("nan")) for s in sorted(runs)]
+
+
+def _label(key: tuple) -> str:
+    complexity, fusion, scale, shaping = key
+    reward = "0" if scale == 0 else f"{scale:g}" + (", potential" if shaping == POTENTIAL else "")
+    return f"{fusion}/{reward}"
+
+
+def contrasts(cells, reward: float) -> list[dict]:
+    """The claims' contrasts where both cells ran with >= 2 seeds: each fusion without the gaze
+    reward against none (per complexity); weighted fusion with the gaze reward (dense and
+    potential-shaped) against none without; weighted against each other fusion in complex
+    kitchens, with and without the reward."""
+    out, seen = [], set()
+
+    def add(claim: str, a: tuple, b: tuple) -> None:
+        va, vb = _values(cells, a), _values(cells, b)
+        if len(va) < 2 or len(vb) < 2 or (a, b) in seen:  # one test of a pair in the family
+            return
+        seen.add((a, b))
+        diff, lo, hi = difference_ci(va, vb)
+        t, p = welch_ttest(va, vb)
+        out.append(
+            {
+                "claim": claim,
+                "complexity": a[0],
+                "a": _label(a),
+                "b": _label(b),
+                "n": [len(va), len(vb)],
+                "mean_a": float(np.mean(va)),
+                "mean_b": float(np.mean(vb)),
+                "diff": diff,
+                "ci": [lo, hi],
+                "t": t,
+                "p": p,
+            }
+        )
+
+    for c in ("simple", "complex"):
+        base = (c, "none", 0.0, DENSE)
+        for fusion in ("weighted", "channel", "bottleneck"):
+            add("features alone ≈ baseline", (c, fusion, 0.0, DENSE), base)
+        for shaping in (DENSE, POTENTIAL):
+            add("features + gaze reward > baseline", (c, "weighted", reward, shaping), base)
+    for scale in (0.0, reward):
+        for other in ("none", "channel", "bottleneck"):
+            add(
+                "weighted best in complex kitchens",
+                ("complex", "weighted", scale, DENSE),
+                ("complex", other, scale, DENSE),
+            )
+    ps = holm([o["p"] for o in out])
+    for o, p in zip(out, ps, strict=True):
+        o["p_holm"] = p
+    return out
+
+
+def _f(x: float, digits: int = 3) -> str:
+    return "nan" if x != x else f"{x:.{digits}f}"
+
+
+def table(cells) -> str:
+    lines = [
+        "| complexity | fusion / gaze reward | success mean ± std | seeds | per seed | SPL | episode length | gaze-object IoU |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    order = {"none": 0, "weighted": 1, "channel": 2, "bottleneck": 3}
+    for key in sorted(cells, key=lambda k: (k[0] != "simple", order.get(k[1], 9), k[2], k[3])):
+        v = _values(cells, key)
+        std = float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")
+        extra = [
+            _f(float(np.mean(_values(cells, key, m))), 3 if m != "episode_length" else 1)
+            for m in METRICS[1:]
+        ]
+        seeds = ", ".join(f"{x:.2f}" for x in v)
+        lines.append(
+            f"| {key[0]} | {_label(key)} | {_f(float(np.mean(v)))} ± {_f(std)} | {len(v)} | {seeds} | "
+            + " | ".join(extra)
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+def tests_table(tests: list[dict]) -> str:
+    lines = [
+        "| claim | complexity | a − b | n | difference [95% CI] | Welch p | Holm p |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for o in tests:
+        lines.append(
+            f"| {o['claim']} | {o['complexity']} | {o['a']} − {o['b']} | {o['n'][0]}, {o['n'][1]} | "
+            f"{o['diff']:+.3f} [{o['ci'][0]:+.3f}, {o['ci'][1]:+.3f}] | {_f(o['p'])} | {_f(o['p_holm'])} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("dirs", nargs="+", type=Path, help="ablate dirs (fusion_complexity grids)")
+    ap.add_argument("--reward", type=float, default=0.05, help="the gaze reward's 'on' value")
+    ap.add_argument("--json", type=Path, help="also write cells and tests here")
+    args = ap.parse_args(argv)
+    for d in args.dirs:
+        if not ablate.is_ablate_dir(d):
+            raise SystemExit(f"{d}: not an ablate dir")
+    cells = load_cells(args.dirs)
+    tests = contrasts(cells, args.reward)
+    print(table(cells))
+    print()
+    print(tests_table(tests))
+    if args.json:
+        data = {
+            "dirs": [str(d) for d in args.dirs],
+            "cells": {
+                " ".join(map(str, k)): {str(s): m for s, m in v.items()} for k, v in cells.items()
+            },
+            "tests": tests,
+        }
+        args.json.write_text(json.dumps(data, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
