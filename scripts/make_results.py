@@ -91,6 +91,13 @@ def _fusion_demo(suffix: str, reward: float, out: str = "", seeds: int = 3) -> C
     )
 
 
+FUSION_CONTRAST = "fusion: [none, weighted], reward.gaze_scale: [0.0, 0.05]"
+POTENTIAL = (
+    "ablation=fusion_complexity",
+    "ablation.base=['gaze=learned','reward.gaze_shaping=potential']",
+    "ablation.compare=[]",
+)
+
 STEPS: dict[str, Step] = {
     "gaze": Step(
         "gaze",
@@ -148,16 +155,49 @@ STEPS: dict[str, Step] = {
             _fusion_demo("_gaze100_r005", 0.05, out="r005", seeds=16),
         ],
     ),
+    # 69 runs of 100k frames: about 6 h on a 2-core Zen 5 EPYC with ablate.jobs=2. The claims
+    # table pools the step's ablate dirs: scripts/fusion_claims.py runs/results/fusion_complexity/ablate/*
     "fusion_complexity": Step(
         "fusion_complexity",
-        3.7,
+        7.1,
         [
             _gaze("default"),
-            # at the train-ppo defaults (the linear lr since e2798a1): linear_lr/. The table at
-            # the folder's top is the constant-lr record of df3b862, kept as it was
+            # at the train-ppo defaults (the linear lr since e2798a1): linear_lr/. The tables
+            # lower on the folder's page are the constant-lr record of df3b862 and 50556f3
             _ablate("fusion_complexity", "linear_lr", "ablation=fusion_complexity"),
-            # channel and bottleneck fusion in complex kitchens, same gaze model
-            _ablate("fusion_complexity_conv", "conv", "ablation=fusion_complexity_conv"),
+            # seeds 3-5 of the complex cells (`report pool=` tables them with the grid)
+            _ablate(
+                "fusion_complexity_complex_s3",
+                "linear_lr/complex_seeds3_5",
+                "ablation=fusion_complexity",
+                f"ablation.grid={{env.complexity: [complex], {FUSION_CONTRAST}}}",
+                "seed=3",
+            ),
+            # the potential-shaped gaze reward (reward.gaze_shaping=potential), seeds 0-2 and,
+            # in complex kitchens, 3-5
+            _ablate(
+                "fusion_complexity_potential",
+                "linear_lr/potential",
+                *POTENTIAL,
+                "ablation.grid={env.complexity: [simple, complex], fusion: [weighted], "
+                "reward.gaze_scale: [0.05]}",
+            ),
+            _ablate(
+                "fusion_complexity_potential_s3",
+                "linear_lr/potential_complex_seeds3_5",
+                *POTENTIAL,
+                "ablation.grid={env.complexity: [complex], fusion: [weighted], "
+                "reward.gaze_scale: [0.05]}",
+                "seed=3",
+            ),
+            # channel and bottleneck fusion, same gaze model: complex, then simple kitchens
+            _ablate("fusion_complexity_conv", "linear_lr/conv", "ablation=fusion_complexity_conv"),
+            _ablate(
+                "fusion_complexity_conv_simple",
+                "linear_lr/conv_simple",
+                "ablation=fusion_complexity_conv",
+                "ablation.base=['gaze=learned','env.complexity=simple']",
+            ),
         ],
     ),
     "tagil": Step(
