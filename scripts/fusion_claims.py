@@ -24,7 +24,7 @@ from omegaconf import OmegaConf
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gazebench.algos.stats import difference_ci, holm, welch_ttest  # noqa: E402
+from gazebench.algos.stats import difference_ci, holm, t_interval, welch_ttest  # noqa: E402
 from gazebench.tasks import ablate  # noqa: E402
 
 METRICS = ("success_rate", "spl", "episode_length", "gaze_iou")
@@ -159,11 +159,69 @@ def tests_table(tests: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _baseline(baselines: dict, complexity: str, policy: str, seeds: set[int]) -> float:
+    """The mean success of `policy` (random, greedy_oracle) on the episode sets of `seeds`."""
+    runs = baselines.get("runs", {})
+    vals = [
+        runs[f"{complexity}_{policy}_s{s}"]["success_rate"]
+        for s in sorted(seeds)
+        if f"{complexity}_{policy}_s{s}" in runs
+    ]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+def plot(cells, path: Path, baselines: dict | None = None) -> None:
+    """Success per cell: the mean over seeds with its 95% t interval, each seed a dot, and the
+    random policy's mean over the same seeds' episode sets (dashed) where `baselines` has it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    order = {"none": 0, "weighted": 1, "channel": 2, "bottleneck": 3}
+    groups = [c for c in ("simple", "complex") if any(k[0] == c for k in cells)]
+    fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups), 3.8), squeeze=False)
+    for ax, c in zip(axes[0], groups, strict=True):
+        keys = sorted(
+            (k for k in cells if k[0] == c), key=lambda k: (order.get(k[1], 9), k[2], k[3])
+        )
+        for i, key in enumerate(keys):
+            v = _values(cells, key)
+            m, lo, hi = t_interval(v)
+            colour = (
+                "tab:green" if key[3] == POTENTIAL else ("tab:orange" if key[2] > 0 else "tab:blue")
+            )
+            ax.bar(i, m, color=colour, alpha=0.6)
+            if lo == lo:
+                ax.errorbar(i, m, yerr=[[m - lo], [hi - m]], color="black", capsize=3)
+            ax.plot([i] * len(v), v, "k.", alpha=0.6)
+        if baselines:
+            seeds = {s for k in keys for s in cells[k]}
+            r = _baseline(baselines, c, "random", seeds)
+            if r == r:
+                ax.axhline(r, ls="--", color="grey", label=f"random {r:.2f}")
+                ax.legend(loc="upper right", fontsize=8)
+        ax.set_xticks(
+            range(len(keys)),
+            [_label(k).replace(", potential", "\npotential") for k in keys],
+            rotation=45,
+            ha="right",
+            fontsize=8,
+        )
+        ax.set_ylim(0, 1)
+        ax.set_title(f"{c} kitchens: held-out success (mean, 95% t interval, seeds)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dirs", nargs="+", type=Path, help="ablate dirs (fusion_complexity grids)")
     ap.add_argument("--reward", type=float, default=0.05, help="the gaze reward's 'on' value")
     ap.add_argument("--json", type=Path, help="also write cells and tests here")
+    ap.add_argument("--png", type=Path, help="also plot success per cell here")
+    ap.add_argument("--baselines", type=Path, help="random/oracle evals (baselines.json) to plot")
     args = ap.parse_args(argv)
     for d in args.dirs:
         if not ablate.is_ablate_dir(d):
@@ -182,6 +240,9 @@ def main(argv: list[str] | None = None) -> int:
             "tests": tests,
         }
         args.json.write_text(json.dumps(data, indent=1))
+    if args.png:
+        baselines = json.loads(args.baselines.read_text()) if args.baselines else None
+        plot(cells, args.png, baselines)
     return 0
 
 

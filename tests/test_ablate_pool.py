@@ -128,7 +128,16 @@ def test_fusion_claims_pools_dirs_and_keeps_the_potential_shaped_reward_apart(tm
     assert ("weighted/0", "none/0") in tests and len(tests) == len(claims.contrasts(cells, 0.05))
     m = len(tests)
     assert all(min(1.0, x["p"] * m) >= x["p_holm"] >= x["p"] for x in tests.values())
-    assert claims.main([str(first), str(more), str(pot)]) == 0
+    baselines = tmp_path / "baselines.json"
+    random = {f"complex_random_s{s}": {"success_rate": 0.1 * s} for s in range(6)}
+    baselines.write_text(json.dumps({"runs": random}))
+    assert claims._baseline(json.loads(baselines.read_text()), "complex", "random", {0, 1, 3}) == (
+        pytest.approx(0.4 / 3)
+    )
+    png = tmp_path / "claims.png"
+    args = [str(first), str(more), str(pot), "--png", str(png), "--baselines", str(baselines)]
+    assert claims.main(args) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (
         "| complex | weighted/0.05, potential | 0.905 ± 0.007 | 2 | 0.90, 0.91 |"
         in capsys.readouterr().out
