@@ -6,8 +6,10 @@ Each run is one cell (complexity, fusion, gaze reward, shaping) and one seed; ru
 are pooled over the dirs given (a cell and seed in two dirs is an error). Prints, as markdown:
 the per-cell table (mean ± std over seeds, each seed, SPL, episode length, gaze-object IoU) and
 the claims' contrasts, each with Welch's t-test on per-seed success, a 95% bootstrap CI of the
-difference and the Holm-adjusted p over the contrasts listed (one family). `--json` also writes
-them as JSON.
+difference and the Holm-adjusted p over the contrasts listed (one family), the interaction
+"(weighted + reward − baseline) in complex − in simple" as a Welch-Satterthwaite contrast of four
+means, and the spread over seeds (weighted vs none) by the Brown-Forsythe test. `--json` also
+writes them as JSON, `--png` plots success per cell.
 
     scripts/fusion_claims.py runs/ablate/A runs/ablate/B ... [--json out.json]
 """
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -71,6 +74,30 @@ def _label(key: tuple) -> str:
     return f"{fusion}/{reward}"
 
 
+def contrast_test(
+    groups: list[list[float]], weights: list[float], reps: int = 2000, seed: int = 0
+) -> tuple[float, float, float, float, float]:
+    """A linear contrast L = sum w_i mean(g_i) of independent groups: (L, bootstrap CI low,
+    high, t, p), with Welch-Satterthwaite degrees of freedom for t = L / sqrt(sum w_i^2 s_i^2
+    / n_i) (the two-group case is Welch's test). Each group is resampled on its own."""
+    from scipy import stats
+
+    arrays = [np.asarray(g, dtype=np.float64) for g in groups]
+    value = float(sum(w * a.mean() for w, a in zip(weights, arrays, strict=True)))
+    terms = [w * w * a.var(ddof=1) / len(a) for w, a in zip(weights, arrays, strict=True)]
+    se = math.sqrt(sum(terms))
+    df = sum(terms) ** 2 / sum(t * t / (len(a) - 1) for t, a in zip(terms, arrays, strict=True))
+    t = value / se if se > 0 else math.nan
+    p = float(2 * stats.t.sf(abs(t), df)) if se > 0 else math.nan
+    rng = np.random.default_rng(seed)
+    boot = sum(
+        w * rng.choice(a, size=(reps, len(a))).mean(axis=1)
+        for w, a in zip(weights, arrays, strict=True)
+    )
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    return value, float(lo), float(hi), t, p
+
+
 def contrasts(cells, reward: float) -> list[dict]:
     """The claims' contrasts where both cells ran with >= 2 seeds: each fusion without the gaze
     reward against none (per complexity); weighted fusion with the gaze reward (dense and
@@ -114,9 +141,64 @@ def contrasts(cells, reward: float) -> list[dict]:
                 ("complex", "weighted", scale, DENSE),
                 ("complex", other, scale, DENSE),
             )
+    # the advantage grows with complexity: (a - b in complex) - (a - b in simple)
+    for shaping in (DENSE, POTENTIAL):
+        keys = [
+            ("complex", "weighted", reward, shaping),
+            ("complex", "none", 0.0, DENSE),
+            ("simple", "weighted", reward, shaping),
+            ("simple", "none", 0.0, DENSE),
+        ]
+        groups = [_values(cells, k) for k in keys]
+        if all(len(g) >= 2 for g in groups):
+            value, lo, hi, t, p = contrast_test(groups, [1, -1, -1, 1])
+            out.append(
+                {
+                    "claim": "the advantage grows with complexity",
+                    "complexity": "complex − simple",
+                    "a": _label(keys[0]),
+                    "b": _label(keys[1]),
+                    "n": [len(g) for g in groups],
+                    "mean_a": float(np.mean(groups[0]) - np.mean(groups[1])),
+                    "mean_b": float(np.mean(groups[2]) - np.mean(groups[3])),
+                    "diff": value,
+                    "ci": [lo, hi],
+                    "t": t,
+                    "p": p,
+                }
+            )
     ps = holm([o["p"] for o in out])
     for o, p in zip(out, ps, strict=True):
         o["p_holm"] = p
+    return out
+
+
+def variance_tests(cells, reward: float) -> list[dict]:
+    """Lower variance with gaze: the spread over seeds of weighted fusion against none, at the
+    same reward, by the Brown-Forsythe test (Levene's, median-centred), per complexity."""
+    from scipy import stats
+
+    out = []
+    for c in ("simple", "complex"):
+        for scale in (0.0, reward):
+            a, b = (
+                _values(cells, (c, "weighted", scale, DENSE)),
+                _values(cells, (c, "none", scale, DENSE)),
+            )
+            if len(a) < 2 or len(b) < 2:
+                continue
+            p = float(stats.levene(a, b, center="median").pvalue)
+            out.append(
+                {
+                    "complexity": c,
+                    "a": _label((c, "weighted", scale, DENSE)),
+                    "b": _label((c, "none", scale, DENSE)),
+                    "n": [len(a), len(b)],
+                    "std_a": float(np.std(a, ddof=1)),
+                    "std_b": float(np.std(b, ddof=1)),
+                    "p": p,
+                }
+            )
     return out
 
 
@@ -153,7 +235,7 @@ def tests_table(tests: list[dict]) -> str:
     ]
     for o in tests:
         lines.append(
-            f"| {o['claim']} | {o['complexity']} | {o['a']} − {o['b']} | {o['n'][0]}, {o['n'][1]} | "
+            f"| {o['claim']} | {o['complexity']} | {o['a']} − {o['b']} | {', '.join(map(str, o['n']))} | "
             f"{o['diff']:+.3f} [{o['ci'][0]:+.3f}, {o['ci'][1]:+.3f}] | {_f(o['p'])} | {_f(o['p_holm'])} |"
         )
     return "\n".join(lines)
@@ -215,6 +297,19 @@ def plot(cells, path: Path, baselines: dict | None = None) -> None:
     plt.close(fig)
 
 
+def variance_table(tests: list[dict]) -> str:
+    lines = [
+        "| lower variance with gaze | complexity | std over seeds (a, b) | n | Brown-Forsythe p |",
+        "|---|---|---|---|---|",
+    ]
+    for o in tests:
+        lines.append(
+            f"| {o['a']} vs {o['b']} | {o['complexity']} | {o['std_a']:.3f}, {o['std_b']:.3f} | "
+            f"{o['n'][0]}, {o['n'][1]} | {_f(o['p'])} |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dirs", nargs="+", type=Path, help="ablate dirs (fusion_complexity grids)")
@@ -231,6 +326,9 @@ def main(argv: list[str] | None = None) -> int:
     print(table(cells))
     print()
     print(tests_table(tests))
+    spread = variance_tests(cells, args.reward)
+    print()
+    print(variance_table(spread))
     if args.json:
         data = {
             "dirs": [str(d) for d in args.dirs],
@@ -238,6 +336,7 @@ def main(argv: list[str] | None = None) -> int:
                 " ".join(map(str, k)): {str(s): m for s, m in v.items()} for k, v in cells.items()
             },
             "tests": tests,
+            "variance_tests": spread,
         }
         args.json.write_text(json.dumps(data, indent=1))
     if args.png:
