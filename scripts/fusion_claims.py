@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -27,7 +26,13 @@ from omegaconf import OmegaConf
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gazebench.algos.stats import difference_ci, holm, t_interval, welch_ttest  # noqa: E402
+from gazebench.algos.stats import (  # noqa: E402
+    contrast_test,
+    difference_ci,
+    holm,
+    t_interval,
+    welch_ttest,
+)
 from gazebench.tasks import ablate  # noqa: E402
 
 METRICS = ("success_rate", "spl", "episode_length", "gaze_iou")
@@ -72,30 +77,6 @@ def _label(key: tuple) -> str:
     complexity, fusion, scale, shaping = key
     reward = "0" if scale == 0 else f"{scale:g}" + (", potential" if shaping == POTENTIAL else "")
     return f"{fusion}/{reward}"
-
-
-def contrast_test(
-    groups: list[list[float]], weights: list[float], reps: int = 2000, seed: int = 0
-) -> tuple[float, float, float, float, float]:
-    """A linear contrast L = sum w_i mean(g_i) of independent groups: (L, bootstrap CI low,
-    high, t, p), with Welch-Satterthwaite degrees of freedom for t = L / sqrt(sum w_i^2 s_i^2
-    / n_i) (the two-group case is Welch's test). Each group is resampled on its own."""
-    from scipy import stats
-
-    arrays = [np.asarray(g, dtype=np.float64) for g in groups]
-    value = float(sum(w * a.mean() for w, a in zip(weights, arrays, strict=True)))
-    terms = [w * w * a.var(ddof=1) / len(a) for w, a in zip(weights, arrays, strict=True)]
-    se = math.sqrt(sum(terms))
-    df = sum(terms) ** 2 / sum(t * t / (len(a) - 1) for t, a in zip(terms, arrays, strict=True))
-    t = value / se if se > 0 else math.nan
-    p = float(2 * stats.t.sf(abs(t), df)) if se > 0 else math.nan
-    rng = np.random.default_rng(seed)
-    boot = sum(
-        w * rng.choice(a, size=(reps, len(a))).mean(axis=1)
-        for w, a in zip(weights, arrays, strict=True)
-    )
-    lo, hi = np.percentile(boot, [2.5, 97.5])
-    return value, float(lo), float(hi), t, p
 
 
 def contrasts(cells, reward: float) -> list[dict]:

@@ -63,6 +63,10 @@ def test_a_pooled_subset_grid_adds_seeds_to_its_cells_only(tmp_path):
     full = _ablate_dir(tmp_path / "full", GRID, [0, 1, 2], _success)
     sub = {"fusion": ["none", "weighted"], "reward.gaze_scale": [0.05]}
     more = _ablate_dir(tmp_path / "more", sub, [3, 4, 5], _success)
+    stored = more / ".hydra" / "config.yaml"  # another analysis (compare:) changes no run: pools
+    config = yaml.safe_load(stored.read_text())
+    config["ablation"]["compare"] = []
+    stored.write_text(yaml.safe_dump(config))
     ablate.check_pool(full, [more])
     out = tmp_path / "out"
     out.mkdir()
@@ -144,16 +148,3 @@ def test_fusion_claims_pools_dirs_and_keeps_the_potential_shaped_reward_apart(tm
     )
     with pytest.raises(SystemExit, match="seed 1 is also in another dir"):
         claims.load_cells([first, _ablate_dir(tmp_path / "c", grid, [1], _success)])
-
-
-def test_a_two_group_contrast_is_welchs_test_and_the_interaction_is_the_difference_of_gains():
-    from gazebench.algos.stats import welch_ttest
-
-    claims = load_script("fusion_claims")
-    a, b = [0.5, 0.6, 0.7, 0.55], [0.3, 0.45, 0.35]
-    value, lo, hi, t, p = claims.contrast_test([a, b], [1, -1])
-    assert (t, p) == pytest.approx(welch_ttest(a, b))
-    assert value == pytest.approx(sum(a) / 4 - sum(b) / 3) and lo < value < hi
-    groups = [[0.6, 0.7, 0.8], [0.3, 0.4, 0.2], [0.5, 0.45, 0.55], [0.5, 0.4, 0.45]]
-    value, lo, hi, t, p = claims.contrast_test(groups, [1, -1, -1, 1])
-    assert value == pytest.approx((0.7 - 0.3) - (0.5 - 0.45)) and lo < value < hi and p < 0.05

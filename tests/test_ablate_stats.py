@@ -128,6 +128,63 @@ def test_comparisons_run_welch_and_holm_over_the_table():
     assert "Welch t-test" in line and "Holm p" in line and "weighted vs none" in line
 
 
+def test_an_interaction_compares_a_factors_difference_across_another_factor():
+    acc = {  # (fusion, complexity, reward) -> per-seed accuracy
+        ("weighted", "complex", 0): [0.7, 0.8, 0.75],
+        ("none", "complex", 0): [0.3, 0.4, 0.35],
+        ("weighted", "simple", 0): [0.55, 0.6, 0.5],
+        ("none", "simple", 0): [0.5, 0.45, 0.55],
+        ("weighted", "complex", 1): [0.5, 0.6, 0.4],
+        ("none", "complex", 1): [0.5, 0.4, 0.6],
+        ("weighted", "simple", 1): [0.5, 0.6, 0.4],
+        ("none", "simple", 1): [0.5, 0.4, 0.6],
+    }
+    rows = [
+        {"seed": s, "fusion": f, "env.complexity": c, "reward": r, "acc": v, "run_dir": "x"}
+        for (f, c, r), vs in acc.items()
+        for s, v in enumerate(vs)
+    ]
+    spec = {
+        "factor": "fusion",
+        "a": "weighted",
+        "b": "none",
+        "by": "env.complexity",
+        "by_a": "complex",
+        "by_b": "simple",
+        "metric": "acc",
+    }
+    factors = ["fusion", "env.complexity", "reward"]
+    plain = {"factor": "fusion", "a": "weighted", "b": "none", "metric": "acc"}
+    tests = ablate.comparisons(rows, factors, [spec, plain], reps=300)
+    inter = [t for t in tests if "by" in t]
+    assert [t["reward"] for t in inter] == [0, 1]  # one per setting of the other factors
+    grown, flat = inter
+    assert grown["diff"] == pytest.approx((0.75 - 0.35) - (0.55 - 0.5))
+    keys = [
+        ("weighted", "complex", 0),
+        ("none", "complex", 0),
+        ("weighted", "simple", 0),
+        ("none", "simple", 0),
+    ]
+    expected = stats.contrast_test([acc[k] for k in keys], [1, -1, -1, 1], reps=300)
+    assert (grown["t"], grown["p"]) == pytest.approx(expected[3:])
+    assert grown["p"] < 0.05 and grown["diff_lo"] > 0 and flat["diff"] == pytest.approx(0.0)
+    assert (grown["n_a"], grown["n_b"], grown["n_a_by_b"], grown["n_b_by_b"]) == (3, 3, 3, 3)
+    assert len(tests) == 6  # 2 interactions + 4 plain comparisons (per complexity x reward)
+    assert [t["p_holm"] for t in tests] == pytest.approx(stats.holm([t["p"] for t in tests]))
+    line = ablate.comparison_line(grown)
+    assert line.startswith("Interaction, acc: (fusion=weighted − none at env.complexity=complex)")
+    assert "reward=0" in line and "(n = 3, 3 and 3, 3)" in line
+
+
+def test_a_contrast_of_two_groups_is_welchs_test():
+    a, b = [0.5, 0.6, 0.7, 0.55], [0.3, 0.45, 0.35]
+    value, lo, hi, t, p = stats.contrast_test([a, b], [1, -1])
+    assert (t, p) == pytest.approx(stats.welch_ttest(a, b))
+    assert value == pytest.approx(sum(a) / 4 - sum(b) / 3) and lo < value < hi
+    assert math.isnan(stats.contrast_test([a, [0.3]], [1, -1])[3])  # a group of one: no test
+
+
 def test_old_ttest_key_still_counts_as_a_comparison():
     from omegaconf import OmegaConf
 
@@ -151,6 +208,22 @@ def test_old_ttest_key_still_counts_as_a_comparison():
         ("[{factor: fusion, a: 1, b: 2}]", "factor 'fusion' is not in the grid"),
         ("[{factor: env.fov_deg, a: 45, b: 30}]", "env.fov_deg=45 (a) is not one of its values"),
         ("[{factor: env.fov_deg, a: 90, b: 30, metric: iou}]", "metric 'iou' is not one of"),
+        (
+            "[{factor: env.fov_deg, a: 90, b: 30, by: backbone, by_a: resnet18}]",
+            "an interaction needs by, by_a and by_b together (got by, by_a)",
+        ),
+        (
+            "[{factor: env.fov_deg, a: 90, b: 30, by: env.fov_deg, by_a: 30, by_b: 90}]",
+            "by='env.fov_deg' must be another factor of the grid: one of backbone",
+        ),
+        (
+            "[{factor: env.fov_deg, a: 90, b: 30, by: backbone, by_a: vit, by_b: resnet18}]",
+            "backbone=vit (by_a) is not one of its values nature_cnn, resnet18",
+        ),
+        (
+            "[{factor: env.fov_deg, a: 90, b: 30, by: backbone, by_a: resnet18, by_b: resnet18}]",
+            "by_a and by_b must differ",
+        ),
     ],
 )
 def test_a_bad_comparison_names_the_field(tiny_cfg, compare, needle):

@@ -25,3 +25,6 @@ metrics:
 compare:                  # within each complexity: Welch t-test + CI of the difference, Holm-corrected
   - {factor: fusion, a: weighted, b: none}
   - {factor: reward.gaze_scale, a: 0.05, b: 0.0}
+  # "the advantage grows with complexity": (weighted - none in complex) - (the same in simple),
+  # per gaze reward setting (a Welch-Satterthwaite contrast of four groups of seeds)
+  - {factor: fusion, a: weighted, b: none, by: env.complexity, by_a: complex, by_b: simple}

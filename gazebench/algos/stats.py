@@ -169,6 +169,42 @@ def difference_ci(
     return diff, float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
+def contrast_test(
+    groups: Sequence[Sequence[float]],
+    weights: Sequence[float],
+    ci: float = 0.95,
+    reps: int = 2000,
+    seed: int = 0,
+) -> tuple[float, float, float, float, float]:
+    """A linear contrast L = sum_i w_i mean(g_i) of independent groups, e.g. an interaction
+    (a - b at one level of a factor) - (a - b at another) with weights (1, -1, -1, 1).
+
+    (L, CI low, CI high, t, p): a percentile bootstrap CI, each group resampled on its own, and
+    t = L / sqrt(sum w_i^2 s_i^2 / n_i) with Welch-Satterthwaite degrees of freedom, two-sided
+    (for two groups and weights (1, -1), Welch's t-test). NaN where a group has < 2 values.
+    """
+    arrays = [np.asarray(g, dtype=np.float64) for g in groups]
+    if len(arrays) != len(weights) or any(len(a) == 0 for a in arrays):
+        return (math.nan,) * 5
+    value = float(sum(w * a.mean() for w, a in zip(weights, arrays, strict=True)))
+    if any(len(a) < 2 for a in arrays):
+        return value, math.nan, math.nan, math.nan, math.nan
+    terms = [w * w * a.var(ddof=1) / len(a) for w, a in zip(weights, arrays, strict=True)]
+    var = sum(terms)
+    if var == 0:
+        return value, value, value, math.nan, math.nan
+    df = var**2 / sum(t * t / (len(a) - 1) for t, a in zip(terms, arrays, strict=True))
+    t = value / math.sqrt(var)
+    p = float(2 * stats.t.sf(abs(t), df))
+    rng = np.random.default_rng(seed)
+    boot = sum(
+        w * rng.choice(a, size=(int(reps), len(a))).mean(axis=1)
+        for w, a in zip(weights, arrays, strict=True)
+    )
+    lo, hi = np.percentile(boot, [50 * (1 - ci), 50 * (1 + ci)])
+    return value, float(lo), float(hi), float(t), p
+
+
 def bootstrap_band(
     curves: np.ndarray, ci: float = 0.95, reps: int = 1000, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -233,6 +269,7 @@ def mean_std_table(
 
 __all__ = [
     "bootstrap_band",
+    "contrast_test",
     "difference_ci",
     "holm",
     "interval_estimates",

@@ -90,6 +90,11 @@ JOB_FILE = "ablate_job.json"  # in each run's dir: its study, cell, seed and num
 START_FILE = "ablate.json"  # in the ablate dir: command, commit, machine, estimate, sessions
 UNFINISHED_DIR = ".unfinished"  # where a resume moves the dirs of runs that did not finish
 _TEST_KEYS = ("factor", "a", "b", "metric", "t", "p", "p_holm", "diff", "diff_lo", "diff_hi")
+# a compare: entry with these tests an interaction (a difference across another factor)
+_INTERACTION_KEYS = ("by", "by_a", "by_b")
+# a preset's keys that change no run: dirs that differ only in them pool (`check_pool`)
+_ANALYSIS_KEYS = ("compare", "ttest", "metrics", "paper")
+_COUNT_KEYS = ("n_a", "n_b", "n_a_by_b", "n_b_by_b")
 
 
 # -- the grid ------------------------------------------------------------------------------------
@@ -200,9 +205,45 @@ def _compare_specs(study: DictConfig) -> list[dict[str, Any]]:
             "a": s.get("a"),
             "b": s.get("b"),
             "metric": str(s.get("metric") or first),
+            **({k: (str(s[k]) if k == "by" else s[k]) for k in _INTERACTION_KEYS if k in s}),
         }
         for s in specs
     ]
+
+
+def _validate_interaction(field_: str, ab: DictConfig, spec: dict[str, Any]) -> None:
+    """An interaction entry: {factor, a, b, by, by_a, by_b}, `by` another factor of a grid."""
+    given = [k for k in _INTERACTION_KEYS if k in spec]
+    if not given:
+        return
+    if len(given) < len(_INTERACTION_KEYS):
+        raise ConfigError(
+            f"{field_}.compare: an interaction needs by, by_a and by_b together (got "
+            f"{', '.join(given)}), e.g. {{factor: fusion, a: weighted, b: none, "
+            "by: env.complexity, by_a: complex, by_b: simple}"
+        )
+    if ab.kind != "grid":
+        raise ConfigError(
+            f"{field_}.compare: an interaction (by: {spec['by']}) needs kind: grid, where every "
+            f"combination runs (kind: {ab.kind})"
+        )
+    values = [_fmt(v) for v in ab.grid.get(spec["by"]) or []]
+    if not values or spec["by"] == spec["factor"]:
+        others = [str(f) for f in ab.grid if str(f) != spec["factor"]]
+        raise ConfigError(
+            f"{field_}.compare: by={spec['by']!r} must be another factor of the grid: one of "
+            f"{', '.join(others) or '(none: the grid has one factor)'}"
+        )
+    for side in ("by_a", "by_b"):
+        if _fmt(spec[side]) not in values:
+            raise ConfigError(
+                f"{field_}.compare: {spec['by']}={_fmt(spec[side])} ({side}) is not one of its "
+                f"values {', '.join(values)}"
+            )
+    if _fmt(spec["by_a"]) == _fmt(spec["by_b"]):
+        raise ConfigError(
+            f"{field_}.compare: by_a and by_b must differ (both {_fmt(spec['by_a'])})"
+        )
 
 
 def _validate_study(name: str, ab: DictConfig, cfg: DictConfig, compose) -> None:
@@ -236,6 +277,7 @@ def _validate_study(name: str, ab: DictConfig, cfg: DictConfig, compose) -> None
                 raise ConfigError(
                     f"{field_}.compare: {spec['factor']}={_fmt(spec[side])} ({side}) is not one of its values {', '.join(values)}"
                 )
+        _validate_interaction(field_, ab, spec)
         if spec["metric"] not in ab.metrics:
             raise ConfigError(
                 f"{field_}.compare: metric {spec['metric']!r} is not one of {', '.join(map(str, ab.metrics))}"
@@ -1197,6 +1239,8 @@ def significance(
     from gazebench.algos.stats import difference_ci, welch_ttest
 
     metric = str(ttest["metric"])
+    if ttest.get("by") is not None:
+        return _interaction(rows, factors, ttest, ci, reps)
     others = [f for f in factors if f != ttest["factor"]]
     out = []
     for key in dict.fromkeys(tuple(r[f] for f in others) for r in rows):
@@ -1223,6 +1267,56 @@ def significance(
                 "diff_hi": hi,
                 "n_a": len(a),
                 "n_b": len(b),
+            }
+        )
+    return out
+
+
+def _interaction(
+    rows: list[dict], factors: list[str], spec: DictConfig | dict, ci: float, reps: int
+) -> list[dict[str, Any]]:
+    """(a - b at by=by_a) - (a - b at by=by_b) on `spec.factor`, per setting of the factors
+    other than those two: a contrast of four independent groups of seeds
+    (`stats.contrast_test`)."""
+    from gazebench.algos.stats import contrast_test
+
+    metric, factor, by = str(spec["metric"]), str(spec["factor"]), str(spec["by"])
+    others = [f for f in factors if f not in (factor, by)]
+    out = []
+    for key in dict.fromkeys(tuple(r[f] for f in others) for r in rows):
+        sel = [r for r in rows if tuple(r[f] for f in others) == key]
+
+        def values(side: Any, level: Any, sel: list[dict] = sel) -> list[float]:
+            vs = [
+                r[metric]
+                for r in sel
+                if _fmt(r[factor]) == _fmt(side) and _fmt(r[by]) == _fmt(level)
+            ]
+            return [float(v) for v in vs if v is not None and np.isfinite(v)]
+
+        groups = [
+            values(spec["a"], spec["by_a"]),
+            values(spec["b"], spec["by_a"]),
+            values(spec["a"], spec["by_b"]),
+            values(spec["b"], spec["by_b"]),
+        ]
+        diff, lo, hi, t, p = contrast_test(groups, [1, -1, -1, 1], ci=ci, reps=reps)
+        out.append(
+            {
+                **dict(zip(others, key, strict=True)),
+                "factor": factor,
+                "a": spec["a"],
+                "b": spec["b"],
+                "by": by,
+                "by_a": spec["by_a"],
+                "by_b": spec["by_b"],
+                "metric": metric,
+                "t": t,
+                "p": p,
+                "diff": diff,
+                "diff_lo": lo,
+                "diff_hi": hi,
+                **dict(zip(_COUNT_KEYS, map(len, groups), strict=True)),
             }
         )
     return out
@@ -1317,8 +1411,18 @@ def table_cells(t: dict, factors: list[str], metrics: list[str]) -> list[str]:
 
 def comparison_line(test: dict) -> str:
     """One comparison as a sentence: Welch's t, p, Holm's p and the difference's CI."""
-    others = [k for k in test if k not in (*_TEST_KEYS, "n_a", "n_b")]
+    others = [k for k in test if k not in (*_TEST_KEYS, *_INTERACTION_KEYS, *_COUNT_KEYS)]
     where = ", ".join(f"{k}={_fmt(test[k])}" for k in others) or "all runs"
+    if "by" in test:
+        by = f"{test['by']}={_fmt(test['by_a'])}"
+        return (
+            f"Interaction, {test['metric']}: ({test['factor']}={_fmt(test['a'])} − "
+            f"{_fmt(test['b'])} at {by}) − (the same at {test['by']}={_fmt(test['by_b'])}), "
+            f"{where}: Welch-Satterthwaite t = {_num(test['t'])}, p = {_num(test['p'], 4)}, "
+            f"Holm p = {_num(test.get('p_holm', math.nan), 4)}; difference {_num(test['diff'])} "
+            f"[95% CI {_num(test['diff_lo'])}, {_num(test['diff_hi'])}] (n = {test['n_a']}, "
+            f"{test['n_b']} and {test['n_a_by_b']}, {test['n_b_by_b']})"
+        )
     return (
         f"Welch t-test, {test['metric']}: {test['factor']}={_fmt(test['a'])} vs {_fmt(test['b'])}, "
         f"{where}: t = {_num(test['t'])}, p = {_num(test['p'], 4)}, "
@@ -1506,10 +1610,12 @@ def _iter_studies(run_dir: Path) -> Iterator[tuple[str, DictConfig, DictConfig, 
 
 def _grid_spec(path: Path) -> dict[str, Any]:
     """What must match for two ablate dirs to pool: the preset (by its current name) and every
-    setting of it but `seeds`, and the overrides each run gets."""
+    setting of it that changes what runs (not `seeds`, nor the analysis: `compare`, `ttest`,
+    `metrics` and `paper`, which the first dir's preset gives), and the overrides each run gets."""
     stored = OmegaConf.load(path / ".hydra" / "config.yaml")
     spec = {key: _plain(stored.get(key)) for key in ("ablation", "overrides")}
-    spec["ablation"].pop("seeds", None)
+    for key in ("seeds", *_ANALYSIS_KEYS):
+        spec["ablation"].pop(key, None)
     spec["ablation"]["name"] = _preset_name(spec["ablation"].get("name"))
     return spec
 
@@ -1526,8 +1632,8 @@ def _grids_apart(ablation: dict[str, Any]) -> tuple[dict[str, Any], dict[str, di
 
 def check_pool(root: Path, pool: Sequence[Path], field: str = "pool") -> None:
     """Ablate dirs pooled into `root`'s tables are the same preset run again: the same factors,
-    base, metrics and per-run overrides (all but `ablation.seeds` and the top-level `seed`,
-    which numbers the seeds from). A pooled dir may run a subset of `root`'s cells (each
+    base and per-run overrides (all but `ablation.seeds`, the top-level `seed`, which numbers
+    the seeds from, and the analysis keys, which root's preset gives: `_grid_spec`). A pooled dir may run a subset of `root`'s cells (each
     factor's values a subset of root's: more seeds for the cells a claim rests on), never a
     cell `root`'s grid lacks; and no study, cell and seed is finished in two of the dirs."""
     if not is_ablate_dir(root):
