@@ -209,17 +209,28 @@ def table(cells) -> str:
     return "\n".join(lines)
 
 
+def _md(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
 def tests_table(tests: list[dict]) -> str:
-    lines = [
-        "| claim | complexity | a − b | n | difference [95% CI] | Welch p | Holm p |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for o in tests:
-        lines.append(
-            f"| {o['claim']} | {o['complexity']} | {o['a']} − {o['b']} | {', '.join(map(str, o['n']))} | "
-            f"{o['diff']:+.3f} [{o['ci'][0]:+.3f}, {o['ci'][1]:+.3f}] | {_f(o['p'])} | {_f(o['p_holm'])} |"
-        )
-    return "\n".join(lines)
+    header = ["claim", "complexity", "a − b", "n", "difference [95% CI]", "Welch p", "Holm p"]
+    return _md(
+        header,
+        [
+            [
+                o["claim"],
+                o["complexity"],
+                f"{o['a']} − {o['b']}",
+                ", ".join(map(str, o["n"])),
+                f"{o['diff']:+.3f} [{o['ci'][0]:+.3f}, {o['ci'][1]:+.3f}]",
+                _f(o["p"]),
+                _f(o["p_holm"]),
+            ]
+            for o in tests
+        ],
+    )
 
 
 def _baseline(baselines: dict, complexity: str, policy: str, seeds: set[int]) -> float:
@@ -279,16 +290,26 @@ def plot(cells, path: Path, baselines: dict | None = None) -> None:
 
 
 def variance_table(tests: list[dict]) -> str:
-    lines = [
-        "| lower variance with gaze | complexity | std over seeds (a, b) | n | Brown-Forsythe p |",
-        "|---|---|---|---|---|",
+    header = [
+        "lower variance with gaze",
+        "complexity",
+        "std over seeds (a, b)",
+        "n",
+        "Brown-Forsythe p",
     ]
-    for o in tests:
-        lines.append(
-            f"| {o['a']} vs {o['b']} | {o['complexity']} | {o['std_a']:.3f}, {o['std_b']:.3f} | "
-            f"{o['n'][0]}, {o['n'][1]} | {_f(o['p'])} |"
-        )
-    return "\n".join(lines)
+    return _md(
+        header,
+        [
+            [
+                f"{o['a']} vs {o['b']}",
+                o["complexity"],
+                f"{o['std_a']:.3f}, {o['std_b']:.3f}",
+                ", ".join(map(str, o["n"])),
+                _f(o["p"]),
+            ]
+            for o in tests
+        ],
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1235,52 +1235,22 @@ def significance(
     reps: int = 2000,
 ) -> list[dict[str, Any]]:
     """Welch's t-test and a bootstrap CI of the difference of `ttest.a` vs `ttest.b` on factor
-    `ttest.factor`, per setting of the other factors (e.g. per game, as TAGIL's Table 2)."""
-    from gazebench.algos.stats import difference_ci, welch_ttest
+    `ttest.factor`, per setting of the other factors (e.g. per game, as TAGIL's Table 2).
 
-    metric = str(ttest["metric"])
-    if ttest.get("by") is not None:
-        return _interaction(rows, factors, ttest, ci, reps)
-    others = [f for f in factors if f != ttest["factor"]]
-    out = []
-    for key in dict.fromkeys(tuple(r[f] for f in others) for r in rows):
-        sel = [r for r in rows if tuple(r[f] for f in others) == key]
+    With `by`, `by_a` and `by_b` (an interaction): (a - b at by=by_a) - (a - b at by=by_b), per
+    setting of the factors other than those two, a contrast of four independent groups of
+    seeds (`stats.contrast_test`: Welch-Satterthwaite t, bootstrap CI)."""
+    from gazebench.algos.stats import contrast_test, difference_ci, welch_ttest
 
-        def values(side: Any, sel: list[dict] = sel) -> list[float]:
-            vs = [r[metric] for r in sel if _fmt(r[ttest["factor"]]) == _fmt(side)]
-            return [float(v) for v in vs if v is not None and np.isfinite(v)]
-
-        a, b = values(ttest["a"]), values(ttest["b"])
-        t, p = welch_ttest(a, b) if len(a) > 1 and len(b) > 1 else (math.nan, math.nan)
-        diff, lo, hi = difference_ci(a, b, ci=ci, reps=reps) if a and b else (math.nan,) * 3
-        out.append(
-            {
-                **dict(zip(others, key, strict=True)),
-                "factor": str(ttest["factor"]),
-                "a": ttest["a"],
-                "b": ttest["b"],
-                "metric": metric,
-                "t": t,
-                "p": p,
-                "diff": diff,
-                "diff_lo": lo,
-                "diff_hi": hi,
-                "n_a": len(a),
-                "n_b": len(b),
-            }
-        )
-    return out
-
-
-def _interaction(
-    rows: list[dict], factors: list[str], spec: DictConfig | dict, ci: float, reps: int
-) -> list[dict[str, Any]]:
-    """(a - b at by=by_a) - (a - b at by=by_b) on `spec.factor`, per setting of the factors
-    other than those two: a contrast of four independent groups of seeds
-    (`stats.contrast_test`)."""
-    from gazebench.algos.stats import contrast_test
-
-    metric, factor, by = str(spec["metric"]), str(spec["factor"]), str(spec["by"])
+    metric, factor = str(ttest["metric"]), str(ttest["factor"])
+    by = str(ttest["by"]) if ttest.get("by") is not None else None
+    # each group: (side of `factor`, level of `by`), with its weight in the contrast
+    sides = (
+        [(ttest["a"], ttest["by_a"], 1), (ttest["b"], ttest["by_a"], -1)]
+        + [(ttest["a"], ttest["by_b"], -1), (ttest["b"], ttest["by_b"], 1)]
+        if by
+        else [(ttest["a"], None, 1), (ttest["b"], None, -1)]
+    )
     others = [f for f in factors if f not in (factor, by)]
     out = []
     for key in dict.fromkeys(tuple(r[f] for f in others) for r in rows):
@@ -1290,33 +1260,31 @@ def _interaction(
             vs = [
                 r[metric]
                 for r in sel
-                if _fmt(r[factor]) == _fmt(side) and _fmt(r[by]) == _fmt(level)
+                if _fmt(r[factor]) == _fmt(side) and (by is None or _fmt(r[by]) == _fmt(level))
             ]
             return [float(v) for v in vs if v is not None and np.isfinite(v)]
 
-        groups = [
-            values(spec["a"], spec["by_a"]),
-            values(spec["b"], spec["by_a"]),
-            values(spec["a"], spec["by_b"]),
-            values(spec["b"], spec["by_b"]),
-        ]
-        diff, lo, hi, t, p = contrast_test(groups, [1, -1, -1, 1], ci=ci, reps=reps)
+        groups = [values(side, level) for side, level, _ in sides]
+        if by:
+            diff, lo, hi, t, p = contrast_test(groups, [w for *_, w in sides], ci=ci, reps=reps)
+        else:
+            a, b = groups
+            t, p = welch_ttest(a, b) if len(a) > 1 and len(b) > 1 else (math.nan, math.nan)
+            diff, lo, hi = difference_ci(a, b, ci=ci, reps=reps) if a and b else (math.nan,) * 3
         out.append(
             {
                 **dict(zip(others, key, strict=True)),
                 "factor": factor,
-                "a": spec["a"],
-                "b": spec["b"],
-                "by": by,
-                "by_a": spec["by_a"],
-                "by_b": spec["by_b"],
+                "a": ttest["a"],
+                "b": ttest["b"],
+                **({"by": by, "by_a": ttest["by_a"], "by_b": ttest["by_b"]} if by else {}),
                 "metric": metric,
                 "t": t,
                 "p": p,
                 "diff": diff,
                 "diff_lo": lo,
                 "diff_hi": hi,
-                **dict(zip(_COUNT_KEYS, map(len, groups), strict=True)),
+                **dict(zip(_COUNT_KEYS, map(len, groups), strict=False)),
             }
         )
     return out
