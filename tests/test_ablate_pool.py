@@ -148,3 +148,31 @@ def test_fusion_claims_pools_dirs_and_keeps_the_potential_shaped_reward_apart(tm
     )
     with pytest.raises(SystemExit, match="seed 1 is also in another dir"):
         claims.load_cells([first, _ablate_dir(tmp_path / "c", grid, [1], _success)])
+
+
+def test_report_compare_tests_an_interaction_on_runs_made_without_it(tiny_cfg, tmp_path):
+    from gazebench.tasks import report
+
+    grid = {"env.complexity": ["simple", "complex"], "fusion": ["none", "weighted"]}
+
+    def success(cell: dict, seed: int) -> float:  # weighted gains 0.3 in complex, 0 in simple
+        gain = 0.3 if cell["env.complexity"] == "complex" and cell["fusion"] == "weighted" else 0
+        return 0.4 + 0.02 * seed + gain
+
+    root = _ablate_dir(tmp_path / "ab", grid, [0, 1, 2], success)
+    interaction = (
+        "[{factor: fusion, a: weighted, b: none, by: env.complexity, by_a: complex, by_b: simple}]"
+    )
+    cfg = tiny_cfg([f"dir={root}", f"compare={interaction}"], sub="rep", config_name="report")
+    report.validate(cfg)
+    out = Path(report.run(cfg)["html"]).parent
+    md = (out / "ablation.md").read_text()
+    assert "Interaction, success_rate: (fusion=weighted − none at env.complexity=complex)" in md
+    assert "difference 0.300" in md and "Welch t-test" not in md  # the preset's compare replaced
+    with (out / "ablation_tests.csv").open() as f:
+        (test,) = list(csv.DictReader(f))
+    assert float(test["diff"]) == pytest.approx(0.3) and test["by"] == "env.complexity"
+    bad = "[{factor: fusion, a: weighted, b: none, by: fusion, by_a: none, by_b: weighted}]"
+    cfg = tiny_cfg([f"dir={root}", f"compare={bad}"], sub="bad", config_name="report")
+    with pytest.raises(ConfigError, match=r"^compare: by='fusion' must be another factor"):
+        report.validate(cfg)

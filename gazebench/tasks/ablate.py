@@ -211,39 +211,61 @@ def _compare_specs(study: DictConfig) -> list[dict[str, Any]]:
     ]
 
 
-def _validate_interaction(field_: str, ab: DictConfig, spec: dict[str, Any]) -> None:
+def _validate_interaction(name: str, ab: DictConfig, spec: dict[str, Any]) -> None:
     """An interaction entry: {factor, a, b, by, by_a, by_b}, `by` another factor of a grid."""
     given = [k for k in _INTERACTION_KEYS if k in spec]
     if not given:
         return
     if len(given) < len(_INTERACTION_KEYS):
         raise ConfigError(
-            f"{field_}.compare: an interaction needs by, by_a and by_b together (got "
+            f"{name}: an interaction needs by, by_a and by_b together (got "
             f"{', '.join(given)}), e.g. {{factor: fusion, a: weighted, b: none, "
             "by: env.complexity, by_a: complex, by_b: simple}"
         )
     if ab.kind != "grid":
         raise ConfigError(
-            f"{field_}.compare: an interaction (by: {spec['by']}) needs kind: grid, where every "
+            f"{name}: an interaction (by: {spec['by']}) needs kind: grid, where every "
             f"combination runs (kind: {ab.kind})"
         )
     values = [_fmt(v) for v in ab.grid.get(spec["by"]) or []]
     if not values or spec["by"] == spec["factor"]:
         others = [str(f) for f in ab.grid if str(f) != spec["factor"]]
         raise ConfigError(
-            f"{field_}.compare: by={spec['by']!r} must be another factor of the grid: one of "
+            f"{name}: by={spec['by']!r} must be another factor of the grid: one of "
             f"{', '.join(others) or '(none: the grid has one factor)'}"
         )
     for side in ("by_a", "by_b"):
         if _fmt(spec[side]) not in values:
             raise ConfigError(
-                f"{field_}.compare: {spec['by']}={_fmt(spec[side])} ({side}) is not one of its "
+                f"{name}: {spec['by']}={_fmt(spec[side])} ({side}) is not one of its "
                 f"values {', '.join(values)}"
             )
     if _fmt(spec["by_a"]) == _fmt(spec["by_b"]):
-        raise ConfigError(
-            f"{field_}.compare: by_a and by_b must differ (both {_fmt(spec['by_a'])})"
-        )
+        raise ConfigError(f"{name}: by_a and by_b must differ (both {_fmt(spec['by_a'])})")
+
+
+def validate_compare(name: str, ab: DictConfig) -> None:
+    """A study's `compare:` (and old `ttest:`) entries, `name` in messages (ablation.compare):
+    factors, values and metrics the study has."""
+    compare = ab.get("compare")
+    if compare is not None and not OmegaConf.is_list(compare):
+        raise ConfigError(f"{name}: must be a list of {{factor, a, b[, metric]}}")
+    for spec in _compare_specs(ab):
+        values = [_fmt(v) for v in ab.grid.get(spec["factor"]) or []]
+        if not values:
+            raise ConfigError(
+                f"{name}: factor {spec['factor']!r} is not in the grid; choose one of {', '.join(map(str, ab.grid))}"
+            )
+        for side in ("a", "b"):
+            if _fmt(spec[side]) not in values:
+                raise ConfigError(
+                    f"{name}: {spec['factor']}={_fmt(spec[side])} ({side}) is not one of its values {', '.join(values)}"
+                )
+        _validate_interaction(name, ab, spec)
+        if spec["metric"] not in ab.metrics:
+            raise ConfigError(
+                f"{name}: metric {spec['metric']!r} is not one of {', '.join(map(str, ab.metrics))}"
+            )
 
 
 def _validate_study(name: str, ab: DictConfig, cfg: DictConfig, compose) -> None:
@@ -263,25 +285,7 @@ def _validate_study(name: str, ab: DictConfig, cfg: DictConfig, compose) -> None
     for key, values in ab.grid.items():
         if not OmegaConf.is_list(values) or len(values) == 0:
             raise ConfigError(f"{field_}.grid.{key}: must be a non-empty list of values")
-    compare = ab.get("compare")
-    if compare is not None and not OmegaConf.is_list(compare):
-        raise ConfigError(f"{field_}.compare: must be a list of {{factor, a, b[, metric]}}")
-    for spec in _compare_specs(ab):
-        values = [_fmt(v) for v in ab.grid.get(spec["factor"]) or []]
-        if not values:
-            raise ConfigError(
-                f"{field_}.compare: factor {spec['factor']!r} is not in the grid; choose one of {', '.join(map(str, ab.grid))}"
-            )
-        for side in ("a", "b"):
-            if _fmt(spec[side]) not in values:
-                raise ConfigError(
-                    f"{field_}.compare: {spec['factor']}={_fmt(spec[side])} ({side}) is not one of its values {', '.join(values)}"
-                )
-        _validate_interaction(field_, ab, spec)
-        if spec["metric"] not in ab.metrics:
-            raise ConfigError(
-                f"{field_}.compare: metric {spec['metric']!r} is not one of {', '.join(map(str, ab.metrics))}"
-            )
+    validate_compare(f"{field_}.compare", ab)
     config_name, module_name = COMMANDS[ab.command]
     module = importlib.import_module(module_name)
     depends = ab.get("checkpoint_from") is not None
@@ -1666,13 +1670,29 @@ def is_ablate_dir(path: Path) -> bool:
         return False
 
 
+def with_compare(study: DictConfig, compare: Any) -> DictConfig:
+    """`study` with its comparisons replaced by `compare` (a list; its old `ttest:` dropped)."""
+    study = study.copy()
+    with open_dict(study):
+        study.compare = OmegaConf.create(_plain(compare))
+        study.pop("ttest", None)
+    return study
+
+
 def summarise_dir(
-    run_dir: Path, out_dir: Path, echo: bool = False, pool: Sequence[Path] = ()
+    run_dir: Path,
+    out_dir: Path,
+    echo: bool = False,
+    pool: Sequence[Path] = (),
+    compare: Any = None,
 ) -> list[tuple[str, dict[str, Any]]]:
     """Every study of an ablate dir with finished runs, its tables and figures in out_dir;
-    with `pool` (ablate dirs of the same grid at other seeds, `check_pool`) over all their runs."""
+    with `pool` (ablate dirs of the same grid at other seeds, `check_pool`) over all their runs;
+    with `compare` (a list) the main study's comparisons are those instead of its preset's."""
     out = []
     for name, study, ab, opts in _iter_studies(run_dir):
+        if compare is not None and name == "main":
+            study = ab = with_compare(study, compare)
         result = summarise_study(name, study, ab, opts, [run_dir, *pool], out_dir, echo=echo)
         if result["runs"]:
             out.append((name, result))
@@ -1698,5 +1718,7 @@ __all__: list[str] = [
     "summarise_dir",
     "summarise_study",
     "validate",
+    "validate_compare",
+    "with_compare",
     "write_tables",
 ]

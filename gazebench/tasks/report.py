@@ -72,6 +72,17 @@ def validate(cfg: DictConfig) -> None:
     pool = _pool(cfg)
     if pool:
         ablate.check_pool(root, pool)
+    compare = cfg.get("compare")
+    if compare is not None:
+        if not OmegaConf.is_list(compare):
+            raise ConfigError(
+                f"compare={compare!r}: must be a list of {{factor, a, b[, metric][, by, by_a, "
+                "by_b]}, or null for the preset's own"
+            )
+        if not ablate.is_ablate_dir(root):
+            raise ConfigError(f"compare: dir={root} is not an ablate dir; only ablations compare")
+        main = OmegaConf.load(root / ".hydra" / "config.yaml").ablation
+        ablate.validate_compare("compare", ablate.with_compare(main, compare))
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -124,7 +135,11 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     (out / "report.md").write_text("\n".join(lines) + "\n")
     _print(rows, header, title=f"{len(rows)} finished runs under {root}")
     curves = _plot_curves(out / "report.png", [r["run"] for r in rows], runs, str(cfg.curve))
-    studies = ablate.summarise_dir(root, out, pool=pool) if ablate.is_ablate_dir(root) else []
+    studies = (
+        ablate.summarise_dir(root, out, pool=pool, compare=cfg.get("compare"))
+        if ablate.is_ablate_dir(root)
+        else []
+    )
     page = write_html(out / "report.html", root, rows, header, studies, out, curves > 0, pool)
     write_summary(
         cfg,
