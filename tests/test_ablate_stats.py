@@ -239,6 +239,31 @@ def test_a_bad_comparison_names_the_field(tiny_cfg, compare, needle):
     assert needle in str(e.value)
 
 
+def test_a_comparison_a_narrowed_grid_cannot_run_is_left_out_with_a_warning(tiny_cfg, caplog):
+    # fov's grid: env.fov_deg [30, 60, 90] x backbone [nature_cnn, resnet18]; narrowed here to
+    # one backbone, so the interaction across backbones has no cells to read
+    interaction = (
+        "{factor: env.fov_deg, a: 90, b: 30, by: backbone, by_a: resnet18, by_b: nature_cnn}"
+    )
+    cfg = tiny_cfg(
+        [
+            "ablation=fov",
+            "ablation.grid.backbone=[nature_cnn]",
+            f"ablation.compare=[{{factor: env.fov_deg, a: 90, b: 30}},{interaction}]",
+            "overrides=['debug=tiny']",
+        ],
+        sub="ab",
+        config_name="ablate",
+    )
+    with caplog.at_level("WARNING"):
+        ablate.validate(cfg)
+    (warning,) = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert "env.fov_deg=90 vs 30 by backbone needs backbone=resnet18" in warning
+    assert "left out" in warning
+    specs = ablate._compare_specs(cfg.ablation)
+    assert [s.get("by") for s in specs] == [None]  # the plain comparison still runs
+
+
 def test_resume_args_bring_back_the_stored_overrides(tmp_path):
     run = tmp_path / "ab"
     (run / ".hydra").mkdir(parents=True)

@@ -193,13 +193,28 @@ def _finished(job_dir: Path, evaluates: bool) -> bool:
 
 
 # -- validation ----------------------------------------------------------------------------------
-def _compare_specs(study: DictConfig) -> list[dict[str, Any]]:
-    """The preset's `compare:` list, plus the older single `ttest:`; metric defaults to the first."""
+def _spec_values(spec: dict[str, Any]) -> list[tuple[str, Any, str]]:
+    """(factor, value, key) of each cell setting a comparison reads: a and b, and, for an
+    interaction, its `by` levels."""
+    out = [(spec["factor"], spec["a"], "a"), (spec["factor"], spec["b"], "b")]
+    if "by" in spec:
+        out += [(spec["by"], spec["by_a"], "by_a"), (spec["by"], spec["by_b"], "by_b")]
+    return out
+
+
+def _held(grid: Any, factor: str) -> list[str]:
+    return [_fmt(v) for v in (grid.get(factor) if grid is not None else None) or []]
+
+
+def _compare_specs(study: DictConfig, runnable: bool = True) -> list[dict[str, Any]]:
+    """The preset's `compare:` list, plus the older single `ttest:`; metric defaults to the
+    first. `runnable`: only those whose values the study's grid runs (a grid narrowed by an
+    override leaves some out: `validate_compare` says which)."""
     specs = list(study.get("compare") or [])
     if study.get("ttest"):
         specs.append(study.ttest)
     first = next(iter(study.metrics))
-    return [
+    out = [
         {
             "factor": str(s.get("factor")),
             "a": s.get("a"),
@@ -209,6 +224,10 @@ def _compare_specs(study: DictConfig) -> list[dict[str, Any]]:
         }
         for s in specs
     ]
+    grid = study.get("grid")
+    if not runnable or grid is None:
+        return out
+    return [s for s in out if all(_fmt(v) in _held(grid, f) for f, v, _ in _spec_values(s))]
 
 
 def _validate_interaction(name: str, ab: DictConfig, spec: dict[str, Any]) -> None:
@@ -227,45 +246,70 @@ def _validate_interaction(name: str, ab: DictConfig, spec: dict[str, Any]) -> No
             f"{name}: an interaction (by: {spec['by']}) needs kind: grid, where every "
             f"combination runs (kind: {ab.kind})"
         )
-    values = [_fmt(v) for v in ab.grid.get(spec["by"]) or []]
-    if not values or spec["by"] == spec["factor"]:
+    if not _held(ab.grid, spec["by"]) or spec["by"] == spec["factor"]:
         others = [str(f) for f in ab.grid if str(f) != spec["factor"]]
         raise ConfigError(
             f"{name}: by={spec['by']!r} must be another factor of the grid: one of "
             f"{', '.join(others) or '(none: the grid has one factor)'}"
         )
-    for side in ("by_a", "by_b"):
-        if _fmt(spec[side]) not in values:
-            raise ConfigError(
-                f"{name}: {spec['by']}={_fmt(spec[side])} ({side}) is not one of its "
-                f"values {', '.join(values)}"
-            )
     if _fmt(spec["by_a"]) == _fmt(spec["by_b"]):
         raise ConfigError(f"{name}: by_a and by_b must differ (both {_fmt(spec['by_a'])})")
 
 
-def validate_compare(name: str, ab: DictConfig) -> None:
+def _describe(spec: dict[str, Any]) -> str:
+    text = f"{spec['factor']}={_fmt(spec['a'])} vs {_fmt(spec['b'])}"
+    return text + (f" by {spec['by']}" if "by" in spec else "")
+
+
+def validate_compare(name: str, ab: DictConfig, preset_grid: Any = None) -> None:
     """A study's `compare:` (and old `ttest:`) entries, `name` in messages (ablation.compare):
-    factors, values and metrics the study has."""
+    factors, values and metrics the study has. A value the grid lacks is an error, unless the
+    preset's own grid (`preset_grid`) has it: a grid narrowed by an override (e.g. one
+    complexity) cannot run that comparison, which is then left out with a warning."""
     compare = ab.get("compare")
     if compare is not None and not OmegaConf.is_list(compare):
         raise ConfigError(f"{name}: must be a list of {{factor, a, b[, metric]}}")
-    for spec in _compare_specs(ab):
-        values = [_fmt(v) for v in ab.grid.get(spec["factor"]) or []]
-        if not values:
+    for spec in _compare_specs(ab, runnable=False):
+        if not _held(ab.grid, spec["factor"]):
             raise ConfigError(
                 f"{name}: factor {spec['factor']!r} is not in the grid; choose one of {', '.join(map(str, ab.grid))}"
             )
-        for side in ("a", "b"):
-            if _fmt(spec[side]) not in values:
-                raise ConfigError(
-                    f"{name}: {spec['factor']}={_fmt(spec[side])} ({side}) is not one of its values {', '.join(values)}"
-                )
         _validate_interaction(name, ab, spec)
         if spec["metric"] not in ab.metrics:
             raise ConfigError(
                 f"{name}: metric {spec['metric']!r} is not one of {', '.join(map(str, ab.metrics))}"
             )
+        for factor, value, side in _spec_values(spec):
+            values = _held(ab.grid, factor)
+            if _fmt(value) in values:
+                continue
+            if _fmt(value) in _held(preset_grid, factor):
+                log.warning(
+                    "%s: %s needs %s=%s, which this grid (%s: %s) does not run; left out",
+                    name,
+                    _describe(spec),
+                    factor,
+                    _fmt(value),
+                    factor,
+                    ", ".join(values),
+                )
+                break
+            raise ConfigError(
+                f"{name}: {factor}={_fmt(value)} ({side}) is not one of its values {', '.join(values)}"
+            )
+
+
+def _preset_grid(ab: DictConfig, study: str) -> DictConfig | None:
+    """The grid of study `study` as the preset file conf/ablation/<name>.yaml writes it (None
+    where there is no such file): what an override may have narrowed."""
+    from gazebench.runtime.paths import CONF_DIR
+
+    path = CONF_DIR / "ablation" / f"{_preset_name(ab.get('name'))}.yaml"
+    if not path.is_file():
+        return None
+    preset = OmegaConf.load(path)
+    node = preset if study == "main" else OmegaConf.select(preset, f"studies.{study}")
+    return node.get("grid") if node is not None else None
 
 
 def _validate_study(name: str, ab: DictConfig, cfg: DictConfig, compose) -> None:
@@ -285,7 +329,7 @@ def _validate_study(name: str, ab: DictConfig, cfg: DictConfig, compose) -> None
     for key, values in ab.grid.items():
         if not OmegaConf.is_list(values) or len(values) == 0:
             raise ConfigError(f"{field_}.grid.{key}: must be a non-empty list of values")
-    validate_compare(f"{field_}.compare", ab)
+    validate_compare(f"{field_}.compare", ab, _preset_grid(ab, name))
     config_name, module_name = COMMANDS[ab.command]
     module = importlib.import_module(module_name)
     depends = ab.get("checkpoint_from") is not None
