@@ -155,11 +155,11 @@ STEPS: dict[str, Step] = {
             _fusion_demo("_gaze100_r005", 0.05, out="r005", seeds=16),
         ],
     ),
-    # 69 runs of 100k frames: about 6 h on a 2-core Zen 5 EPYC with ablate.jobs=2. The claims
+    # 63 runs of 100k frames: about 5.5 h on a 2-core Zen 5 EPYC with ablate.jobs=2. The claims
     # table pools the step's ablate dirs: scripts/fusion_claims.py runs/results/fusion_complexity/ablate/*
     "fusion_complexity": Step(
         "fusion_complexity",
-        7.1,
+        6.5,
         [
             _gaze("default"),
             # at the train-ppo defaults (the linear lr since e2798a1): linear_lr/. The tables
@@ -190,13 +190,15 @@ STEPS: dict[str, Step] = {
                 "reward.gaze_scale: [0.05]}",
                 "seed=3",
             ),
-            # channel and bottleneck fusion, same gaze model: complex, then simple kitchens
+            # channel and bottleneck fusion, same gaze model: complex kitchens, then simple ones
+            # without the gaze reward (features alone)
             _ablate("fusion_complexity_conv", "linear_lr/conv", "ablation=fusion_complexity_conv"),
             _ablate(
                 "fusion_complexity_conv_simple",
                 "linear_lr/conv_simple",
                 "ablation=fusion_complexity_conv",
                 "ablation.base=['gaze=learned','env.complexity=simple']",
+                "ablation.grid.reward.gaze_scale=[0.0]",
             ),
         ],
     ),
