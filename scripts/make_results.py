@@ -198,7 +198,7 @@ STEPS: dict[str, Step] = {
                 "linear_lr/conv_simple",
                 "ablation=fusion_complexity_conv",
                 "ablation.base=['gaze=learned','env.complexity=simple']",
-                "ablation.grid.reward.gaze_scale=[0.0]",
+                "ablation.grid={fusion: [channel, bottleneck], reward.gaze_scale: [0.0]}",
             ),
         ],
     ),
