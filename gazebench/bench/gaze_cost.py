@@ -15,6 +15,9 @@ from __future__ import annotations
 import argparse
 import statistics
 import tempfile
+import time
+import types
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -38,11 +41,60 @@ def _no_processor(self, rgb, gaze=None):
     return self.backbone(rgb)
 
 
+def _train_step(cfg, forward) -> Callable[[], None]:
+    """One PPO train step of `cfg`'s actor-critic on a fixed random minibatch, with
+    `WeightedFusion.forward` replaced by `forward` for this model only."""
+    from tensordict import TensorDict
+
+    from gazebench.algos import ppo
+    from gazebench.models.factory import make_actor_critic
+
+    torch.manual_seed(0)
+    ac = make_actor_critic(cfg, 7)
+    for m in ac.modules().modules():
+        if isinstance(m, fusion.WeightedFusion):
+            m.forward = types.MethodType(forward, m)
+    mb, res = int(cfg.algo.minibatch_size), int(cfg.env.resolution)
+    obs = {"pixels": torch.randint(0, 256, (mb, res, res, 3), dtype=torch.uint8)}
+    if "gaze" in ac.encoder.in_keys:
+        obs["gaze"] = torch.randint(0, 256, (mb, 1, res, res), dtype=torch.uint8)
+    with torch.no_grad():
+        batch = ac.policy(TensorDict(obs, [mb]))
+    batch["advantage"], batch["value_target"] = torch.randn(mb, 1), torch.randn(mb, 1)
+    batch = batch.exclude("hidden", "logits")
+    loss_module = ppo.make_loss(ac, cfg.algo)
+    opt = ppo.make_optimizer(ac.parameters(), cfg.algo)
+    params = list(ac.parameters())
+    update_loss = ppo.update_loss_fn(loss_module, ac, cfg.algo, False)
+    ac.update_mode()
+
+    def step() -> None:
+        loss, _ = update_loss(batch.clone())
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, cfg.algo.max_grad_norm)
+        opt.step()
+
+    return step
+
+
+def _time_steps(step: Callable[[], None], n: int) -> float:
+    for _ in range(5):
+        step()
+    times = []
+    for _ in range(n):
+        start = time.perf_counter()
+        step()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times) * 1e3
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=2048)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--gaze", default="auto", help="a gaze.pt or train-gaze run (auto: newest)")
+    ap.add_argument("--train-steps", type=int, default=0, help="time N train steps a variant")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="gaze_breakdown_"))
     try:
@@ -69,6 +121,21 @@ def main() -> None:
         ("  weights computed, not applied", weighted, _weights_unused),
         ("  gaze model only (no processor)", weighted, _no_processor),
     ]
+    if args.train_steps > 0:
+        torch.set_num_threads(int(plain.train.threads or torch.get_num_threads()))
+        steps = {name: _train_step(cfg, fwd) for name, cfg, fwd in variants[:3]}
+        ms: dict[str, list[float]] = {name: [] for name in steps}
+        for _ in range(args.repeats):
+            for name, step in steps.items():
+                ms[name].append(_time_steps(step, args.train_steps))
+        print(
+            f"one train step (minibatch {plain.algo.minibatch_size}), {torch.get_num_threads()} threads:"
+        )
+        for name, r in ms.items():
+            print(
+                f"{name:36s} {statistics.median(r):6.2f} ms  ({', '.join(f'{x:.2f}' for x in r)})"
+            )
+        return
     rates: dict[str, list[float]] = {name: [] for name, _, _ in variants}
     for _ in range(args.repeats):
         for name, cfg, forward in variants:
