@@ -155,17 +155,18 @@ STEPS: dict[str, Step] = {
             _fusion_demo("_gaze100_r005", 0.05, out="r005", seeds=16),
         ],
     ),
-    # 63 runs of 100k frames: about 5.5 h on a 2-core Zen 5 EPYC with ablate.jobs=2. The claims
+    # 69 runs of 100k frames: about 6 h on a 2-core Zen 5 EPYC with ablate.jobs=2. The claims
     # table pools the step's ablate dirs: scripts/fusion_claims.py runs/results/fusion_complexity/ablate/*
     "fusion_complexity": Step(
         "fusion_complexity",
-        6.5,
+        7.1,
         [
             _gaze("default"),
             # at the train-ppo defaults (the linear lr since e2798a1): linear_lr/. The tables
             # lower on the folder's page are the constant-lr record of df3b862 and 50556f3
             _ablate("fusion_complexity", "linear_lr", "ablation=fusion_complexity"),
-            # seeds 3-5 of the complex cells (`report pool=` tables them with the grid)
+            # seeds 3-5 of the cells the claims rest on (`report pool=` tables them with the
+            # grid): every complex cell, and simple none/0, weighted/0 and weighted/0.05
             _ablate(
                 "fusion_complexity_complex_s3",
                 "linear_lr/complex_seeds3_5",
@@ -173,8 +174,23 @@ STEPS: dict[str, Step] = {
                 f"ablation.grid={{env.complexity: [complex], {FUSION_CONTRAST}}}",
                 "seed=3",
             ),
-            # the potential-shaped gaze reward (reward.gaze_shaping=potential), seeds 0-2 and,
-            # in complex kitchens, 3-5
+            _ablate(
+                "fusion_complexity_simple_s3_a",
+                "linear_lr/simple_seeds3_5",
+                "ablation=fusion_complexity",
+                "ablation.grid={env.complexity: [simple], fusion: [none, weighted], "
+                "reward.gaze_scale: [0.0]}",
+                "seed=3",
+            ),
+            _ablate(
+                "fusion_complexity_simple_s3_b",
+                "linear_lr/simple_seeds3_5_reward",
+                "ablation=fusion_complexity",
+                "ablation.grid={env.complexity: [simple], fusion: [weighted], "
+                "reward.gaze_scale: [0.05]}",
+                "seed=3",
+            ),
+            # the potential-shaped gaze reward (reward.gaze_shaping=potential), seeds 0-2, 3-5
             _ablate(
                 "fusion_complexity_potential",
                 "linear_lr/potential",
@@ -182,24 +198,19 @@ STEPS: dict[str, Step] = {
                 "ablation.grid={env.complexity: [simple, complex], fusion: [weighted], "
                 "reward.gaze_scale: [0.05]}",
             ),
-            _ablate(
-                "fusion_complexity_potential_s3",
-                "linear_lr/potential_complex_seeds3_5",
-                *POTENTIAL,
-                "ablation.grid={env.complexity: [complex], fusion: [weighted], "
-                "reward.gaze_scale: [0.05]}",
-                "seed=3",
+            *(
+                _ablate(
+                    f"fusion_complexity_potential_{c}_s3",
+                    f"linear_lr/potential_{c}_seeds3_5",
+                    *POTENTIAL,
+                    f"ablation.grid={{env.complexity: [{c}], fusion: [weighted], "
+                    "reward.gaze_scale: [0.05]}",
+                    "seed=3",
+                )
+                for c in ("complex", "simple")
             ),
-            # channel and bottleneck fusion, same gaze model: complex kitchens, then simple ones
-            # without the gaze reward (features alone)
+            # channel and bottleneck fusion in complex kitchens, same gaze model
             _ablate("fusion_complexity_conv", "linear_lr/conv", "ablation=fusion_complexity_conv"),
-            _ablate(
-                "fusion_complexity_conv_simple",
-                "linear_lr/conv_simple",
-                "ablation=fusion_complexity_conv",
-                "ablation.base=['gaze=learned','env.complexity=simple']",
-                "ablation.grid={fusion: [channel, bottleneck], reward.gaze_scale: [0.0]}",
-            ),
         ],
     ),
     "tagil": Step(
