@@ -37,6 +37,7 @@ from gazebench.tasks import ablate  # noqa: E402
 
 METRICS = ("success_rate", "spl", "episode_length", "gaze_iou")
 DENSE, POTENTIAL = "dense", "potential"
+FUSIONS = ("none", "weighted", "channel", "bottleneck")
 
 
 def _shaping(ablate_dir: Path) -> str:
@@ -187,13 +188,16 @@ def _f(x: float, digits: int = 3) -> str:
     return "nan" if x != x else f"{x:.{digits}f}"
 
 
+def _cell_order(key: tuple) -> tuple:
+    """Cells by kitchen, then none, weighted, channel, bottleneck, then reward and shaping."""
+    return (key[0] != "simple", FUSIONS.index(key[1]) if key[1] in FUSIONS else 9, key[2], key[3])
+
+
 def table(cells) -> str:
-    lines = [
-        "| complexity | fusion / gaze reward | success mean ± std | seeds | per seed | SPL | episode length | gaze-object IoU |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    order = {"none": 0, "weighted": 1, "channel": 2, "bottleneck": 3}
-    for key in sorted(cells, key=lambda k: (k[0] != "simple", order.get(k[1], 9), k[2], k[3])):
+    header = ["complexity", "fusion / gaze reward", "success mean ± std", "seeds", "per seed"]
+    header += ["SPL", "episode length", "gaze-object IoU"]
+    rows = []
+    for key in sorted(cells, key=_cell_order):
         v = _values(cells, key)
         std = float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")
         extra = [
@@ -201,12 +205,17 @@ def table(cells) -> str:
             for m in METRICS[1:]
         ]
         seeds = ", ".join(f"{x:.2f}" for x in v)
-        lines.append(
-            f"| {key[0]} | {_label(key)} | {_f(float(np.mean(v)))} ± {_f(std)} | {len(v)} | {seeds} | "
-            + " | ".join(extra)
-            + " |"
+        rows.append(
+            [
+                key[0],
+                _label(key),
+                f"{_f(float(np.mean(v)))} ± {_f(std)}",
+                str(len(v)),
+                seeds,
+                *extra,
+            ]
         )
-    return "\n".join(lines)
+    return _md(header, rows)
 
 
 def _md(header: list[str], rows: list[list[str]]) -> str:
@@ -252,13 +261,10 @@ def plot(cells, path: Path, baselines: dict | None = None) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    order = {"none": 0, "weighted": 1, "channel": 2, "bottleneck": 3}
     groups = [c for c in ("simple", "complex") if any(k[0] == c for k in cells)]
     fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups), 3.8), squeeze=False)
     for ax, c in zip(axes[0], groups, strict=True):
-        keys = sorted(
-            (k for k in cells if k[0] == c), key=lambda k: (order.get(k[1], 9), k[2], k[3])
-        )
+        keys = sorted((k for k in cells if k[0] == c), key=_cell_order)
         for i, key in enumerate(keys):
             v = _values(cells, key)
             m, lo, hi = t_interval(v)

@@ -25,7 +25,7 @@ from hydra import compose, initialize_config_dir
 
 import gazebench  # noqa: F401  (MUJOCO_GL, LP_NUM_THREADS)
 import gazebench.models.fusion as fusion
-from gazebench.bench.suites import ppo_fps
+from gazebench.bench.suites import minibatch_train_step, ppo_fps
 from gazebench.gaze.models import FastHeatmap, to_checkpoint
 from gazebench.gaze.provider import resolve_gaze_checkpoint
 from gazebench.runtime.paths import CONF_DIR
@@ -41,12 +41,9 @@ def _no_processor(self, rgb, gaze=None):
     return self.backbone(rgb)
 
 
-def _train_step(cfg, forward) -> Callable[[], None]:
-    """One PPO train step of `cfg`'s actor-critic on a fixed random minibatch, with
+def _train_step(cfg, forward) -> Callable[[], int]:
+    """`suites.minibatch_train_step` of `cfg`'s actor-critic on a random minibatch, with
     `WeightedFusion.forward` replaced by `forward` for this model only."""
-    from tensordict import TensorDict
-
-    from gazebench.algos import ppo
     from gazebench.models.factory import make_actor_critic
 
     torch.manual_seed(0)
@@ -55,30 +52,13 @@ def _train_step(cfg, forward) -> Callable[[], None]:
         if isinstance(m, fusion.WeightedFusion):
             m.forward = types.MethodType(forward, m)
     mb, res = int(cfg.algo.minibatch_size), int(cfg.env.resolution)
-    obs = {"pixels": torch.randint(0, 256, (mb, res, res, 3), dtype=torch.uint8)}
+    inputs = {"pixels": torch.randint(0, 256, (mb, res, res, 3), dtype=torch.uint8)}
     if "gaze" in ac.encoder.in_keys:
-        obs["gaze"] = torch.randint(0, 256, (mb, 1, res, res), dtype=torch.uint8)
-    with torch.no_grad():
-        batch = ac.policy(TensorDict(obs, [mb]))
-    batch["advantage"], batch["value_target"] = torch.randn(mb, 1), torch.randn(mb, 1)
-    batch = batch.exclude("hidden", "logits")
-    loss_module = ppo.make_loss(ac, cfg.algo)
-    opt = ppo.make_optimizer(ac.parameters(), cfg.algo)
-    params = list(ac.parameters())
-    update_loss = ppo.update_loss_fn(loss_module, ac, cfg.algo, False)
-    ac.update_mode()
-
-    def step() -> None:
-        loss, _ = update_loss(batch.clone())
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(params, cfg.algo.max_grad_norm)
-        opt.step()
-
-    return step
+        inputs["gaze"] = torch.randint(0, 256, (mb, 1, res, res), dtype=torch.uint8)
+    return minibatch_train_step(ac, cfg, inputs)
 
 
-def _time_steps(step: Callable[[], None], n: int) -> float:
+def _time_steps(step: Callable[[], int], n: int) -> float:
     for _ in range(5):
         step()
     times = []

@@ -693,6 +693,39 @@ def _sb3_fps(cfg: DictConfig, frames: int, warmup_updates: int = 1) -> float:
     return (model.num_timesteps - warmup) / elapsed
 
 
+def minibatch_train_step(ac, cfg: DictConfig, inputs: dict[str, torch.Tensor]) -> Callable[[], int]:
+    """One PPO train step as training runs it (the minibatch loss, backward, clip, Adam) on a
+    fixed minibatch: the policy's outputs for `inputs` (uint8 pixels, and gaze where the fusion
+    reads it) with random advantages and targets. Leaves `ac` in update mode; the step returns
+    the minibatch size."""
+    from tensordict import TensorDict
+
+    from gazebench.algos import ppo
+
+    algo = cfg.algo
+    mb = int(next(iter(inputs.values())).shape[0])
+    loss_module = ppo.make_loss(ac, algo)
+    opt = ppo.make_optimizer(ac.parameters(), algo)
+    params = list(ac.parameters())
+    with torch.no_grad():
+        sample = ac.policy(TensorDict(dict(inputs), [mb]))
+    sample["advantage"] = torch.randn(mb, 1)
+    sample["value_target"] = torch.randn(mb, 1)
+    sample = sample.exclude("hidden", "logits")
+    update_loss = ppo.update_loss_fn(loss_module, ac, algo, bool(cfg.train.get("compile", False)))
+
+    def train_step() -> int:
+        loss, _ = update_loss(sample.clone())
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
+        opt.step()
+        return mb
+
+    ac.update_mode()
+    return train_step
+
+
 def _compute_limit(cfg: DictConfig) -> tuple[float, float, dict[str, float]]:
     """(serial limit, parallel limit, per-frame parts): env.step, the policy forward on the
     path training uses (the fused `ac.rollout`), one train step, each timed alone. Serial:
@@ -700,8 +733,6 @@ def _compute_limit(cfg: DictConfig) -> tuple[float, float, dict[str, float]]:
     reach: 1 / (max(env / workers, forward) + epochs x train)."""
     from tensordict import TensorDict
 
-    from gazebench.algos import ppo
-    from gazebench.algos.ppo import make_loss
     from gazebench.models.factory import make_actor_critic
 
     seconds = float(cfg.bench.seconds)
@@ -738,28 +769,8 @@ def _compute_limit(cfg: DictConfig) -> tuple[float, float, dict[str, float]]:
     forward()
     fwd_fps = _rate(forward, seconds)
 
-    loss_module = make_loss(ac, algo)
-    opt = ppo.make_optimizer(ac.parameters(), algo)
-    params = list(ac.parameters())
-    with torch.no_grad():
-        sample = ac.policy(
-            TensorDict({"pixels": torch.randint(0, 256, (mb, *obs_shape), dtype=torch.uint8)}, [mb])
-        )
-    sample["advantage"] = torch.randn(mb, 1)
-    sample["value_target"] = torch.randn(mb, 1)
-    sample = sample.exclude("hidden", "logits")
-
-    update_loss = ppo.update_loss_fn(loss_module, ac, algo, bool(cfg.train.get("compile", False)))
-
-    def train_step() -> int:
-        loss, _ = update_loss(sample.clone())
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
-        opt.step()
-        return mb
-
-    ac.update_mode()
+    pixels = torch.randint(0, 256, (mb, *obs_shape), dtype=torch.uint8)
+    train_step = minibatch_train_step(ac, cfg, {"pixels": pixels})
     train_step()
     train_fps = _rate(train_step, seconds)
     parts = {"env_ms": 1e3 / env_fps, "forward_ms": 1e3 / fwd_fps, "train_ms": 1e3 / train_fps}
