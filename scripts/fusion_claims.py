@@ -8,8 +8,10 @@ the per-cell table (mean ± std over seeds, each seed, SPL, episode length, gaze
 the claims' contrasts, each with Welch's t-test on per-seed success, a 95% bootstrap CI of the
 difference and the Holm-adjusted p over the contrasts listed (one family), the interaction
 "(weighted + reward − baseline) in complex − in simple" as a Welch-Satterthwaite contrast of four
-means, and the spread over seeds (weighted vs none) by the Brown-Forsythe test. `--json` also
-writes them as JSON, `--png` plots success per cell.
+means, and the spread over seeds (weighted vs none) by the Brown-Forsythe test. Each contrast
+also gives the seeds a cell at which its test would have 80% power were the observed
+difference the true one (`stats.seeds_for_power`: a planning figure for an unresolved claim,
+uncorrected). `--json` also writes them as JSON, `--png` plots success per cell.
 
     scripts/fusion_claims.py runs/ablate/A runs/ablate/B ... [--json out.json]
 """
@@ -30,6 +32,7 @@ from gazebench.algos.stats import (  # noqa: E402
     contrast_test,
     difference_ci,
     holm,
+    seeds_for_power,
     t_interval,
     welch_ttest,
 )
@@ -94,6 +97,7 @@ def contrasts(cells, reward: float) -> list[dict]:
         seen.add((a, b))
         diff, lo, hi = difference_ci(va, vb)
         t, p = welch_ttest(va, vb)
+        power_n = seeds_for_power([va, vb], [1, -1])
         out.append(
             {
                 "claim": claim,
@@ -107,6 +111,7 @@ def contrasts(cells, reward: float) -> list[dict]:
                 "ci": [lo, hi],
                 "t": t,
                 "p": p,
+                "seeds_for_80pct_power": power_n,
             }
         )
 
@@ -134,6 +139,7 @@ def contrasts(cells, reward: float) -> list[dict]:
         groups = [_values(cells, k) for k in keys]
         if all(len(g) >= 2 for g in groups):
             value, lo, hi, t, p = contrast_test(groups, [1, -1, -1, 1])
+            power_n = seeds_for_power(groups, [1, -1, -1, 1])
             out.append(
                 {
                     "claim": "the advantage grows with complexity",
@@ -147,6 +153,7 @@ def contrasts(cells, reward: float) -> list[dict]:
                     "ci": [lo, hi],
                     "t": t,
                     "p": p,
+                    "seeds_for_80pct_power": power_n,
                 }
             )
     ps = holm([o["p"] for o in out])
@@ -223,8 +230,23 @@ def _md(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
+def _seeds(n: float) -> str:
+    """`stats.seeds_for_power`'s figure: seeds a cell at which the test would have 80% power
+    (uncorrected), were the observed difference and spreads the true ones."""
+    return str(int(n)) if np.isfinite(n) else "> 1000"
+
+
 def tests_table(tests: list[dict]) -> str:
-    header = ["claim", "complexity", "a − b", "n", "difference [95% CI]", "Welch p", "Holm p"]
+    header = [
+        "claim",
+        "complexity",
+        "a − b",
+        "n",
+        "difference [95% CI]",
+        "Welch p",
+        "Holm p",
+        "seeds a cell for 80% power",
+    ]
     return _md(
         header,
         [
@@ -236,6 +258,7 @@ def tests_table(tests: list[dict]) -> str:
                 f"{o['diff']:+.3f} [{o['ci'][0]:+.3f}, {o['ci'][1]:+.3f}]",
                 _f(o["p"]),
                 _f(o["p_holm"]),
+                _seeds(o["seeds_for_80pct_power"]),
             ]
             for o in tests
         ],
@@ -318,6 +341,17 @@ def variance_table(tests: list[dict]) -> str:
     )
 
 
+def _strict(value):
+    """The value with every non-finite float as None, for strict JSON."""
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dirs", nargs="+", type=Path, help="ablate dirs (fusion_complexity grids)")
@@ -346,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
             "tests": tests,
             "variance_tests": spread,
         }
-        args.json.write_text(json.dumps(data, indent=1))
+        args.json.write_text(json.dumps(_strict(data), indent=1, allow_nan=False))
     if args.png:
         baselines = json.loads(args.baselines.read_text()) if args.baselines else None
         plot(cells, args.png, baselines)

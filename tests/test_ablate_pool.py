@@ -14,6 +14,7 @@ import pytest
 import yaml
 from conftest import load_script
 
+from gazebench.algos import stats
 from gazebench.runtime.errors import ConfigError
 from gazebench.tasks import ablate
 
@@ -132,16 +133,25 @@ def test_fusion_claims_pools_dirs_and_keeps_the_potential_shaped_reward_apart(tm
     assert ("weighted/0", "none/0") in tests and len(tests) == len(claims.contrasts(cells, 0.05))
     m = len(tests)
     assert all(min(1.0, x["p"] * m) >= x["p_holm"] >= x["p"] for x in tests.values())
+    a, b = (
+        cells[("complex", "weighted", 0.05, "potential")],
+        cells[("complex", "none", 0.0, "dense")],
+    )
+    groups = [[r["success_rate"] for r in g.values()] for g in (a, b)]
+    assert t["seeds_for_80pct_power"] == stats.seeds_for_power(groups, [1, -1])
     baselines = tmp_path / "baselines.json"
     random = {f"complex_random_s{s}": {"success_rate": 0.1 * s} for s in range(6)}
     baselines.write_text(json.dumps({"runs": random}))
     assert claims._baseline(json.loads(baselines.read_text()), "complex", "random", {0, 1, 3}) == (
         pytest.approx(0.4 / 3)
     )
-    png = tmp_path / "claims.png"
+    png, out = tmp_path / "claims.png", tmp_path / "claims.json"
     args = [str(first), str(more), str(pot), "--png", str(png), "--baselines", str(baselines)]
-    assert claims.main(args) == 0
+    assert claims.main([*args, "--json", str(out)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # strict JSON: a figure that could not be computed is null, not NaN
+    written = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert len(written["tests"]) == m
     assert (
         "| complex | weighted/0.05, potential | 0.905 ± 0.007 | 2 | 0.90, 0.91 |"
         in capsys.readouterr().out

@@ -126,6 +126,13 @@ def test_comparisons_run_welch_and_holm_over_the_table():
     assert tests[0]["diff_lo"] > 0 and tests[1]["diff_lo"] < tests[1]["diff"]
     line = ablate.comparison_line(tests[0])
     assert "Welch t-test" in line and "Holm p" in line and "weighted vs none" in line
+    assert "power" not in line  # significant: no planning figure
+    # channel vs none (+0.05, p ~ 0.7) is not: the line says how many seeds would resolve it
+    n = stats.seeds_for_power([[0.1, 0.3, 0.2], [0.1, 0.2, 0.15]], [1, -1])
+    assert tests[1][ablate._POWER_KEY] == n and 3 < n < 1000
+    assert f"80% power at this difference: {int(n)} seeds a group" in ablate.comparison_line(
+        tests[1]
+    )
 
 
 def test_an_interaction_compares_a_factors_difference_across_another_factor():
@@ -183,6 +190,58 @@ def test_a_contrast_of_two_groups_is_welchs_test():
     assert (t, p) == pytest.approx(stats.welch_ttest(a, b))
     assert value == pytest.approx(sum(a) / 4 - sum(b) / 3) and lo < value < hi
     assert math.isnan(stats.contrast_test([a, [0.3]], [1, -1])[3])  # a group of one: no test
+
+
+@pytest.mark.parametrize("diff", [0.05, 0.1, 0.3])
+def test_power_of_two_equal_spread_groups_is_statsmodels_ttest_power(diff):
+    from statsmodels.stats.power import TTestIndPower  # the peer (a dependency of rliable's arch)
+
+    base = np.array([0.3, 0.45, 0.5, 0.62, 0.41])
+    a, b = base + diff, base  # the same spread, means diff apart
+    d = diff / base.std(ddof=1)
+    peer = TTestIndPower()
+    for n in (2, 5, 13, 40):
+        assert stats.contrast_power([a, b], [1, -1], n) == pytest.approx(
+            peer.power(effect_size=d, nobs1=n, alpha=0.05), abs=1e-9
+        )
+    needed = stats.seeds_for_power([a, b], [1, -1])
+    assert needed == math.ceil(peer.solve_power(effect_size=d, alpha=0.05, power=0.8))
+
+
+def test_seeds_for_power_gives_the_power_in_simulation():
+    # an interaction of four groups with unequal spreads: at the n it returns, contrast_test
+    # rejects about 80% of simulated replications drawn with the observed means and spreads
+    rng = np.random.default_rng(0)
+    groups = [rng.normal(m, s, 6) for m, s in ((0.6, 0.2), (0.45, 0.1), (0.5, 0.15), (0.5, 0.1))]
+    weights = [1, -1, -1, 1]
+    n = int(stats.seeds_for_power(groups, weights))
+    assert (
+        stats.contrast_power(groups, weights, n)
+        >= 0.8
+        > stats.contrast_power(groups, weights, n - 1)
+    )
+    means = [g.mean() for g in groups]
+    sds = [g.std(ddof=1) for g in groups]
+    reps = 2000
+    hits = sum(
+        stats.contrast_test(
+            [rng.normal(m, s, n) for m, s in zip(means, sds, strict=True)], weights, reps=1
+        )[4]
+        < 0.05
+        for _ in range(reps)
+    )
+    assert abs(hits / reps - stats.contrast_power(groups, weights, n)) < 0.035
+
+
+def test_seeds_for_power_edge_cases():
+    assert math.isnan(stats.seeds_for_power([[0.5], [0.1, 0.2]], [1, -1]))  # one seed
+    assert math.isnan(stats.seeds_for_power([[0.5, 0.6], [0.5, 0.6]], [1, -1]))  # no difference
+    assert stats.seeds_for_power([[0.6, 0.6], [0.1, 0.1]], [1, -1]) == 2  # nothing varies
+    tiny = [[0.50, 0.9, 0.1], [0.501, 0.9, 0.1]]
+    assert math.isnan(stats.seeds_for_power(tiny, [1, -1], max_n=50))  # more than max_n
+    big = [[0.9, 0.91, 0.92], [0.1, 0.11, 0.12]]  # far into scipy's NaN tail of nct
+    assert stats.seeds_for_power(big, [1, -1]) == 2
+    assert stats.contrast_power(big, [1, -1], 5000) == pytest.approx(1.0)
 
 
 def test_old_ttest_key_still_counts_as_a_comparison():

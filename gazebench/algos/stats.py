@@ -205,6 +205,68 @@ def contrast_test(
     return value, float(lo), float(hi), float(t), p
 
 
+def _effect_and_spread(
+    groups: Sequence[Sequence[float]], weights: Sequence[float]
+) -> tuple[float, list[float]] | None:
+    """|L| = |sum_i w_i mean(g_i)| and each group's w_i^2 s_i^2; None with < 2 values a group."""
+    arrays = [np.asarray(g, dtype=np.float64) for g in groups]
+    if len(arrays) != len(weights) or any(len(a) < 2 for a in arrays):
+        return None
+    effect = abs(float(sum(w * a.mean() for w, a in zip(weights, arrays, strict=True))))
+    return effect, [w * w * float(a.var(ddof=1)) for w, a in zip(weights, arrays, strict=True)]
+
+
+def contrast_power(
+    groups: Sequence[Sequence[float]], weights: Sequence[float], n: int, alpha: float = 0.05
+) -> float:
+    """Power of `contrast_test`'s two-sided test of L = sum_i w_i mean(g_i) at level `alpha`
+    with `n` seeds a group, were the true L and each group's standard deviation what `groups`
+    show: P(|T| > t_crit), T noncentral t with noncentrality |L| / sqrt(sum w_i^2 s_i^2 / n)
+    and the Welch-Satterthwaite df at n. For two groups of equal spread this is the pooled
+    two-sample t-test's power (statsmodels' TTestIndPower). NaN where a group has < 2 values
+    or nothing varies."""
+    found = _effect_and_spread(groups, weights)
+    if found is None or n < 2 or sum(found[1]) == 0:
+        return math.nan
+    effect, spread = found
+    var = sum(spread) / n
+    df = var**2 / sum((s / n) ** 2 / (n - 1) for s in spread)
+    crit = stats.t.ppf(1 - alpha / 2, df)
+    ncp = effect / math.sqrt(var)
+    p = float(stats.nct.sf(crit, df, ncp) + stats.nct.cdf(-crit, df, ncp))
+    if not math.isfinite(p):  # scipy's nct gives NaN far in its tail, where T ~ N(ncp, 1)
+        p = float(stats.norm.sf(crit - ncp) + stats.norm.cdf(-crit - ncp))
+    return p
+
+
+def seeds_for_power(
+    groups: Sequence[Sequence[float]],
+    weights: Sequence[float],
+    power: float = 0.8,
+    alpha: float = 0.05,
+    max_n: int = 1000,
+) -> float:
+    """The fewest seeds a group at which `contrast_power` reaches `power`: how many seeds an
+    unresolved comparison would need, were the true difference and spreads the observed ones.
+    A planning figure for the next run, not evidence: it is uncorrected for the family's other
+    tests, and the observed difference and spreads are themselves noisy. NaN where a group has
+    < 2 values, L = 0, or no n <= `max_n` is enough; 2 where nothing varies and L != 0."""
+    found = _effect_and_spread(groups, weights)
+    if found is None or found[0] == 0 or not math.isfinite(found[0]):
+        return math.nan
+    if sum(found[1]) == 0:
+        return 2.0
+    if not contrast_power(groups, weights, max_n, alpha) >= power:
+        return math.nan
+    lo, hi = 2, max_n  # power grows with n: the smallest n with enough, by bisection
+    while lo < hi:
+        mid = (lo + hi) // 2
+        lo, hi = (
+            (lo, mid) if contrast_power(groups, weights, mid, alpha) >= power else (mid + 1, hi)
+        )
+    return float(lo)
+
+
 def bootstrap_band(
     curves: np.ndarray, ci: float = 0.95, reps: int = 1000, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -269,11 +331,13 @@ def mean_std_table(
 
 __all__ = [
     "bootstrap_band",
+    "contrast_power",
     "contrast_test",
     "difference_ci",
     "holm",
     "interval_estimates",
     "mean_std_table",
     "score_matrix",
+    "seeds_for_power",
     "welch_ttest",
 ]

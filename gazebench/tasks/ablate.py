@@ -95,6 +95,8 @@ _INTERACTION_KEYS = ("by", "by_a", "by_b")
 # a preset's keys that change no run: dirs that differ only in them pool (`check_pool`)
 _ANALYSIS_KEYS = ("compare", "ttest", "metrics", "paper")
 _COUNT_KEYS = ("n_a", "n_b", "n_a_by_b", "n_b_by_b")
+# seeds a group that would give the test 80% power, were the observed difference the true one
+_POWER_KEY = "seeds_for_80pct_power"
 
 
 # -- the grid ------------------------------------------------------------------------------------
@@ -1288,7 +1290,7 @@ def significance(
     With `by`, `by_a` and `by_b` (an interaction): (a - b at by=by_a) - (a - b at by=by_b), per
     setting of the factors other than those two, a contrast of four independent groups of
     seeds (`stats.contrast_test`: Welch-Satterthwaite t, bootstrap CI)."""
-    from gazebench.algos.stats import contrast_test, difference_ci, welch_ttest
+    from gazebench.algos.stats import contrast_test, difference_ci, seeds_for_power, welch_ttest
 
     metric, factor = str(ttest["metric"]), str(ttest["factor"])
     by = str(ttest["by"]) if ttest.get("by") is not None else None
@@ -1313,8 +1315,9 @@ def significance(
             return [float(v) for v in vs if v is not None and np.isfinite(v)]
 
         groups = [values(side, level) for side, level, _ in sides]
+        weights = [w for *_, w in sides]
         if by:
-            diff, lo, hi, t, p = contrast_test(groups, [w for *_, w in sides], ci=ci, reps=reps)
+            diff, lo, hi, t, p = contrast_test(groups, weights, ci=ci, reps=reps)
         else:
             a, b = groups
             t, p = welch_ttest(a, b) if len(a) > 1 and len(b) > 1 else (math.nan, math.nan)
@@ -1333,6 +1336,7 @@ def significance(
                 "diff_lo": lo,
                 "diff_hi": hi,
                 **dict(zip(_COUNT_KEYS, map(len, groups), strict=False)),
+                _POWER_KEY: seeds_for_power(groups, weights),
             }
         )
     return out
@@ -1427,7 +1431,9 @@ def table_cells(t: dict, factors: list[str], metrics: list[str]) -> list[str]:
 
 def comparison_line(test: dict) -> str:
     """One comparison as a sentence: Welch's t, p, Holm's p and the difference's CI."""
-    others = [k for k in test if k not in (*_TEST_KEYS, *_INTERACTION_KEYS, *_COUNT_KEYS)]
+    others = [
+        k for k in test if k not in (*_TEST_KEYS, *_INTERACTION_KEYS, *_COUNT_KEYS, _POWER_KEY)
+    ]
     where = ", ".join(f"{k}={_fmt(test[k])}" for k in others) or "all runs"
     if "by" in test:
         by = f"{test['by']}={_fmt(test['by_a'])}"
@@ -1437,14 +1443,26 @@ def comparison_line(test: dict) -> str:
             f"{where}: Welch-Satterthwaite t = {_num(test['t'])}, p = {_num(test['p'], 4)}, "
             f"Holm p = {_num(test.get('p_holm', math.nan), 4)}; difference {_num(test['diff'])} "
             f"[95% CI {_num(test['diff_lo'])}, {_num(test['diff_hi'])}] (n = {test['n_a']}, "
-            f"{test['n_b']} and {test['n_a_by_b']}, {test['n_b_by_b']})"
+            f"{test['n_b']} and {test['n_a_by_b']}, {test['n_b_by_b']}){_power_note(test)}"
         )
     return (
         f"Welch t-test, {test['metric']}: {test['factor']}={_fmt(test['a'])} vs {_fmt(test['b'])}, "
         f"{where}: t = {_num(test['t'])}, p = {_num(test['p'], 4)}, "
         f"Holm p = {_num(test.get('p_holm', math.nan), 4)}; difference {_num(test['diff'])} "
         f"[95% CI {_num(test['diff_lo'])}, {_num(test['diff_hi'])}] (n = {test['n_a']}, {test['n_b']})"
+        f"{_power_note(test)}"
     )
+
+
+def _power_note(test: dict) -> str:
+    """Where a comparison is not significant: the seeds a group that 80% power would need, were
+    the observed difference the true one (`stats.seeds_for_power`; a planning figure)."""
+    n, p = test.get(_POWER_KEY, math.nan), test.get("p", math.nan)
+    if not (isinstance(p, float) and math.isfinite(p)) or p < 0.05:
+        return ""
+    if not (isinstance(n, int | float) and math.isfinite(n)):
+        return "; 80% power at this difference: more than 1000 seeds a group"
+    return f"; 80% power at this difference: {int(n)} seeds a group"
 
 
 def write_tables(
