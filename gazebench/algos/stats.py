@@ -169,6 +169,11 @@ def difference_ci(
     return diff, float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
+def _satterthwaite_df(terms: Sequence[float], sizes: Sequence[int]) -> float:
+    """Welch-Satterthwaite df of a sum of variance terms w_i^2 s_i^2 / n_i of groups of n_i."""
+    return sum(terms) ** 2 / sum(t * t / (n - 1) for t, n in zip(terms, sizes, strict=True))
+
+
 def contrast_test(
     groups: Sequence[Sequence[float]],
     weights: Sequence[float],
@@ -193,7 +198,7 @@ def contrast_test(
     var = sum(terms)
     if var == 0:
         return value, value, value, math.nan, math.nan
-    df = var**2 / sum(t * t / (len(a) - 1) for t, a in zip(terms, arrays, strict=True))
+    df = _satterthwaite_df(terms, [len(a) for a in arrays])
     t = value / math.sqrt(var)
     p = float(2 * stats.t.sf(abs(t), df))
     rng = np.random.default_rng(seed)
@@ -230,7 +235,7 @@ def contrast_power(
         return math.nan
     effect, spread = found
     var = sum(spread) / n
-    df = var**2 / sum((s / n) ** 2 / (n - 1) for s in spread)
+    df = _satterthwaite_df([s / n for s in spread], [n] * len(spread))
     crit = stats.t.ppf(1 - alpha / 2, df)
     ncp = effect / math.sqrt(var)
     p = float(stats.nct.sf(crit, df, ncp) + stats.nct.cdf(-crit, df, ncp))
