@@ -155,11 +155,11 @@ STEPS: dict[str, Step] = {
             _fusion_demo("_gaze100_r005", 0.05, out="r005", seeds=16),
         ],
     ),
-    # 69 runs of 100k frames: about 6 h on a 2-core Zen 5 EPYC with ablate.jobs=2. The claims
+    # 99 runs of 100k frames: about 8.5 h on a 2-core Zen 5 EPYC with ablate.jobs=2. The claims
     # table pools the step's ablate dirs: scripts/fusion_claims.py runs/results/fusion_complexity/ablate/*
     "fusion_complexity": Step(
         "fusion_complexity",
-        7.1,
+        10.2,
         [
             _gaze("default"),
             # at the train-ppo defaults (the linear lr since e2798a1): linear_lr/. The tables
@@ -209,8 +209,33 @@ STEPS: dict[str, Step] = {
                 )
                 for c in ("complex", "simple")
             ),
-            # channel and bottleneck fusion in complex kitchens, same gaze model
+            # seeds 6-14 of the two cells of the potential-shaped reward's contrast in complex
+            # kitchens (15 seeds a cell: the 80% power that seeds 0-5 asked for)
+            _ablate(
+                "fusion_complexity_potential_complex_s6",
+                "linear_lr/potential_complex_seeds6_14",
+                *POTENTIAL,
+                "ablation.grid={env.complexity: [complex], fusion: [weighted], "
+                "reward.gaze_scale: [0.05]}",
+                "seed=6",
+                "ablation.seeds=9",
+            ),
+            _ablate(
+                "fusion_complexity_none_complex_s6",
+                "linear_lr/none_complex_seeds6_14",
+                "ablation=fusion_complexity",
+                "ablation.grid={env.complexity: [complex], fusion: [none], reward.gaze_scale: [0.0]}",
+                "seed=6",
+                "ablation.seeds=9",
+            ),
+            # channel and bottleneck fusion in complex and simple kitchens, same gaze model
             _ablate("fusion_complexity_conv", "linear_lr/conv", "ablation=fusion_complexity_conv"),
+            _ablate(
+                "fusion_complexity_conv_simple",
+                "linear_lr/conv_simple",
+                "ablation=fusion_complexity_conv",
+                "ablation.base=['gaze=learned','env.complexity=simple']",
+            ),
         ],
     ),
     "tagil": Step(
