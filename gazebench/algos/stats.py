@@ -221,6 +221,19 @@ def _effect_and_spread(
     return effect, [w * w * float(a.var(ddof=1)) for w, a in zip(weights, arrays, strict=True)]
 
 
+def _power_at(effect: float, spread: Sequence[float], n: int, alpha: float) -> float:
+    """Power of the two-sided Welch-Satterthwaite test of a contrast of size `effect` whose
+    groups' w_i^2 s_i^2 are `spread`, at n per group (`contrast_power`)."""
+    var = sum(spread) / n
+    df = _satterthwaite_df([s / n for s in spread], [n] * len(spread))
+    crit = stats.t.ppf(1 - alpha / 2, df)
+    ncp = effect / math.sqrt(var)
+    p = float(stats.nct.sf(crit, df, ncp) + stats.nct.cdf(-crit, df, ncp))
+    if not math.isfinite(p):  # scipy's nct gives NaN far in its tail, where T ~ N(ncp, 1)
+        p = float(stats.norm.sf(crit - ncp) + stats.norm.cdf(-crit - ncp))
+    return p
+
+
 def contrast_power(
     groups: Sequence[Sequence[float]], weights: Sequence[float], n: int, alpha: float = 0.05
 ) -> float:
@@ -233,15 +246,7 @@ def contrast_power(
     found = _effect_and_spread(groups, weights)
     if found is None or n < 2 or sum(found[1]) == 0:
         return math.nan
-    effect, spread = found
-    var = sum(spread) / n
-    df = _satterthwaite_df([s / n for s in spread], [n] * len(spread))
-    crit = stats.t.ppf(1 - alpha / 2, df)
-    ncp = effect / math.sqrt(var)
-    p = float(stats.nct.sf(crit, df, ncp) + stats.nct.cdf(-crit, df, ncp))
-    if not math.isfinite(p):  # scipy's nct gives NaN far in its tail, where T ~ N(ncp, 1)
-        p = float(stats.norm.sf(crit - ncp) + stats.norm.cdf(-crit - ncp))
-    return p
+    return _power_at(*found, n, alpha)
 
 
 def seeds_for_power(
@@ -259,16 +264,15 @@ def seeds_for_power(
     found = _effect_and_spread(groups, weights)
     if found is None or found[0] == 0 or not math.isfinite(found[0]):
         return math.nan
-    if sum(found[1]) == 0:
+    effect, spread = found
+    if sum(spread) == 0:
         return 2.0
-    if not contrast_power(groups, weights, max_n, alpha) >= power:
+    if not _power_at(effect, spread, max_n, alpha) >= power:
         return math.nan
     lo, hi = 2, max_n  # power grows with n: the smallest n with enough, by bisection
     while lo < hi:
         mid = (lo + hi) // 2
-        lo, hi = (
-            (lo, mid) if contrast_power(groups, weights, mid, alpha) >= power else (mid + 1, hi)
-        )
+        lo, hi = (lo, mid) if _power_at(effect, spread, mid, alpha) >= power else (mid + 1, hi)
     return float(lo)
 
 
