@@ -468,9 +468,9 @@ def gaze_train_loss(record: list):
 
     kl = image_loss("kl")
 
-    def loss(pred, target):
+    def loss(pred, target, fixations):
         record.append(target.clone())
-        return kl(pred, target)
+        return kl(pred, target, fixations)
 
     return loss
 

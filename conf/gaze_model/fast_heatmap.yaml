@@ -3,6 +3,7 @@
 _target_: gazebench.gaze.models.FastHeatmap
 resolution: ${dataset.resolution}
 width: 16
+decoder_stride: 4         # 4 | 2: the output map's stride (2: one more U-Net step, sharper maps)
 name: fast_heatmap        # not a constructor argument: the model's name in runs and summaries
 # What `loss` and `gaze_train.epochs` default to for this model. kl with 60 epochs on 1000
 # generated images of 100 kitchens (conf/dataset/salicon.yaml): AUC-Judd 0.815, CC 0.593 on the

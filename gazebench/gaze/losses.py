@@ -51,6 +51,31 @@ def kl_loss(
     return (q * torch.log(eps + q / (p + eps))).sum(dim=1).mean()
 
 
+def fixation_nll(
+    pred: torch.Tensor,
+    fixation_map: torch.Tensor,
+    pred_is: str = "probs",
+    eps: float = KL_EPS,
+) -> torch.Tensor:
+    """The negative log-likelihood of the fixations under the predicted map as a density over
+    pixels, averaged over each map's fixated pixels, then over the batch (nats per fixation).
+
+    The maximum-likelihood objective of DeepGaze (Kuemmerer et al. 2016, "DeepGaze II"). Its
+    optimum is the observers' own density, where a KL or MSE loss on blurred fixation maps has
+    the blurred density as its optimum, which ranks fixations less well (AUC-Judd) than the
+    density does. `fixation_map` is (B, 1, H, W) with the fixated pixels > 0 (weights are
+    kept, so counts work too); a map with no fixation contributes nothing.
+    """
+    p = spatial_probs(pred, pred_is)
+    f = _flat(fixation_map).float()
+    per_map = f.sum(dim=1)
+    has = per_map > 0
+    if not bool(has.any()):
+        return p.sum() * 0.0  # keeps the graph: a batch without fixations adds no gradient
+    nll = -(f * torch.log(p + eps)).sum(dim=1)[has] / per_map[has]
+    return nll.mean()
+
+
 def mse_heatmap_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Mean squared error between predicted and target heatmaps (the seed's regression loss)."""
     return F.mse_loss(_flat(pred).float(), _flat(target).float())
@@ -98,6 +123,7 @@ def weighted_cross_entropy(
 
 __all__ = [
     "KL_EPS",
+    "fixation_nll",
     "focal_loss",
     "hard_state_weights",
     "kl_loss",

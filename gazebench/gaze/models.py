@@ -122,6 +122,9 @@ class ResNetHeatmap(GazeModel):
         return torch.sigmoid(logits)
 
 
+DECODER_STRIDES = (4, 2)  # FastHeatmap's output strides
+
+
 class FastHeatmap(GazeModel):
     """A small encoder-decoder for CPU use inside the PPO loop.
 
@@ -130,32 +133,57 @@ class FastHeatmap(GazeModel):
     keeps localisation), fused by a 3x3 conv, reduced to one channel by a 1x1 conv, squashed
     by a sigmoid and resized bilinearly to the input's size. Target heatmaps are blurred
     fixations, smooth at stride 4, so predicting them there costs little accuracy.
+
+    `decoder_stride=2` adds one more U-Net step: the fused stride-4 features are upsampled to
+    the stride-2 map and added to a 1x1 projection of it, and the 1x1 output conv runs there;
+    its logits are resized to the input's size before the sigmoid. A density sharper than
+    stride 4 then fits: averaged into 4x4 cells, the kitchen observer's own density scores
+    0.850 AUC-Judd against its fixations, 0.856 at full resolution (docs/results/gaze). It
+    costs a 1x1 conv and a ReLU at stride 2 (about 10% more multiply-adds).
     """
 
     model_name, kind = "fast_heatmap", IMAGE_KIND
     min_resolution = 8
 
-    def __init__(self, resolution: int = 84, width: int = 16):
+    def __init__(self, resolution: int = 84, width: int = 16, decoder_stride: int = 4):
         super().__init__()
-        self.init_kwargs = {"resolution": resolution, "width": width}
-        self.resolution = resolution
+        if decoder_stride not in DECODER_STRIDES:
+            raise ConfigError(
+                f"gaze_model.decoder_stride={decoder_stride!r}: must be one of "
+                f"{', '.join(map(str, DECODER_STRIDES))}"
+            )
+        self.init_kwargs = {
+            "resolution": resolution,
+            "width": width,
+            "decoder_stride": decoder_stride,
+        }
+        self.resolution, self.decoder_stride = resolution, decoder_stride
         self.enc1 = nn.Sequential(nn.Conv2d(3, width, 3, stride=2, padding=1), nn.ReLU())
         self.enc2 = nn.Sequential(nn.Conv2d(width, 2 * width, 3, stride=2, padding=1), nn.ReLU())
         self.enc3 = nn.Sequential(
             nn.Conv2d(2 * width, 2 * width, 3, stride=2, padding=1), nn.ReLU()
         )
         self.fuse = nn.Sequential(nn.Conv2d(2 * width, width, 3, padding=1), nn.ReLU())
+        self.lateral = nn.Conv2d(width, width, 1) if decoder_stride == 2 else None
         self.out = _prior_bias_(nn.Conv2d(width, 1, 1))
 
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
         # channels_last lets oneDNN skip layout reorders: about 10% faster on one CPU thread.
         x = as_unit_float(rgb).contiguous(memory_format=torch.channels_last)
-        skip = self.enc2(self.enc1(x))
+        fine = self.enc1(x)
+        skip = self.enc2(fine)
         deep = self.enc3(skip)
         up = F.interpolate(deep, size=skip.shape[-2:], mode="bilinear", align_corners=False)
-        heat = torch.sigmoid(self.out(self.fuse(up + skip)))
-        # Sigmoid before resizing: 16x fewer pixels, and a bilinear blend stays in [0, 1].
-        return F.interpolate(heat, size=x.shape[-2:], mode="bilinear", align_corners=False)
+        fused = self.fuse(up + skip)
+        if self.lateral is None:
+            heat = torch.sigmoid(self.out(fused))
+            # Sigmoid before resizing: 16x fewer pixels, and a bilinear blend stays in [0, 1].
+            return F.interpolate(heat, size=x.shape[-2:], mode="bilinear", align_corners=False)
+        up = F.interpolate(fused, size=fine.shape[-2:], mode="bilinear", align_corners=False)
+        logits = self.out(F.relu(up + self.lateral(fine)))
+        # Logits resized, then squashed: the map keeps the sharpness of its stride-2 logits.
+        logits = F.interpolate(logits, size=x.shape[-2:], mode="bilinear", align_corners=False)
+        return torch.sigmoid(logits)
 
 
 # --- Atari gaze nets ------------------------------------------------------------------------

@@ -41,14 +41,14 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from gazebench.gaze.data.atari_cache import AtariHeadArrays
-from gazebench.gaze.losses import focal_loss, kl_loss, mse_heatmap_loss
+from gazebench.gaze.losses import fixation_nll, focal_loss, kl_loss, mse_heatmap_loss
 from gazebench.gaze.metrics import IOU_THRESHOLD, all_metrics
 from gazebench.gaze.models import GazeModel, TGaze
 from gazebench.runtime.metrics_log import MetricLogger
 from gazebench.runtime.numerics import optimizer_step
 from gazebench.runtime.seeding import rng_state, set_rng_state
 
-IMAGE_LOSSES = ("mse", "kl")
+IMAGE_LOSSES = ("mse", "kl", "nll")
 SMOTE_MODES = ("none", "feature", "temporal")
 # Metrics of all_metrics that mean something for probability maps of the Atari nets.
 ATARI_GAZE_METRICS = ("kl", "cc", "nss", "auc_judd", "sim", f"iou@{IOU_THRESHOLD:g}")
@@ -182,12 +182,17 @@ def _optimizer(model: GazeModel, settings: GazeTrainSettings, head_decay: float 
 # --- image heatmap models -------------------------------------------------------------------
 
 
-def image_loss(name: str) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
-    """The loss of an image heatmap model: MSE (the seed's) or KL of the maps as distributions."""
+def image_loss(
+    name: str,
+) -> Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]:
+    """The loss (pred, heatmap, fixation_map) of an image heatmap model: MSE of the maps (the
+    seed's), KL of the maps as distributions, or the fixations' negative log-likelihood."""
     if name == "mse":
-        return mse_heatmap_loss
+        return lambda pred, target, _fixations: mse_heatmap_loss(pred, target)
     if name == "kl":
-        return lambda pred, target: kl_loss(pred, target, pred_is="probs")
+        return lambda pred, target, _fixations: kl_loss(pred, target, pred_is="probs")
+    if name == "nll":
+        return lambda pred, _target, fixations: fixation_nll(pred, fixations, pred_is="probs")
     raise ValueError(f"loss must be one of {', '.join(IMAGE_LOSSES)}, got {name!r}")
 
 
@@ -208,7 +213,7 @@ def evaluate_image_model(
     for batch in loader:
         image, heatmap, fixations = (t.to(device, non_blocking=True) for t in batch)
         pred = model(image)
-        scores = {"loss": float(loss_fn(pred, heatmap))}
+        scores = {"loss": float(loss_fn(pred, heatmap, fixations))}
         scores.update(all_metrics(pred, heatmap, fixations))
         mean.add(scores, len(image))
         if sum(len(s[0]) for s in shown) < n_images:
@@ -262,14 +267,16 @@ def train_image_model(
         # train
         model.train()
         t0, total, seen = time.perf_counter(), 0.0, 0
-        for image, heatmap, _ in train_loader:
+        for image, heatmap, fixations in train_loader:
             if settings.hflip:  # a mirrored view with its mirrored fixations is as likely
                 flip = (torch.rand(len(image), generator=flips) < 0.5).view(-1, 1, 1, 1)
                 image = torch.where(flip, image.flip(-1), image)
                 heatmap = torch.where(flip, heatmap.flip(-1), heatmap)
+                fixations = torch.where(flip, fixations.flip(-1), fixations)
             image = image.to(settings.device, non_blocking=True)
             heatmap = heatmap.to(settings.device, non_blocking=True)
-            loss = loss_fn(model(image), heatmap)
+            fixations = fixations.to(settings.device, non_blocking=True)
+            loss = loss_fn(model(image), heatmap, fixations)
             step = f"epoch {epoch}, batch {seen // settings.batch_size + 1}"
             total += optimizer_step(optimizer, loss, model.parameters(), step) * len(image)
             seen += len(image)
