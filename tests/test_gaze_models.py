@@ -31,6 +31,12 @@ def _tgaze_inputs(n: int = 2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]
         pytest.param(lambda: ResNetHeatmap(resolution=64), 64, id="resnet_heatmap"),
         pytest.param(lambda: FastHeatmap(resolution=32, width=8), 32, id="fast_heatmap-32"),
         pytest.param(lambda: FastHeatmap(resolution=84), 84, id="fast_heatmap-84"),
+        pytest.param(
+            lambda: FastHeatmap(resolution=84, decoder_stride=2), 84, id="fast_heatmap-84-s2"
+        ),
+        pytest.param(
+            lambda: FastHeatmap(resolution=30, width=8, decoder_stride=2), 30, id="fast-30-s2"
+        ),
     ],
 )
 def test_image_models_give_a_unit_range_heatmap_at_input_size(model, resolution):
@@ -45,6 +51,32 @@ def test_image_models_give_a_unit_range_heatmap_at_input_size(model, resolution)
     # uint8 frames are scaled to [0, 1] the same way
     as_uint8 = (rgb * 255).round().to(torch.uint8)
     torch.testing.assert_close(net(as_uint8), net(as_uint8.float() / 255))
+
+
+def test_fast_heatmap_decoder_stride_2_is_sharper_and_checked():
+    # The stride-2 decoder's map can change from one pixel pair to the next; the stride-4 one
+    # is a bilinear blend of 4-pixel cells. A target of one bright row in four (variance
+    # 3/16) is beyond the stride-4 map: trained alike, it learns nothing; the finer map does.
+    torch.manual_seed(0)
+    rgb = torch.zeros(1, 3, 32, 32)
+    rgb[..., ::4, :] = 1.0  # stripes of period 4 rows, at the stride-4 map's Nyquist limit
+    target = rgb[:, :1].clone()
+    fits = {}
+    for stride in (4, 2):
+        torch.manual_seed(0)
+        net = FastHeatmap(resolution=32, width=8, decoder_stride=stride)
+        opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+        for _ in range(150):
+            loss = torch.nn.functional.mse_loss(net(rgb), target)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        fits[stride] = loss.item()
+    assert fits[4] > 0.95 * 3 / 16
+    assert fits[2] < 0.75 * fits[4]
+    assert FastHeatmap(decoder_stride=2).init_kwargs["decoder_stride"] == 2
+    with pytest.raises(ConfigError, match=r"gaze_model\.decoder_stride=3: must be one of 4, 2"):
+        FastHeatmap(decoder_stride=3)
 
 
 def test_resnet_heatmap_out_resolution_and_weights_field():
