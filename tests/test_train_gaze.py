@@ -175,6 +175,13 @@ def test_observer_ceiling_is_logged_beside_the_model_and_above_an_untrained_one(
     shifted = observer_ceiling(val, (density.roll(1, 0), expected.roll(1, 0)))
     assert shifted["ceiling_auc_judd"] < right["ceiling_auc_judd"] - 0.05
     assert shifted["ceiling_cc"] < right["ceiling_cc"] - 0.1
+    # The optimum of a map-matching loss (kl, mse) is the blurred map: its AUC-Judd is logged
+    # beside the density's, and is the density's own when the blurred map is the density.
+    # (Which is higher is the data's matter: at 84 px the blur costs 0.01, docs/results/gaze.)
+    assert rows[0]["eval/ceiling_auc_judd_blurred"] == right["ceiling_auc_judd_blurred"]
+    unblurred = observer_ceiling(val, (density, density))
+    assert unblurred["ceiling_auc_judd_blurred"] == pytest.approx(right["ceiling_auc_judd"])
+    assert shifted["ceiling_auc_judd_blurred"] < right["ceiling_auc_judd_blurred"] - 0.05
 
 
 def test_data_without_observer_maps_has_no_ceiling(tmp_path):

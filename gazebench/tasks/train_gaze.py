@@ -253,6 +253,9 @@ def _print_image_result(metrics: dict[str, float]) -> None:
     ceiling = " ".join(
         f"{k}={metrics[f'eval/ceiling_{k}']:.3f}" for k in shown if f"eval/ceiling_{k}" in metrics
     )
+    blurred = metrics.get("eval/ceiling_auc_judd_blurred")
+    if blurred is not None:  # the optimum of loss=kl / mse: the blurred maps' own AUC-Judd
+        ceiling += f" (of its blurred maps: auc_judd={blurred:.3f})"
     print(f"validation: {line}" + (f" | observer ceiling: {ceiling}" if ceiling else ""))
 
 

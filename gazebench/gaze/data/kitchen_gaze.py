@@ -47,6 +47,11 @@ OBSERVER_DIR = "observer"
 # its blurred form for those comparing maps with the blurred fixation maps.
 CEILING_FROM_DENSITY = ("nss", "auc_judd", "auc_borji")
 CEILING_FROM_EXPECTED_MAP = ("cc", "kl", "sim")
+# What a model trained to reproduce the blurred maps (loss=kl or mse) can reach at best: its
+# optimum is the expected map, whose AUC-Judd is below the density's (the blur spreads the
+# target's mass onto pixels around it). `ceiling_auc_judd_blurred`; loss=nll has the density
+# itself as its optimum.
+BLURRED_OPTIMUM = ("auc_judd",)
 _INDEX_HEADER = (
     "name",
     "split",
@@ -263,7 +268,8 @@ def observer_ceiling(
 ) -> dict[str, float]:
     """The synthetic observer's own maps scored against its sampled fixations, as a model is
     scored (`all_metrics`, the same batches and so the same sAUC negatives): keys
-    `ceiling_<metric>` for the metrics of CEILING_FROM_DENSITY and CEILING_FROM_EXPECTED_MAP.
+    `ceiling_<metric>` for the metrics of CEILING_FROM_DENSITY and CEILING_FROM_EXPECTED_MAP,
+    and `ceiling_<metric>_blurred` (BLURRED_OPTIMUM: the best a map-matching loss can do).
     `maps` defaults to `read_observer_maps(dataset)`; without observer maps, {}."""
     maps = read_observer_maps(dataset) if maps is None else maps
     if maps is None:
@@ -285,17 +291,21 @@ def observer_ceiling(
                 for k, v in all_metrics(density[batch], heatmaps, fixations).items()
                 if k in CEILING_FROM_DENSITY
             },
-            **{
-                k: v
-                for k, v in all_metrics(expected[batch], heatmaps, fixations).items()
-                if k in CEILING_FROM_EXPECTED_MAP
-            },
         }
+        for k, v in all_metrics(expected[batch], heatmaps, fixations).items():
+            if k in CEILING_FROM_EXPECTED_MAP:
+                scores[k] = v
+            if k in BLURRED_OPTIMUM:
+                scores[f"{k}_blurred"] = v
         for k, v in scores.items():  # batch means weighted by batch size, as validation does
             if math.isfinite(v):
                 sums[k] = sums.get(k, 0.0) + v * len(idx)
                 counts[k] = counts.get(k, 0) + len(idx)
-    keys = (*CEILING_FROM_DENSITY, *CEILING_FROM_EXPECTED_MAP)
+    keys = (
+        *CEILING_FROM_DENSITY,
+        *CEILING_FROM_EXPECTED_MAP,
+        *(f"{k}_blurred" for k in BLURRED_OPTIMUM),
+    )
     return {f"ceiling_{k}": sums[k] / counts[k] if counts.get(k) else math.nan for k in keys}
 
 
