@@ -1,7 +1,9 @@
 """Train vs held-out AUC-Judd of a train-gaze run, the effect of mixing a centre prior (the
 training set's mean map) or each view's Itti-Koch saliency (one of the synthetic observer's
-own components) into its predictions or blurring them, and where the held-out gap to
-the observer's ceiling lies: views with the target in sight and views without it
+own components) into its predictions or blurring them, where the held-out gap to
+the observer's ceiling lies (views with the target in sight and views without it), and what
+the observer's own density scores when coarsened or blurred: the most a model that predicts
+at that stride, or one trained on maps of that blur (loss=kl, mse), could reach
 (docs/results/gaze).
 
     python scripts/gaze_prior_check.py runs/train-gaze/<run>   # a run that wrote kitchen_gaze/
@@ -16,6 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from gazebench.gaze.data.kitchen_gaze import read_observer_maps
 from gazebench.gaze.data.salicon import SaliconDataset
@@ -85,6 +88,21 @@ def main() -> None:
         visible = {r["name"]: float(r["target_visible_fraction"]) > 0 for r in csv.DictReader(f)}
     seen = np.array([visible[p.stem] for p in val.image_paths])
     ours, ceiling = auc_judd(pv, fv).numpy(), auc_judd(maps[0][:, 0].float(), fv).numpy()
+    density = maps[0].float()
+    print(f"the observer's density, val AUC-Judd: {np.nanmean(ceiling):.3f}")
+    for stride in (2, 4, 8):  # averaged into stride x stride cells, resized back bilinearly
+        coarse = F.interpolate(
+            F.avg_pool2d(density, stride),
+            size=density.shape[-2:],
+            mode="bilinear",
+            align_corners=False,
+        )[:, 0]
+        print(f"  averaged at stride {stride}: {np.nanmean(auc_judd(coarse, fv)):.3f}")
+    for sigma in (1.0, 2.0, 3.0):
+        blurred = torch.from_numpy(
+            np.stack([cv2.GaussianBlur(m, (0, 0), sigma) for m in density[:, 0].numpy()])
+        )
+        print(f"  blurred, sigma {sigma:g} px: {np.nanmean(auc_judd(blurred, fv)):.3f}")
     print("views               n  val_auc_judd  observer_ceiling")
     for name, rows in (("target in view", seen), ("target not in view", ~seen)):
         print(
