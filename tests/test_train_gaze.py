@@ -16,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 from gazebench.gaze.data.atari_synth import write_atari_head_synth
 from gazebench.gaze.data.kitchen_gaze import observer_ceiling, read_observer_maps
 from gazebench.gaze.data.salicon import SaliconDataset, write_salicon_sample
+from gazebench.gaze.losses import fixation_nll
 from gazebench.gaze.models import FastHeatmap, TGaze, from_checkpoint
 from gazebench.gaze.train import (
     atari_inputs,
@@ -202,6 +203,29 @@ def test_kl_loss_for_image_models(gaze_cfg, capsys):
     assert f"cc={metrics['eval/ceiling_cc']:.3f}" in ceiling_part
 
 
+def test_nll_loss_for_image_models_is_the_fixations_log_likelihood(gaze_cfg, tmp_path):
+    cfg = gaze_cfg(
+        ["loss=nll", "gaze_train.epochs=12", "dataset.generate.n=6", "gaze_model.decoder_stride=2"]
+    )
+    train_gaze.validate(cfg)
+    metrics = train_gaze.run(cfg)
+    run_dir = Path(cfg.paths.output_dir)
+    model = from_checkpoint(run_dir / "gaze.pt", kind="image")
+    assert isinstance(model, FastHeatmap) and model.decoder_stride == 2
+    # eval/loss is the validation fixations' NLL under the saved model's maps (nats per
+    # fixation), below that of a uniform map, log(H * W).
+    val = SaliconDataset(run_dir / "kitchen_gaze", "val", resolution=32, sigma_px=19.0)
+    images, _, fixations = (
+        torch.stack(t) for t in zip(*(val[i] for i in range(len(val))), strict=True)
+    )
+    with torch.no_grad():
+        want = fixation_nll(model.eval()(images), fixations)
+    assert metrics["eval/loss"] == pytest.approx(float(want), rel=1e-4)
+    assert metrics["eval/loss"] < math.log(32 * 32)
+    rows = read_metrics(run_dir / "metrics.jsonl")
+    assert rows[-1]["eval/loss"] < rows[0]["eval/loss"] - 0.05  # epoch 0: the untrained model
+
+
 # -- Atari models -----------------------------------------------------------------------------
 @pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
 def test_tiny_tgaze_run_loss_falls(tgaze_run):
@@ -378,6 +402,7 @@ def test_model_dataset_mismatch_names_both(gaze_cfg, overrides, needles):
     ("overrides", "needle"),
     [
         (["loss=huber"], "loss='huber'"),
+        (["gaze_model.decoder_stride=3"], "gaze_model.decoder_stride=3: must be one of 4, 2"),
         (["gaze_model=tgaze", "dataset=atari_head", "loss=mse"], "loss=mse"),
         (["smote=feature"], "smote=feature"),
         (["gaze_model=agil", "dataset=atari_head", "smote=temporal"], "smote=temporal"),

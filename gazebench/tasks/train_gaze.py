@@ -29,7 +29,15 @@ from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gazebench.gaze.data import DatasetError
-from gazebench.gaze.models import ATARI_KIND, GAZE_MODELS, IMAGE_KIND, GazeModel, to_checkpoint
+from gazebench.gaze.models import (
+    ATARI_KIND,
+    DECODER_STRIDES,
+    GAZE_MODELS,
+    IMAGE_KIND,
+    FastHeatmap,
+    GazeModel,
+    to_checkpoint,
+)
 from gazebench.gaze.train import (
     IMAGE_LOSSES,
     SMOTE_MODES,
@@ -154,6 +162,8 @@ def validate(cfg: DictConfig) -> None:
     cls = _model_class(cfg)
     if cls.model_name != name:
         raise ConfigError(f"gaze_model.name={name!r}: gaze_model._target_ builds {cls.model_name}")
+    if issubclass(cls, FastHeatmap):
+        require_choice(cfg, "gaze_model.decoder_stride", DECODER_STRIDES)
     dataset = require_choice(cfg, "dataset.name", DATASET_KINDS)
     if cls.kind != DATASET_KINDS[dataset]:
         fits = [d for d, k in DATASET_KINDS.items() if k == cls.kind]
