@@ -29,6 +29,9 @@ def _tgaze_inputs(n: int = 2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]
     "model,resolution",
     [
         pytest.param(lambda: ResNetHeatmap(resolution=64), 64, id="resnet_heatmap"),
+        pytest.param(
+            lambda: ResNetHeatmap(resolution=84, decoder="unet"), 84, id="resnet_heatmap-unet"
+        ),
         pytest.param(lambda: FastHeatmap(resolution=32, width=8), 32, id="fast_heatmap-32"),
         pytest.param(lambda: FastHeatmap(resolution=84), 84, id="fast_heatmap-84"),
         pytest.param(
@@ -83,6 +86,8 @@ def test_resnet_heatmap_out_resolution_and_weights_field():
     torch.manual_seed(0)
     net = ResNetHeatmap(resolution=64, out_resolution=16).eval()
     assert net(_rand(1, 3, 64, 64)).shape == (1, 1, 16, 16)
+    with pytest.raises(ConfigError, match=r"gaze_model\.decoder='fpn': must be one of plain, unet"):
+        ResNetHeatmap(resolution=64, decoder="fpn")
     with pytest.raises(ConfigError, match=r"model\.weights=/no/such/weights\.pt"):
         ResNetHeatmap(resolution=64, weights="/no/such/weights.pt")
 

@@ -403,6 +403,10 @@ def test_model_dataset_mismatch_names_both(gaze_cfg, overrides, needles):
     [
         (["loss=huber"], "loss='huber'"),
         (["gaze_model.decoder_stride=3"], "gaze_model.decoder_stride=3: must be one of 4, 2"),
+        (
+            ["gaze_model=resnet_heatmap", "gaze_model.decoder=fpn"],
+            "gaze_model.decoder='fpn': must be one of plain, unet",
+        ),
         (["gaze_model=tgaze", "dataset=atari_head", "loss=mse"], "loss=mse"),
         (["smote=feature"], "smote=feature"),
         (["gaze_model=agil", "dataset=atari_head", "smote=temporal"], "smote=temporal"),

@@ -4,5 +4,6 @@ _target_: gazebench.gaze.models.ResNetHeatmap
 resolution: ${dataset.resolution}
 weights: null             # null (random init, offline) | a torchvision name such as IMAGENET1K_V1 | a state-dict file
 out_resolution: null      # null = the input's size
+decoder: plain            # plain (the seed's: stride 8) | unet (laterals from the stride-16, 8, 4 maps; ends at stride 4)
 name: resnet_heatmap
 default_loss: mse

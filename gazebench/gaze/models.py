@@ -69,6 +69,10 @@ class GazeModel(nn.Module):
 # --- image heatmap models -------------------------------------------------------------------
 
 
+DECODER_STRIDES = (4, 2)  # FastHeatmap's output strides
+RESNET_DECODERS = ("plain", "unet")  # ResNetHeatmap's heads
+
+
 class ResNetHeatmap(GazeModel):
     """The seed's gaze model: a ResNet18 backbone, a regression head, a sigmoid heatmap.
 
@@ -77,6 +81,11 @@ class ResNetHeatmap(GazeModel):
     `out_resolution` (default: the input's size) and a sigmoid. `weights`: None (random init),
     a torchvision weight name such as IMAGENET1K_V1, or a torchvision-ResNet18 state-dict file.
     The seed used 224 x 224.
+
+    `decoder="unet"` adds the backbone's stride-16, -8 and -4 maps to the head's upsampled ones
+    (1x1 lateral convs, as in a U-Net or FPN) and ends at stride 4, not 8: averaged into 8x8
+    cells the kitchen observer's density scores 0.832 AUC-Judd, into 4x4 0.850
+    (docs/results/gaze).
     """
 
     model_name, kind = "resnet_heatmap", IMAGE_KIND
@@ -87,21 +96,42 @@ class ResNetHeatmap(GazeModel):
         resolution: int = 224,
         weights: str | None = None,
         out_resolution: int | None = None,
+        decoder: str = "plain",
     ):
         super().__init__()
+        if decoder not in RESNET_DECODERS:
+            raise ConfigError(
+                f"gaze_model.decoder={decoder!r}: must be one of {', '.join(RESNET_DECODERS)}"
+            )
         # weights only seed the backbone; a checkpoint's state dict holds the trained ones.
         self.init_kwargs = {
             "resolution": resolution,
             "weights": None,
             "out_resolution": out_resolution,
+            "decoder": decoder,
         }
         self.resolution, self.out_resolution = resolution, out_resolution
+        self.decoder = decoder
         try:
             self.backbone = ResNetBackbone("resnet18", 3, resolution, weights=weights)
         except ConfigError as e:
             # The backbone names its own config field; here the value came from model.weights.
             raise ConfigError(str(e).replace("backbone.weights", "gaze_model.weights", 1)) from e
         channels = self.backbone.out_dim
+        if decoder == "unet":
+            self.head = None
+            stages = [channels // 2**k for k in range(4)]  # layer4 .. layer1: 512 .. 64
+            widths = (128, 64, 32, 32)
+            self.top = nn.Sequential(nn.Conv2d(stages[0], widths[0], 3, padding=1), nn.ReLU())
+            self.laterals = nn.ModuleList(
+                nn.Conv2d(c, w, 1) for c, w in zip(stages[1:], widths[:3], strict=True)
+            )
+            self.refine = nn.ModuleList(
+                nn.Sequential(nn.Conv2d(w, w_next, 3, padding=1), nn.ReLU())
+                for w, w_next in zip(widths[:3], widths[1:], strict=True)
+            )
+            self.out = _prior_bias_(nn.Conv2d(widths[3], 1, 1))
+            return
         self.head = nn.Sequential(
             nn.Conv2d(channels, 128, 3, padding=1),
             nn.ReLU(),
@@ -114,15 +144,26 @@ class ResNetHeatmap(GazeModel):
             _prior_bias_(nn.Conv2d(32, 1, 1)),
         )
 
+    def _unet_logits(self, x: torch.Tensor) -> torch.Tensor:
+        b = self.backbone
+        maps = [b.stem(b.normalise(x))]
+        for layer in b.layers:
+            maps.append(layer(maps[-1]))
+        d = self.top(maps[-1])
+        for lateral, refine, fmap in zip(self.laterals, self.refine, maps[3:0:-1], strict=True):
+            d = F.interpolate(d, size=fmap.shape[-2:], mode="bilinear", align_corners=False)
+            d = refine(d + lateral(fmap))
+        return self.out(d)
+
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
         x = as_unit_float(rgb)
-        logits = self.head(self.backbone.features(x))
+        if self.head is None:
+            logits = self._unet_logits(x)
+        else:
+            logits = self.head(self.backbone.features(x))
         size = (self.out_resolution,) * 2 if self.out_resolution else tuple(x.shape[-2:])
         logits = F.interpolate(logits, size=size, mode="bilinear", align_corners=False)
         return torch.sigmoid(logits)
-
-
-DECODER_STRIDES = (4, 2)  # FastHeatmap's output strides
 
 
 class FastHeatmap(GazeModel):

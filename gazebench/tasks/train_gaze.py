@@ -34,8 +34,10 @@ from gazebench.gaze.models import (
     DECODER_STRIDES,
     GAZE_MODELS,
     IMAGE_KIND,
+    RESNET_DECODERS,
     FastHeatmap,
     GazeModel,
+    ResNetHeatmap,
     to_checkpoint,
 )
 from gazebench.gaze.train import (
@@ -164,6 +166,8 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(f"gaze_model.name={name!r}: gaze_model._target_ builds {cls.model_name}")
     if issubclass(cls, FastHeatmap):
         require_choice(cfg, "gaze_model.decoder_stride", DECODER_STRIDES)
+    if issubclass(cls, ResNetHeatmap):
+        require_choice(cfg, "gaze_model.decoder", RESNET_DECODERS)
     dataset = require_choice(cfg, "dataset.name", DATASET_KINDS)
     if cls.kind != DATASET_KINDS[dataset]:
         fits = [d for d, k in DATASET_KINDS.items() if k == cls.kind]
