@@ -52,6 +52,24 @@ def test_kitchen_gaze_reads_back_through_the_salicon_loader(kitchen_set):
     assert summary["metrics"]["images"] == result["images"]
 
 
+def test_kitchen_gaze_keeps_the_observer_maps_of_val_unless_asked_for_all(kitchen_set, tmp_path):
+    from conftest import make_cfg
+
+    root, _ = kitchen_set
+    assert sorted(p.name for p in (root / "observer").iterdir()) == ["val"]
+    assert len(list((root / "observer" / "val").glob("*.npz"))) == 2
+    cfg = make_cfg("data", ["debug=tiny", *KITCHEN, "observer_maps=all"], tmp_path / "all")
+    data.validate(cfg)
+    data.run(cfg)
+    for split, n in (("train", 6), ("val", 2)):
+        assert len(list((tmp_path / "all" / "observer" / split).glob("*.npz"))) == n
+    # The val maps are the same either way: the ceiling does not depend on the choice.
+    name = "kitchen_val_000001.npz"
+    with np.load(root / "observer" / "val" / name) as a:
+        with np.load(tmp_path / "all" / "observer" / "val" / name) as b:
+            np.testing.assert_array_equal(a["density"], b["density"])
+
+
 def test_kitchen_gaze_uses_training_layouts_and_holds_val_layouts_out(kitchen_set):
     root, result = kitchen_set
     lo, hi = seed_range("train")
@@ -130,6 +148,10 @@ def test_preview_env_still_works(tiny_cfg):
         (["data", "kitchen-gaze", "near_target_fraction=-1"], "near_target_fraction"),
         (["data", "kitchen-gaze", "pitches_deg=[15]"], "pitches_deg"),
         (["data", "kitchen-gaze", "observer.n_fixations=0"], "observer.n_fixations=0"),
+        (
+            ["data", "kitchen-gaze", "observer_maps=train"],
+            "observer_maps='train': must be one of val, all",
+        ),
         (["data", "kitchen-gaze", "env.resolution=0"], "env.resolution"),
         (["data", "atari-head-synth", "game=Pong"], "game='Pong'"),
         (["data", "atari-head-synth", "trials=0"], "trials=0"),

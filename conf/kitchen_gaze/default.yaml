@@ -11,3 +11,4 @@ layouts: 8                # distinct training layouts; val images use their own 
 near_target_fraction: 0.5 # views from a success cell facing the target
 observers: 3              # simulated observers per image, each with its own rng stream
 pitches_deg: [-30, 0]     # pitches of the random views
+observer_maps: val        # val | all: the splits whose observer density maps are kept (the ceiling reads val's)

@@ -15,7 +15,9 @@ lists each image's layout seed, pose and visible target fraction.
 
 What no real dataset has is kept too: `observer/<split>/<name>.npz` holds the observer's own
 fixation density of the image (`density`, summing to 1) and the map its fixations give on
-average (`expected_map`, the density blurred as the maps are). `observer_ceiling` scores these
+average (`expected_map`, the density blurred as the maps are). Only the val split's by
+default (`observer_maps="val"`): they are what the ceiling reads, and at 56 kB a view at 84 px
+the train split's would be most of a large set's disk (`"all"` writes both). `observer_ceiling` scores these
 as a model against the sampled fixations: the inter-observer ceiling that a model trained on
 the set can approach but, beyond sampling luck, not beat.
 """
@@ -42,6 +44,7 @@ from gazebench.gaze.saliency import itti_koch_saliency_batch
 
 INDEX_FILE = "kitchen_gaze.csv"
 OBSERVER_DIR = "observer"
+OBSERVER_MAP_SPLITS = {"val": ("val",), "all": ("train", "val")}  # observer_maps= choices
 # The ceiling scores the observer's density in the form each metric rewards most (Kuemmerer et
 # al. 2018, "Saliency benchmarking made easy"): the density itself for the fixation metrics,
 # its blurred form for those comparing maps with the blurred fixation maps.
@@ -129,11 +132,13 @@ def write_kitchen_gaze(
     observers: int,
     pitches_deg: list[float],
     seed: int,
+    observer_maps: str = "val",
 ) -> KitchenGazeResult:
     """Render n views of KitchenSearch training layouts and write them with `observers`
     simulated observers each, in the SALICON layout under `out_dir`. Same arguments, same
     files. `env_kwargs` configure the env (resolution, fov_deg, target, complexity...);
-    its split and layout_seed are overridden (training layouts, several of them)."""
+    its split and layout_seed are overridden (training layouts, several of them).
+    `observer_maps`: the splits whose observer maps are written, "val" or "all"."""
     from gazebench.envs.kitchen import KitchenSearchEnv, seed_range
 
     root = Path(out_dir)
@@ -146,6 +151,10 @@ def write_kitchen_gaze(
         raise ValueError(f"near_target_fraction={near_target_fraction}: must be in [0, 1]")
     if not pitches_deg:
         raise ValueError("pitches_deg: must list at least one pitch")
+    if observer_maps not in OBSERVER_MAP_SPLITS:
+        raise ValueError(
+            f"observer_maps={observer_maps!r}: must be one of {', '.join(OBSERVER_MAP_SPLITS)}"
+        )
     counts = split_counts(n, val_fraction)
     lo, hi = seed_range("train")
     picked = np.random.default_rng([seed, _STREAM_LAYOUTS]).choice(
@@ -197,7 +206,8 @@ def write_kitchen_gaze(
                 write_salicon_sample(
                     root, split, name, rgb, fixations, np.round(fmap * 255).astype(np.uint8)
                 )
-                _write_observer_maps(root, split, name, density, observer.blur_sigma_px)
+                if split in OBSERVER_MAP_SPLITS[observer_maps]:
+                    _write_observer_maps(root, split, name, density, observer.blur_sigma_px)
                 fraction = float(info["visible_fraction"])
                 visible[split] += fraction > 0
                 cell, heading, pitch = pose
@@ -314,7 +324,7 @@ def validate_kitchen_gaze_config(cfg: Any, prefix: str = "") -> None:
     from omegaconf import OmegaConf
 
     from gazebench.runtime.errors import ConfigError
-    from gazebench.runtime.validate import require_int, require_number
+    from gazebench.runtime.validate import require_choice, require_int, require_number
 
     require_int(cfg, f"{prefix}n", minimum=2)
     require_number(
@@ -323,6 +333,7 @@ def validate_kitchen_gaze_config(cfg: Any, prefix: str = "") -> None:
     require_int(cfg, f"{prefix}layouts", minimum=1)
     require_number(cfg, f"{prefix}near_target_fraction", 0.0, 1.0)
     require_int(cfg, f"{prefix}observers", minimum=1)
+    require_choice(cfg, f"{prefix}observer_maps", OBSERVER_MAP_SPLITS)
     pitches = OmegaConf.select(cfg, f"{prefix}pitches_deg")
     from gazebench.envs.kitchen.layout import PITCH_LIMIT_DEG, PITCH_STEP_DEG
 
@@ -361,6 +372,7 @@ def kitchen_gaze_from_config(
         observers=int(section.observers),
         pitches_deg=[float(p) for p in section.pitches_deg],
         seed=int(seed),
+        observer_maps=str(section.get("observer_maps", "val")),
     )
 
 
