@@ -30,6 +30,7 @@ gaze_train:
   epochs: ${oc.select:gaze_model.default_epochs,10}  # the model may set its own (fast_heatmap: 60)
   batch_size: 32
   lr: 1.0e-3
+  lr_schedule: constant   # constant | cosine: decays lr towards 0 over gaze_train.epochs, set once an epoch
   weight_decay: 0.0       # L2 on all weights (the difficulty head has its own below)
   hflip: false            # image models: mirror each training image and its map with p = 0.5
   images: 4               # validation examples shown as frame | prediction | target

@@ -19,6 +19,7 @@ from gazebench.gaze.data.salicon import SaliconDataset, write_salicon_sample
 from gazebench.gaze.losses import fixation_nll
 from gazebench.gaze.models import FastHeatmap, TGaze, from_checkpoint
 from gazebench.gaze.train import (
+    GazeTrainSettings,
     atari_inputs,
     evaluate_image_model,
     smote_count,
@@ -403,6 +404,7 @@ def test_model_dataset_mismatch_names_both(gaze_cfg, overrides, needles):
     [
         (["loss=huber"], "loss='huber'"),
         (["gaze_model.decoder_stride=3"], "gaze_model.decoder_stride=3: must be one of 4, 2"),
+        (["gaze_train.lr_schedule=step"], "gaze_train.lr_schedule='step': must be one of"),
         (
             ["gaze_model=resnet_heatmap", "gaze_model.decoder=fpn"],
             "gaze_model.decoder='fpn': must be one of plain, unet",
@@ -538,6 +540,47 @@ def _resumed_equals_uninterrupted(make, overrides: list[str], epochs: int, stop:
 def test_an_image_run_resumed_from_an_epoch_checkpoint_equals_an_uninterrupted_one(gaze_cfg):
     # mirrored views draw from their own stream, and the shuffle from the loader's
     _resumed_equals_uninterrupted(gaze_cfg, ["gaze_train.hflip=true"], epochs=3, stop=1)
+
+
+def test_epoch_lr_by_hand():
+    from gazebench.gaze.train import epoch_lr
+
+    def settings(schedule):
+        return GazeTrainSettings(
+            epochs=4,
+            batch_size=1,
+            lr=1e-3,
+            weight_decay=0.0,
+            images=0,
+            seed=0,
+            lr_schedule=schedule,
+        )
+
+    assert [epoch_lr(settings("constant"), e) for e in (1, 4)] == [1e-3, 1e-3]
+    cosine = [epoch_lr(settings("cosine"), e) for e in (1, 2, 3, 4)]
+    want = [1e-3 * 0.5 * (1 + math.cos(math.pi * k / 4)) for k in range(4)]
+    assert cosine == pytest.approx(want) and cosine[0] == 1e-3 and cosine[2] == pytest.approx(5e-4)
+    with pytest.raises(ValueError, match="lr_schedule"):
+        epoch_lr(settings("step"), 1)
+
+
+def test_a_cosine_run_logs_its_rates_and_resumes_from_an_epoch_checkpoint_exactly(gaze_cfg):
+    # A run killed after epoch 1 goes on from checkpoints/epoch_001.pt with the same epochs:
+    # the cosine rates are a function of the epoch, so it ends bitwise where the full run does.
+    overrides = ["gaze_train.lr_schedule=cosine", "gaze_train.epochs=3", "train.keep_checkpoints=3"]
+    full, _, full_rows = _run(gaze_cfg(overrides, "full"))
+    assert [r["train/lr"] for r in full_rows[1:]] == pytest.approx(
+        [1e-3 * 0.5 * (1 + math.cos(math.pi * k / 3)) for k in range(3)]
+    )
+    epoch1 = full / "checkpoints" / "epoch_001.pt"
+    cont, _, cont_rows = _run(gaze_cfg([*overrides, f"resume={epoch1}"], "cont"))
+    a, b = _weights(full), _weights(cont)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+    def clean(rows):
+        return [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]
+
+    assert clean(cont_rows) == clean(full_rows)
 
 
 def test_a_tgaze_run_with_smote_resumes_exactly(tmp_path_factory, atari):

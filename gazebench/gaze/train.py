@@ -108,6 +108,7 @@ class GazeTrainSettings:
     seed: int
     device: torch.device = torch.device("cpu")  # where the model is; batches are moved there
     hflip: bool = False  # image models: mirror each training pair left-right with p = 0.5
+    lr_schedule: str = "constant"  # constant | cosine (LR_SCHEDULES)
 
 
 @dataclass(frozen=True)
@@ -177,6 +178,32 @@ def _optimizer(model: GazeModel, settings: GazeTrainSettings, head_decay: float 
     else:
         groups = [{"params": model.parameters(), "weight_decay": settings.weight_decay}]
     return torch.optim.Adam(groups, lr=settings.lr)
+
+
+LR_SCHEDULES = ("constant", "cosine")
+
+
+def epoch_lr(settings: GazeTrainSettings, epoch: int) -> float:
+    """The learning rate of 1-based `epoch`: gaze_train.lr throughout (constant), or cosine
+    decay from it at epoch 1 towards 0 after the last (Loshchilov & Hutter 2017, SGDR, without
+    restarts), set once an epoch. A function of the epoch alone, so a resumed run sets the
+    same rates as an uninterrupted one (extending gaze_train.epochs stretches the curve)."""
+    if settings.lr_schedule == "constant":
+        return settings.lr
+    if settings.lr_schedule == "cosine":
+        return settings.lr * 0.5 * (1.0 + math.cos(math.pi * (epoch - 1) / settings.epochs))
+    raise ValueError(
+        f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {settings.lr_schedule!r}"
+    )
+
+
+def _set_lr(optimizer: torch.optim.Optimizer, settings: GazeTrainSettings, epoch: int) -> float:
+    """Sets every group's rate to epoch_lr (the constant schedule leaves them as built)."""
+    lr = epoch_lr(settings, epoch)
+    if settings.lr_schedule != "constant":
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+    return lr
 
 
 # --- image heatmap models -------------------------------------------------------------------
@@ -264,6 +291,7 @@ def train_image_model(
     if resume is None:
         logger.log(0, metrics)
     for epoch in range(start + 1, settings.epochs + 1):
+        lr = _set_lr(optimizer, settings, epoch)
         # train
         model.train()
         t0, total, seen = time.perf_counter(), 0.0, 0
@@ -284,6 +312,7 @@ def train_image_model(
         # validate
         metrics = {
             "train/loss": total / max(seen, 1),
+            "train/lr": lr,
             "time/epoch_s": train_s,
             "time/samples_per_s": seen / max(train_s, 1e-9),
             **validate(epoch),
@@ -597,6 +626,7 @@ def train_atari_model(
     if resume is None:
         logger.log(0, metrics)
     for epoch in range(start + 1, settings.epochs + 1):
+        lr = _set_lr(optimizer, settings, epoch)
         t0 = time.perf_counter()
         # oversample hard states
         samples = real
@@ -663,6 +693,7 @@ def train_atari_model(
         train_s = time.perf_counter() - t0
         # validate
         metrics = {f"train/{k}": v for k, v in totals.means().items()}
+        metrics["train/lr"] = lr
         if diff is not None:
             metrics["train/hard_fraction"] = hard_seen / max(labels_seen, 1)
         metrics.update(

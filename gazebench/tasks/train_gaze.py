@@ -42,6 +42,7 @@ from gazebench.gaze.models import (
 )
 from gazebench.gaze.train import (
     IMAGE_LOSSES,
+    LR_SCHEDULES,
     SMOTE_MODES,
     AtariGazeData,
     DifficultySettings,
@@ -190,6 +191,7 @@ def validate(cfg: DictConfig) -> None:
             "oversample hard states for"
         )
     require_int(cfg, "gaze_train.epochs", minimum=1)
+    require_choice(cfg, "gaze_train.lr_schedule", LR_SCHEDULES)
     require_int(cfg, "gaze_train.batch_size", minimum=1)
     require_number(cfg, "gaze_train.lr", low=0.0, low_inclusive=False)
     require_number(cfg, "gaze_train.weight_decay", low=0.0)
@@ -376,6 +378,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         seed=int(cfg.seed),
         device=device,
         hflip=bool(cfg.gaze_train.get("hflip", False)),
+        lr_schedule=str(cfg.gaze_train.get("lr_schedule", "constant")),
     )
     config = OmegaConf.to_container(cfg, resolve=True)
     config.pop("paths", None)
