@@ -23,14 +23,16 @@ seed: 0
 # dir; the config must match that run's, except gaze_train.epochs (to extend it), checkpointing,
 # logging, threads and the device.
 resume: null
-loss: ${gaze_model.default_loss}  # image models: mse (the seed's) | kl; agil and tgaze: kl
+loss: ${gaze_model.default_loss}  # image models: mse (the seed's) | kl | nll; agil and tgaze: kl
 # tgaze: temporal (its default) | feature | none (see gazebench/gaze/train.py); others: none
 smote: ${oc.select:gaze_model.default_smote,none}
 gaze_train:
-  epochs: ${oc.select:gaze_model.default_epochs,10}  # the model may set its own (fast_heatmap: 60)
+  epochs: ${oc.select:gaze_model.default_epochs,10}  # the model may set its own (fast_heatmap: 20)
   batch_size: 32
   lr: 1.0e-3
-  lr_schedule: constant   # constant | cosine: decays lr towards 0 over gaze_train.epochs, set once an epoch
+  # constant | cosine: decays lr towards 0 over gaze_train.epochs, set once an epoch; the model
+  # may set its own
+  lr_schedule: ${oc.select:gaze_model.default_lr_schedule,constant}
   weight_decay: 0.0       # L2 on all weights (the difficulty head has its own below)
   hflip: false            # image models: mirror each training image and its map with p = 0.5
   images: 4               # validation examples shown as frame | prediction | target

@@ -66,6 +66,16 @@ class Step:
     script: list[str] | None = None  # a script run instead of commands (it writes its own files)
 
 
+# The fusion studies' gaze model: train-gaze's default before the sixteenth session (kl, 60
+# epochs, 1,000 views of 100 kitchens), which their committed tables used.
+FUSION_GAZE = (
+    "loss=kl",
+    "gaze_train.epochs=60",
+    "dataset.generate.n=1000",
+    "dataset.generate.layouts=100",
+)
+
+
 def _gaze(name: str, *overrides: str) -> Command:
     return Command(["train-gaze", f"name={name}", "train.threads=1", *overrides], "gaze", name)
 
@@ -101,17 +111,33 @@ POTENTIAL = (
 STEPS: dict[str, Step] = {
     "gaze": Step(
         "gaze",
-        0.4,
+        1.1,
         [
-            _gaze("default_kl"),
-            _gaze("old_default_mse", "loss=mse", "gaze_train.epochs=10", "dataset.generate.n=200"),
-            _gaze("kl_40_epochs", "gaze_train.epochs=40"),
+            _gaze("default"),  # nll, 20 epochs, 64,000 views: about 40 min on one core
+            _gaze("default_kl", *FUSION_GAZE),
+            # the 8-kitchen rows of the page (318ab82, 1d47b96)
+            _gaze(
+                "old_default_mse",
+                "loss=mse",
+                "gaze_train.epochs=10",
+                "dataset.generate.n=200",
+                "dataset.generate.layouts=8",
+            ),
+            _gaze(
+                "kl_40_epochs",
+                "loss=kl",
+                "gaze_train.epochs=40",
+                "dataset.generate.n=1000",
+                "dataset.generate.layouts=8",
+            ),
             _gaze(
                 "resnet_hflip",
                 "gaze_model=resnet_heatmap",
                 "loss=kl",
                 "gaze_train.epochs=20",
                 "gaze_train.hflip=true",
+                "dataset.generate.n=1000",
+                "dataset.generate.layouts=8",
             ),
         ],
     ),
@@ -140,7 +166,10 @@ STEPS: dict[str, Step] = {
             "2",
         ],
     ),
-    "fusion": Step("fusion", 0.5, [_gaze("demo", "experiment=demo"), _fusion_demo("", 0.5)]),
+    # the demo's gaze model as it was (loss=kl; the demo now trains with the default nll)
+    "fusion": Step(
+        "fusion", 0.5, [_gaze("demo", "experiment=demo", "loss=kl"), _fusion_demo("", 0.5)]
+    ),
     # the fusion grid again with the default train-gaze data (100 kitchens, 60 epochs) at 64 px,
     # at gaze reward 0.5 (3 seeds) and 0.05 (16 seeds); 0.45 h for the first ablate on a 2-core
     # AMD EPYC whose cores make test-slow shared. The committed r005 tables pool two ablate
@@ -150,7 +179,7 @@ STEPS: dict[str, Step] = {
         "fusion_gaze100",
         2.6,
         [
-            _gaze("default64", "env.resolution=64"),
+            _gaze("default64", "env.resolution=64", *FUSION_GAZE),
             _fusion_demo("_gaze100", 0.5),
             _fusion_demo("_gaze100_r005", 0.05, out="r005", seeds=16),
         ],
@@ -161,7 +190,7 @@ STEPS: dict[str, Step] = {
         "fusion_complexity",
         10.2,
         [
-            _gaze("default"),
+            _gaze("fusion_default", *FUSION_GAZE),
             # at the train-ppo defaults (the linear lr since e2798a1): linear_lr/. The tables
             # lower on the folder's page are the constant-lr record of df3b862 and 50556f3
             _ablate("fusion_complexity", "linear_lr", "ablation=fusion_complexity"),

@@ -149,8 +149,8 @@ def test_gaze_pt_rebuilds_the_trained_model_with_no_config(image_run):
     )
     from conftest import make_cfg
 
-    loss = make_cfg("train_gaze", ["debug=tiny"], run_dir).loss  # the model's default, kl
-    assert loss == "kl"
+    loss = make_cfg("train_gaze", ["debug=tiny"], run_dir).loss  # the model's default, nll
+    assert loss == "nll"
     metrics, _ = evaluate_image_model(model, torch.utils.data.DataLoader(val, batch_size=8), loss)
     assert metrics["eval/loss"] == pytest.approx(summary["metrics"]["eval/loss"], rel=1e-5)
 

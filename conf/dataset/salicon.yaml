@@ -12,7 +12,9 @@ sigma_px: 19.0            # fixation blur in pixels of the original image, where
 use_maps: true            # prefer maps/ where present
 # generate: the kitchen-gaze keys (conf/kitchen_gaze/default.yaml), used when root is null
 generate:
-  n: 1000                 # images, train + val (the `data kitchen-gaze` default is 200): 5x the
-                          # data lifts CC 0.46 -> 0.53 with kl (docs/results/gaze)
-  layouts: 100            # 80 train and 20 val kitchens (the `data kitchen-gaze` default: 8);
-                          # against 6 and 2, CC +0.05 on held-out kitchens, seeds 0-2 (docs/results/gaze)
+  # 64,000 images of 6,400 kitchens (51,200 training views of 5,120, the rest held out). The
+  # fixation NLL gains with the data: 0.822, 0.843, 0.846 AUC-Judd at 1,000 / 16,000 / 64,000
+  # views (seed 0; docs/results/gaze). About 5 min to write and 1.5 GB on disk (observer maps
+  # of val only); the `data kitchen-gaze` default is 200 images of 8 kitchens.
+  n: 64000
+  layouts: 6400

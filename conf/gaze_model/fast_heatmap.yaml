@@ -5,10 +5,12 @@ resolution: ${dataset.resolution}
 width: 16
 decoder_stride: 4         # 4 | 2: the output map's stride (2: one more U-Net step, sharper maps)
 name: fast_heatmap        # not a constructor argument: the model's name in runs and summaries
-# What `loss` and `gaze_train.epochs` default to for this model. kl with 60 epochs on 1000
-# generated images of 100 kitchens (conf/dataset/salicon.yaml): AUC-Judd 0.815, CC 0.593 on the
-# held-out kitchens (mean of seeds 0-2; 20 epochs: 0.807 / 0.559; 20 epochs on 8 kitchens, the
-# previous default: 0.803 / 0.505); the seed's mse with 10 epochs on 200: 0.748 / 0.293
+# What `loss`, `gaze_train.epochs` and `gaze_train.lr_schedule` default to for this model:
+# the fixation NLL (DeepGaze's objective) for 20 epochs on 64,000 generated views of 6,400
+# kitchens (conf/dataset/salicon.yaml). Seed 0: AUC-Judd 0.846, CC 0.680 on the held-out
+# kitchens (observer ceiling 0.864); with kl, 60 epochs and 1,000 views of 100, the previous
+# default: 0.815 / 0.593 (seeds 0-2); the seed's mse with 10 epochs on 200: 0.748 / 0.293
 # (docs/results/gaze).
-default_loss: kl
-default_epochs: 60
+default_loss: nll
+default_epochs: 20
+default_lr_schedule: constant

@@ -68,7 +68,13 @@ log = logging.getLogger(__name__)
 GAZE_FILE = "gaze.pt"
 DATASET_KINDS = {"salicon": IMAGE_KIND, "atari_head": ATARI_KIND}
 # Keys of a conf/model/*.yaml that describe the model rather than construct it.
-_MODEL_META_KEYS = ("name", "default_loss", "default_smote", "default_epochs")
+_MODEL_META_KEYS = (
+    "name",
+    "default_loss",
+    "default_smote",
+    "default_epochs",
+    "default_lr_schedule",
+)
 # The smallest input each model's convolutions accept: AGIL's encoder (8/4, 4/2, 3/1) needs 36
 # px; ResNet18 downsamples 32 times; FastHeatmap 8 times.
 _FLOW_CHANNELS = {"dxdy": 2, "magnitude": 1}
