@@ -206,7 +206,13 @@ def test_kl_loss_for_image_models(gaze_cfg, capsys):
 
 def test_nll_loss_for_image_models_is_the_fixations_log_likelihood(gaze_cfg, tmp_path):
     cfg = gaze_cfg(
-        ["loss=nll", "gaze_train.epochs=12", "dataset.generate.n=6", "gaze_model.decoder_stride=2"]
+        [
+            "loss=nll",
+            "gaze_train.epochs=12",
+            "dataset.generate.n=6",
+            "gaze_model.decoder_stride=2",
+            "gaze_train.lr_schedule=constant",
+        ]
     )
     train_gaze.validate(cfg)
     metrics = train_gaze.run(cfg)

@@ -26,7 +26,8 @@ dataset:
     layouts: 8
 gaze_train:
   epochs: 4
-# The demo's gaze model keeps the kl loss of before: with train-gaze's default nll its 4 epochs
+  lr_schedule: constant
+# The demo's gaze model keeps the kl loss and constant lr of before: with train-gaze's default nll its 4 epochs
 # on 192 views score the same (AUC-Judd 0.730 vs 0.734, CC 0.386 vs 0.393), but the PPO run
 # on it scored 0.32 against kl's 0.66 on the same 50 episodes (one seed each, Zen 5 EPYC; not
 # a measured difference between the losses, and the demo must show learning).

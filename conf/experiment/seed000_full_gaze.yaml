@@ -8,3 +8,9 @@ env:
   resolution: 224
 train:
   device: auto
+dataset:
+  generate:
+    # 1,000 views of 100 kitchens, train-gaze's default before the sixteenth session: its
+    # 64,000 views at 224 px would be about 15 GB of images and observer maps.
+    n: 1000
+    layouts: 100
