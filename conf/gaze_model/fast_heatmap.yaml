@@ -7,10 +7,10 @@ decoder_stride: 4         # 4 | 2: the output map's stride (2: one more U-Net st
 name: fast_heatmap        # not a constructor argument: the model's name in runs and summaries
 # What `loss`, `gaze_train.epochs` and `gaze_train.lr_schedule` default to for this model:
 # the fixation NLL (DeepGaze's objective) for 20 epochs with a cosine lr on 64,000 generated
-# views of 6,400 kitchens (conf/dataset/salicon.yaml): AUC-Judd 0.846 and 0.844, CC 0.68 on
-# the held-out kitchens of seeds 0 and 2 (observer ceiling 0.864; a constant lr: 0.846 on seed
-# 0); with kl, 60 epochs and 1,000 views of 100, the previous default: 0.815 / 0.593 (seeds
-# 0-2); the seed's mse with 10 epochs on 200: 0.748 / 0.293 (docs/results/gaze).
+# views of 6,400 kitchens (conf/dataset/salicon.yaml): AUC-Judd 0.845, CC 0.677 on the held-out
+# kitchens, mean of seeds 0-2 (observer ceiling 0.864; a constant lr: 0.846 on seed 0); with kl,
+# 60 epochs and 1,000 views of 100, the previous default: 0.815 / 0.593 (seeds 0-2); the seed's
+# mse with 10 epochs on 200: 0.748 / 0.293 (docs/results/gaze).
 default_loss: nll
 default_epochs: 20
 default_lr_schedule: cosine
