@@ -71,6 +71,7 @@ class Step:
 FUSION_GAZE = (
     "loss=kl",
     "gaze_train.epochs=60",
+    "gaze_train.lr_schedule=constant",
     "dataset.generate.n=1000",
     "dataset.generate.layouts=100",
 )
@@ -120,6 +121,7 @@ STEPS: dict[str, Step] = {
                 "old_default_mse",
                 "loss=mse",
                 "gaze_train.epochs=10",
+                "gaze_train.lr_schedule=constant",
                 "dataset.generate.n=200",
                 "dataset.generate.layouts=8",
             ),
@@ -127,6 +129,7 @@ STEPS: dict[str, Step] = {
                 "kl_40_epochs",
                 "loss=kl",
                 "gaze_train.epochs=40",
+                "gaze_train.lr_schedule=constant",
                 "dataset.generate.n=1000",
                 "dataset.generate.layouts=8",
             ),
@@ -135,6 +138,7 @@ STEPS: dict[str, Step] = {
                 "gaze_model=resnet_heatmap",
                 "loss=kl",
                 "gaze_train.epochs=20",
+                "gaze_train.lr_schedule=constant",
                 "gaze_train.hflip=true",
                 "dataset.generate.n=1000",
                 "dataset.generate.layouts=8",
