@@ -194,7 +194,7 @@ STEPS: dict[str, Step] = {
         "fusion_complexity",
         10.2,
         [
-            _gaze("fusion_default", *FUSION_GAZE),
+            _gaze("default", *FUSION_GAZE),
             # at the train-ppo defaults (the linear lr since e2798a1): linear_lr/. The tables
             # lower on the folder's page are the constant-lr record of df3b862 and 50556f3
             _ablate("fusion_complexity", "linear_lr", "ablation=fusion_complexity"),
