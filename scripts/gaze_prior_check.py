@@ -34,6 +34,11 @@ def _split(root: Path, split: str, resolution: int):
     return torch.stack(images), torch.stack(maps)[:, 0], torch.stack(fixations)[:, 0]
 
 
+def _blur(maps: torch.Tensor, sigma: float) -> torch.Tensor:
+    """(N, H, W) maps, each Gaussian-blurred by sigma pixels."""
+    return torch.from_numpy(np.stack([cv2.GaussianBlur(m, (0, 0), sigma) for m in maps.numpy()]))
+
+
 def _normalise(p: torch.Tensor) -> torch.Tensor:
     return p / p.sum(dim=(1, 2), keepdim=True).clamp_min(1e-12)
 
@@ -72,9 +77,7 @@ def main() -> None:
             f"  CC {float(cc(mv, hv).mean()):.3f}"
         )
     for sigma in (1.0, 2.0, 4.0):
-        blurred = torch.from_numpy(
-            np.stack([cv2.GaussianBlur(m, (0, 0), sigma) for m in pv.numpy()])
-        )
+        blurred = _blur(pv, sigma)
         print(
             f"blurred (sigma {sigma:g} px), val AUC-Judd: {np.nanmean(auc_judd(blurred, fv)):.3f}"
         )
@@ -99,9 +102,7 @@ def main() -> None:
         )[:, 0]
         print(f"  averaged at stride {stride}: {np.nanmean(auc_judd(coarse, fv)):.3f}")
     for sigma in (1.0, 2.0, 3.0):
-        blurred = torch.from_numpy(
-            np.stack([cv2.GaussianBlur(m, (0, 0), sigma) for m in density[:, 0].numpy()])
-        )
+        blurred = _blur(density[:, 0], sigma)
         print(f"  blurred, sigma {sigma:g} px: {np.nanmean(auc_judd(blurred, fv)):.3f}")
     print("views               n  val_auc_judd  observer_ceiling")
     for name, rows in (("target in view", seen), ("target not in view", ~seen)):

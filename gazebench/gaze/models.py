@@ -111,7 +111,6 @@ class ResNetHeatmap(GazeModel):
             "decoder": decoder,
         }
         self.resolution, self.out_resolution = resolution, out_resolution
-        self.decoder = decoder
         try:
             self.backbone = ResNetBackbone("resnet18", 3, resolution, weights=weights)
         except ConfigError as e:
@@ -180,7 +179,7 @@ class FastHeatmap(GazeModel):
     its logits are resized to the input's size before the sigmoid. A density sharper than
     stride 4 then fits: averaged into 4x4 cells, the kitchen observer's own density scores
     0.850 AUC-Judd against its fixations, 0.856 at full resolution (docs/results/gaze). It
-    costs a 1x1 conv and a ReLU at stride 2 (about 10% more multiply-adds).
+    costs a 1x1 conv and a ReLU at stride 2 (about 8% more multiply-adds).
     """
 
     model_name, kind = "fast_heatmap", IMAGE_KIND

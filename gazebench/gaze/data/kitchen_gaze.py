@@ -17,7 +17,8 @@ What no real dataset has is kept too: `observer/<split>/<name>.npz` holds the ob
 fixation density of the image (`density`, summing to 1) and the map its fixations give on
 average (`expected_map`, the density blurred as the maps are). Only the val split's by
 default (`observer_maps="val"`): they are what the ceiling reads, and at 56 kB a view at 84 px
-the train split's would be most of a large set's disk (`"all"` writes both). `observer_ceiling` scores these
+the train split's would be most of a large set's disk (`"all"` writes both).
+`observer_ceiling` scores these
 as a model against the sampled fixations: the inter-observer ceiling that a model trained on
 the set can approach but, beyond sampling luck, not beat.
 """
