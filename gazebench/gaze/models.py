@@ -71,6 +71,42 @@ class GazeModel(nn.Module):
 
 DECODER_STRIDES = (4, 2)  # FastHeatmap's output strides
 RESNET_DECODERS = ("plain", "unet")  # ResNetHeatmap's heads
+PRIORS = ("none", "learned")  # the image heatmap models' `prior`
+PRIOR_GRID = 16  # the learned prior's cells per side, resized to the output's size
+PRIOR_WEIGHT = 0.1  # its mixing weight at initialisation
+
+
+class LearnedPrior(nn.Module):
+    """An image-independent map mixed into a heatmap: `(1 - w) * heat + w * prior`.
+
+    A small fully convolutional net sees only a patch around each pixel, so it cannot draw a
+    map that depends on where in the frame a pixel is, such as the central fixation bias
+    (Tatler 2007): on a view of a blank wall the kitchen observer's density is a centred
+    Gaussian, FastHeatmap's map a flat square. DeepGaze adds a centre-bias log-density to its
+    readout for the same reason (Kummerer et al. 2016). Here the prior is a learned
+    PRIOR_GRID x PRIOR_GRID map (a sigmoid of free logits, flat at first), bilinearly resized
+    to the output's size, and w a learned weight (PRIOR_WEIGHT at first), so any fixed bias is
+    learned from the data rather than assumed. The mix is a mixture of densities, as the
+    observer's is, and stays in [0, 1].
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.logits = nn.Parameter(torch.zeros(1, 1, PRIOR_GRID, PRIOR_GRID))
+        self.mix = nn.Parameter(torch.tensor(math.log(PRIOR_WEIGHT / (1.0 - PRIOR_WEIGHT))))
+
+    def forward(self, heat: torch.Tensor) -> torch.Tensor:
+        prior = F.interpolate(
+            torch.sigmoid(self.logits), size=heat.shape[-2:], mode="bilinear", align_corners=False
+        )
+        w = torch.sigmoid(self.mix)
+        return (1.0 - w) * heat + w * prior.to(heat.dtype)
+
+
+def _make_prior(prior: str) -> LearnedPrior | None:
+    if prior not in PRIORS:
+        raise ConfigError(f"gaze_model.prior={prior!r}: must be one of {', '.join(PRIORS)}")
+    return LearnedPrior() if prior == "learned" else None
 
 
 class ResNetHeatmap(GazeModel):
@@ -97,8 +133,10 @@ class ResNetHeatmap(GazeModel):
         weights: str | None = None,
         out_resolution: int | None = None,
         decoder: str = "plain",
+        prior: str = "none",
     ):
         super().__init__()
+        self.prior = _make_prior(prior)
         if decoder not in RESNET_DECODERS:
             raise ConfigError(
                 f"gaze_model.decoder={decoder!r}: must be one of {', '.join(RESNET_DECODERS)}"
@@ -109,6 +147,7 @@ class ResNetHeatmap(GazeModel):
             "weights": None,
             "out_resolution": out_resolution,
             "decoder": decoder,
+            "prior": prior,
         }
         self.resolution, self.out_resolution = resolution, out_resolution
         try:
@@ -162,7 +201,8 @@ class ResNetHeatmap(GazeModel):
             logits = self.head(self.backbone.features(x))
         size = (self.out_resolution,) * 2 if self.out_resolution else tuple(x.shape[-2:])
         logits = F.interpolate(logits, size=size, mode="bilinear", align_corners=False)
-        return torch.sigmoid(logits)
+        heat = torch.sigmoid(logits)
+        return heat if self.prior is None else self.prior(heat)
 
 
 class FastHeatmap(GazeModel):
@@ -185,8 +225,11 @@ class FastHeatmap(GazeModel):
     model_name, kind = "fast_heatmap", IMAGE_KIND
     min_resolution = 8
 
-    def __init__(self, resolution: int = 84, width: int = 16, decoder_stride: int = 4):
+    def __init__(
+        self, resolution: int = 84, width: int = 16, decoder_stride: int = 4, prior: str = "none"
+    ):
         super().__init__()
+        self.prior = _make_prior(prior)
         if decoder_stride not in DECODER_STRIDES:
             raise ConfigError(
                 f"gaze_model.decoder_stride={decoder_stride!r}: must be one of "
@@ -196,6 +239,7 @@ class FastHeatmap(GazeModel):
             "resolution": resolution,
             "width": width,
             "decoder_stride": decoder_stride,
+            "prior": prior,
         }
         self.resolution, self.decoder_stride = resolution, decoder_stride
         self.enc1 = nn.Sequential(nn.Conv2d(3, width, 3, stride=2, padding=1), nn.ReLU())
@@ -218,12 +262,14 @@ class FastHeatmap(GazeModel):
         if self.lateral is None:
             heat = torch.sigmoid(self.out(fused))
             # Sigmoid before resizing: 16x fewer pixels, and a bilinear blend stays in [0, 1].
-            return F.interpolate(heat, size=x.shape[-2:], mode="bilinear", align_corners=False)
-        up = F.interpolate(fused, size=fine.shape[-2:], mode="bilinear", align_corners=False)
-        logits = self.out(F.relu(up + self.lateral(fine)))
-        # Logits resized, then squashed: the map keeps the sharpness of its stride-2 logits.
-        logits = F.interpolate(logits, size=x.shape[-2:], mode="bilinear", align_corners=False)
-        return torch.sigmoid(logits)
+            heat = F.interpolate(heat, size=x.shape[-2:], mode="bilinear", align_corners=False)
+        else:
+            up = F.interpolate(fused, size=fine.shape[-2:], mode="bilinear", align_corners=False)
+            logits = self.out(F.relu(up + self.lateral(fine)))
+            # Logits resized, then squashed: the map keeps the sharpness of its stride-2 logits.
+            logits = F.interpolate(logits, size=x.shape[-2:], mode="bilinear", align_corners=False)
+            heat = torch.sigmoid(logits)
+        return heat if self.prior is None else self.prior(heat)
 
 
 # --- Atari gaze nets ------------------------------------------------------------------------

@@ -34,6 +34,7 @@ from gazebench.gaze.models import (
     DECODER_STRIDES,
     GAZE_MODELS,
     IMAGE_KIND,
+    PRIORS,
     RESNET_DECODERS,
     FastHeatmap,
     GazeModel,
@@ -175,6 +176,8 @@ def validate(cfg: DictConfig) -> None:
         require_choice(cfg, "gaze_model.decoder_stride", DECODER_STRIDES)
     if issubclass(cls, ResNetHeatmap):
         require_choice(cfg, "gaze_model.decoder", RESNET_DECODERS)
+    if issubclass(cls, (FastHeatmap, ResNetHeatmap)):
+        require_choice(cfg, "gaze_model.prior", PRIORS)
     dataset = require_choice(cfg, "dataset.name", DATASET_KINDS)
     if cls.kind != DATASET_KINDS[dataset]:
         fits = [d for d, k in DATASET_KINDS.items() if k == cls.kind]
