@@ -5,10 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 
-from gazebench.gaze.losses import kl_loss
+from gazebench.gaze.losses import fixation_nll, kl_loss
 from gazebench.gaze.models import (
     AGILGazeNet,
     FastHeatmap,
+    LearnedPrior,
     ResNetHeatmap,
     TGaze,
     from_checkpoint,
@@ -19,6 +20,15 @@ from gazebench.runtime.errors import CheckpointError, ConfigError
 
 def _rand(*shape: int, seed: int = 0) -> torch.Tensor:
     return torch.rand(*shape, generator=torch.Generator().manual_seed(seed))
+
+
+def _with_random_prior(net: FastHeatmap | ResNetHeatmap) -> FastHeatmap | ResNetHeatmap:
+    """The model with its learned prior moved off its (flat, deterministic) initialisation."""
+    assert isinstance(net.prior, LearnedPrior)
+    with torch.no_grad():
+        net.prior.logits.copy_(_rand(*net.prior.logits.shape, seed=7) * 4 - 2)
+        net.prior.mix.fill_(0.3)
+    return net
 
 
 def _tgaze_inputs(n: int = 2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -39,6 +49,16 @@ def _tgaze_inputs(n: int = 2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]
         ),
         pytest.param(
             lambda: FastHeatmap(resolution=30, width=8, decoder_stride=2), 30, id="fast-30-s2"
+        ),
+        pytest.param(
+            lambda: _with_random_prior(FastHeatmap(resolution=30, width=8, prior="learned")),
+            30,
+            id="fast-30-prior",
+        ),
+        pytest.param(
+            lambda: _with_random_prior(ResNetHeatmap(resolution=64, prior="learned")),
+            64,
+            id="resnet-prior",
         ),
     ],
 )
@@ -80,6 +100,41 @@ def test_fast_heatmap_decoder_stride_2_is_sharper_and_checked():
     assert FastHeatmap(decoder_stride=2).init_kwargs["decoder_stride"] == 2
     with pytest.raises(ConfigError, match=r"gaze_model\.decoder_stride=3: must be one of 4, 2"):
         FastHeatmap(decoder_stride=3)
+
+
+def test_learned_prior_draws_the_centre_bias_a_conv_net_cannot():
+    # A view of a blank wall: every pixel looks the same, and the observer's density is its
+    # centre bias, a Gaussian. A fully convolutional net sees only a patch of grey at each
+    # pixel (and the zero padding near the border), so its map is flat inside; with a learned
+    # prior the map can take the Gaussian's shape. The fixation NLL with the density itself as
+    # fixation weights is the cross-entropy: its excess over the density's entropy is the
+    # distance left, 0 at the optimum.
+    r = 32
+    yy, xx = torch.meshgrid(torch.arange(r) + 0.5, torch.arange(r) + 0.5, indexing="ij")
+    centre = torch.exp(-((yy - r / 2) ** 2 + (xx - r / 2) ** 2) / (2 * (0.25 * r) ** 2))
+    density = (centre / centre.sum())[None, None]
+    entropy = float(-(density * density.log()).sum())
+    wall = torch.full((1, 3, r, r), 0.5)
+    excess = {}
+    for prior in ("none", "learned"):
+        torch.manual_seed(0)
+        net = FastHeatmap(resolution=r, width=8, prior=prior)
+        opt = torch.optim.Adam(net.parameters(), lr=3e-2)
+        for _ in range(150):
+            loss = fixation_nll(net(wall), density)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        excess[prior] = loss.item() - entropy
+    assert excess["none"] > 0.02
+    assert excess["learned"] < 0.2 * excess["none"]
+    assert FastHeatmap(prior="learned").init_kwargs["prior"] == "learned"
+    assert FastHeatmap().prior is None
+    for make in (FastHeatmap, lambda **kw: ResNetHeatmap(resolution=32, **kw)):
+        with pytest.raises(
+            ConfigError, match=r"gaze_model\.prior='centre': must be one of none, learned"
+        ):
+            make(prior="centre")
 
 
 def test_resnet_heatmap_out_resolution_and_weights_field():
@@ -171,6 +226,11 @@ MODELS = [
         lambda: FastHeatmap(resolution=32, width=8), lambda: (_rand(2, 3, 32, 32),), id="fast"
     ),
     pytest.param(lambda: ResNetHeatmap(resolution=32), lambda: (_rand(1, 3, 32, 32),), id="resnet"),
+    pytest.param(
+        lambda: _with_random_prior(FastHeatmap(resolution=32, width=8, prior="learned")),
+        lambda: (_rand(2, 3, 32, 32),),
+        id="fast-prior",
+    ),
     pytest.param(lambda: AGILGazeNet(dropout=0.2), lambda: (_rand(1, 4, 84, 84),), id="agil"),
     pytest.param(
         lambda: AGILGazeNet(flow_channels=2, saliency_channels=1),
