@@ -729,3 +729,12 @@ def test_the_prior_check_script_scores_its_mixes_on_the_runs_own_set(
         auc = float(ln.split("AUC-Judd:")[1].split()[0])
         assert 0.0 <= auc <= 1.0
     assert "Itti-Koch saliency alone" in out
+
+
+def test_default_image_model_is_what_the_default_train_gaze_builds(gaze_cfg):
+    # The bench times this model when no trained one fits: it must be the default's.
+    cfg = gaze_cfg(["dataset.resolution=48"])
+    built = train_gaze._build_model(cfg)
+    model = train_gaze.default_image_model(48)
+    assert type(model) is type(built) and model.init_kwargs == built.init_kwargs
+    assert model.init_kwargs["resolution"] == 48

@@ -26,10 +26,11 @@ from hydra import compose, initialize_config_dir
 import gazebench  # noqa: F401  (MUJOCO_GL, LP_NUM_THREADS)
 import gazebench.models.fusion as fusion
 from gazebench.bench.suites import minibatch_train_step, ppo_fps
-from gazebench.gaze.models import FastHeatmap, to_checkpoint
+from gazebench.gaze.models import to_checkpoint
 from gazebench.gaze.provider import resolve_gaze_checkpoint
 from gazebench.runtime.paths import CONF_DIR
 from gazebench.runtime.rundir import register_resolvers
+from gazebench.tasks.train_gaze import default_image_model
 
 
 def _weights_unused(self, rgb, gaze=None):
@@ -80,8 +81,8 @@ def main() -> None:
     try:
         gaze_pt = str(resolve_gaze_checkpoint(args.gaze, runs_dir="runs"))
     except Exception:
-        gaze_pt = str(tmp / "fast_heatmap.pt")
-        torch.save(to_checkpoint(FastHeatmap(resolution=84)), gaze_pt)
+        gaze_pt = str(tmp / "default_gaze_model.pt")
+        torch.save(to_checkpoint(default_image_model(84)), gaze_pt)
     register_resolvers()
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         plain = compose("bench", overrides=[f"paths.output_dir={tmp}"])

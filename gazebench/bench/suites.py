@@ -325,8 +325,9 @@ def train_once(
 
 def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     """Training frames/s with fusion=weighted gaze=learned vs fusion=none, same run."""
-    from gazebench.gaze.models import FastHeatmap, to_checkpoint
+    from gazebench.gaze.models import to_checkpoint
     from gazebench.gaze.provider import resolve_gaze_checkpoint
+    from gazebench.tasks.train_gaze import default_image_model
 
     frames = max(int(cfg.bench.frames), int(cfg.env.num_envs) * int(cfg.algo.rollout_steps))
     res = int(cfg.env.resolution)
@@ -344,10 +345,15 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
         if cfg.bench.gaze_checkpoint not in (None, "auto"):
             raise
     if gaze_pt is None:
-        # Speed does not depend on the weights: time the CPU default model, freshly initialised.
-        gaze_pt = str(run_dir / "fast_heatmap_random_init.pt")
-        torch.save(to_checkpoint(FastHeatmap(resolution=res)), gaze_pt)
-        note = f"FastHeatmap, random init (no {res}x{res} train-gaze run found; timing only)"
+        # Speed does not depend on the weights: time the default train-gaze model, freshly
+        # initialised.
+        model = default_image_model(res)
+        gaze_pt = str(run_dir / f"{model.model_name}_random_init.pt")
+        torch.save(to_checkpoint(model), gaze_pt)
+        note = (
+            f"the default train-gaze model ({model.model_name} {model.init_kwargs}), random init "
+            f"(no {res}x{res} train-gaze run found; timing only)"
+        )
     configs = {}
     for name, fusion, gaze in (
         ("none", "none", {"source": "none"}),

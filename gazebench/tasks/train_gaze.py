@@ -354,6 +354,17 @@ def _build_model(cfg: DictConfig) -> GazeModel:
         raise
 
 
+def default_image_model(resolution: int) -> GazeModel:
+    """The gaze model the default `train-gaze` trains (conf/train_gaze.yaml's gaze_model),
+    freshly initialised at `resolution`: what a bench times when no trained model fits."""
+    from gazebench.runtime.hydra_entry import composed_node
+
+    node = composed_node("train_gaze", "gaze_model", [f"dataset.resolution={int(resolution)}"])
+    return _build_model(
+        OmegaConf.create({"gaze_model": node, "dataset": {"resolution": resolution}})
+    )
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     run_dir = Path(cfg.paths.output_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
