@@ -66,9 +66,13 @@ class Step:
     script: list[str] | None = None  # a script run instead of commands (it writes its own files)
 
 
+# FastHeatmap's network before the seventeenth session (stride 4, no learned prior), which
+# every committed FastHeatmap row and table below was made with.
+OLD_FAST_NET = ("gaze_model.decoder_stride=4", "gaze_model.prior=none")
 # The fusion studies' gaze model: train-gaze's default before the sixteenth session (kl, 60
 # epochs, 1,000 views of 100 kitchens), which their committed tables used.
 FUSION_GAZE = (
+    *OLD_FAST_NET,
     "loss=kl",
     "gaze_train.epochs=60",
     "gaze_train.lr_schedule=constant",
@@ -119,6 +123,7 @@ STEPS: dict[str, Step] = {
             # the 8-kitchen rows of the page (318ab82, 1d47b96)
             _gaze(
                 "old_default_mse",
+                *OLD_FAST_NET,
                 "loss=mse",
                 "gaze_train.epochs=10",
                 "gaze_train.lr_schedule=constant",
@@ -127,6 +132,7 @@ STEPS: dict[str, Step] = {
             ),
             _gaze(
                 "kl_40_epochs",
+                *OLD_FAST_NET,
                 "loss=kl",
                 "gaze_train.epochs=40",
                 "gaze_train.lr_schedule=constant",

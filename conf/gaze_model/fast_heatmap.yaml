@@ -4,7 +4,7 @@ _target_: gazebench.gaze.models.FastHeatmap
 resolution: ${dataset.resolution}
 width: 16
 decoder_stride: 4         # 4 | 2: the output map's stride (2: one more U-Net step, sharper maps)
-prior: none               # none | learned: mix in a learned image-independent map (a centre bias)
+prior: none               # none | learned | gated: mix in a learned image-independent map (a centre bias); gated: its weight per image
 name: fast_heatmap        # not a constructor argument: the model's name in runs and summaries
 # What `loss`, `gaze_train.epochs` and `gaze_train.lr_schedule` default to for this model:
 # the fixation NLL (DeepGaze's objective) for 20 epochs with a cosine lr on 64,000 generated

@@ -71,7 +71,7 @@ class GazeModel(nn.Module):
 
 DECODER_STRIDES = (4, 2)  # FastHeatmap's output strides
 RESNET_DECODERS = ("plain", "unet")  # ResNetHeatmap's heads
-PRIORS = ("none", "learned")  # the image heatmap models' `prior`
+PRIORS = ("none", "learned", "gated")  # the image heatmap models' `prior`
 PRIOR_GRID = 16  # the learned prior's cells per side, resized to the output's size
 PRIOR_WEIGHT = 0.1  # its mixing weight at initialisation
 
@@ -88,25 +88,45 @@ class LearnedPrior(nn.Module):
     to the output's size, and w a learned weight (PRIOR_WEIGHT at first), so any fixed bias is
     learned from the data rather than assumed. The mix is a mixture of densities, as the
     observer's is, and stays in [0, 1].
+
+    `gate_channels` (prior="gated") makes w depend on the image: its logit gains a linear
+    function of the spatial mean and max of a feature map (zero at first). How much of the
+    observer's mass the centre bias takes is a property of the whole frame (with the target in
+    view its component takes 60% of the fixations; without it the rest are renormalised), which
+    a net that sees patches cannot know at any one pixel.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, gate_channels: int | None = None) -> None:
         super().__init__()
         self.logits = nn.Parameter(torch.zeros(1, 1, PRIOR_GRID, PRIOR_GRID))
         self.mix = nn.Parameter(torch.tensor(math.log(PRIOR_WEIGHT / (1.0 - PRIOR_WEIGHT))))
+        self.gate = None
+        if gate_channels is not None:
+            self.gate = nn.Linear(2 * gate_channels, 1)
+            nn.init.zeros_(self.gate.weight)
+            nn.init.zeros_(self.gate.bias)
 
-    def forward(self, heat: torch.Tensor) -> torch.Tensor:
+    def forward(self, heat: torch.Tensor, features: torch.Tensor | None = None) -> torch.Tensor:
         prior = F.interpolate(
             torch.sigmoid(self.logits), size=heat.shape[-2:], mode="bilinear", align_corners=False
         )
-        w = torch.sigmoid(self.mix)
+        mix = self.mix
+        if self.gate is not None:
+            if features is None:
+                raise ValueError("a gated prior needs the features its weight is computed from")
+            pooled = torch.cat([features.mean(dim=(2, 3)), features.amax(dim=(2, 3))], dim=1)
+            mix = mix + self.gate(pooled.float()).view(-1, 1, 1, 1)
+        w = torch.sigmoid(mix)
         return (1.0 - w) * heat + w * prior.to(heat.dtype)
 
 
-def _make_prior(prior: str) -> LearnedPrior | None:
+def _make_prior(prior: str, gate_channels: int) -> LearnedPrior | None:
+    """The model's prior: None, a LearnedPrior, or one gated by `gate_channels` features."""
     if prior not in PRIORS:
         raise ConfigError(f"gaze_model.prior={prior!r}: must be one of {', '.join(PRIORS)}")
-    return LearnedPrior() if prior == "learned" else None
+    if prior == "none":
+        return None
+    return LearnedPrior(gate_channels if prior == "gated" else None)
 
 
 class ResNetHeatmap(GazeModel):
@@ -136,7 +156,6 @@ class ResNetHeatmap(GazeModel):
         prior: str = "none",
     ):
         super().__init__()
-        self.prior = _make_prior(prior)
         if decoder not in RESNET_DECODERS:
             raise ConfigError(
                 f"gaze_model.decoder={decoder!r}: must be one of {', '.join(RESNET_DECODERS)}"
@@ -156,6 +175,7 @@ class ResNetHeatmap(GazeModel):
             # The backbone names its own config field; here the value came from model.weights.
             raise ConfigError(str(e).replace("backbone.weights", "gaze_model.weights", 1)) from e
         channels = self.backbone.out_dim
+        self.prior = _make_prior(prior, channels)  # a gate reads the last feature map
         if decoder == "unet":
             self.head = None
             stages = [channels // 2**k for k in range(4)]  # layer4 .. layer1: 512 .. 64
@@ -182,7 +202,8 @@ class ResNetHeatmap(GazeModel):
             _prior_bias_(nn.Conv2d(32, 1, 1)),
         )
 
-    def _unet_logits(self, x: torch.Tensor) -> torch.Tensor:
+    def _unet_logits(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The logits and the last (stride-32) feature map."""
         b = self.backbone
         maps = [b.stem(b.normalise(x))]
         for layer in b.layers:
@@ -191,18 +212,19 @@ class ResNetHeatmap(GazeModel):
         for lateral, refine, fmap in zip(self.laterals, self.refine, maps[3:0:-1], strict=True):
             d = F.interpolate(d, size=fmap.shape[-2:], mode="bilinear", align_corners=False)
             d = refine(d + lateral(fmap))
-        return self.out(d)
+        return self.out(d), maps[-1]
 
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
         x = as_unit_float(rgb)
         if self.head is None:
-            logits = self._unet_logits(x)
+            logits, features = self._unet_logits(x)
         else:
-            logits = self.head(self.backbone.features(x))
+            features = self.backbone.features(x)
+            logits = self.head(features)
         size = (self.out_resolution,) * 2 if self.out_resolution else tuple(x.shape[-2:])
         logits = F.interpolate(logits, size=size, mode="bilinear", align_corners=False)
         heat = torch.sigmoid(logits)
-        return heat if self.prior is None else self.prior(heat)
+        return heat if self.prior is None else self.prior(heat, features)
 
 
 class FastHeatmap(GazeModel):
@@ -229,7 +251,7 @@ class FastHeatmap(GazeModel):
         self, resolution: int = 84, width: int = 16, decoder_stride: int = 4, prior: str = "none"
     ):
         super().__init__()
-        self.prior = _make_prior(prior)
+        self.prior = _make_prior(prior, 2 * width)  # a gate reads the stride-8 features
         if decoder_stride not in DECODER_STRIDES:
             raise ConfigError(
                 f"gaze_model.decoder_stride={decoder_stride!r}: must be one of "
@@ -269,7 +291,7 @@ class FastHeatmap(GazeModel):
             # Logits resized, then squashed: the map keeps the sharpness of its stride-2 logits.
             logits = F.interpolate(logits, size=x.shape[-2:], mode="bilinear", align_corners=False)
             heat = torch.sigmoid(logits)
-        return heat if self.prior is None else self.prior(heat)
+        return heat if self.prior is None else self.prior(heat, deep)
 
 
 # --- Atari gaze nets ------------------------------------------------------------------------
