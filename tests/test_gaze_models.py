@@ -28,6 +28,8 @@ def _with_random_prior(net: FastHeatmap | ResNetHeatmap) -> FastHeatmap | ResNet
     with torch.no_grad():
         net.prior.logits.copy_(_rand(*net.prior.logits.shape, seed=7) * 4 - 2)
         net.prior.mix.fill_(0.3)
+        if net.prior.gate is not None:
+            net.prior.gate.weight.copy_(_rand(*net.prior.gate.weight.shape, seed=8) - 0.5)
     return net
 
 
@@ -59,6 +61,16 @@ def _tgaze_inputs(n: int = 2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]
             lambda: _with_random_prior(ResNetHeatmap(resolution=64, prior="learned")),
             64,
             id="resnet-prior",
+        ),
+        pytest.param(
+            lambda: _with_random_prior(FastHeatmap(resolution=30, width=8, prior="gated")),
+            30,
+            id="fast-30-gated",
+        ),
+        pytest.param(
+            lambda: _with_random_prior(ResNetHeatmap(resolution=64, decoder="unet", prior="gated")),
+            64,
+            id="resnet-unet-gated",
         ),
     ],
 )
@@ -132,9 +144,45 @@ def test_learned_prior_draws_the_centre_bias_a_conv_net_cannot():
     assert FastHeatmap().prior is None
     for make in (FastHeatmap, lambda **kw: ResNetHeatmap(resolution=32, **kw)):
         with pytest.raises(
-            ConfigError, match=r"gaze_model\.prior='centre': must be one of none, learned"
+            ConfigError, match=r"gaze_model\.prior='centre': must be one of none, learned, gated"
         ):
             make(prior="centre")
+
+
+def test_gated_prior_learns_a_mixing_weight_per_image():
+    # Two frames with the same content map (a patch) whose densities mix it with the centre
+    # bias in different proportions (0.9 / 0.1 and 0.1 / 0.9): a fixed weight can only
+    # compromise; a weight gated by features that tell the frames apart fits both. Only the
+    # prior is trained, on fixed heatmaps and features, so the test is of the gate alone.
+    r = 32
+    yy, xx = torch.meshgrid(torch.arange(r) + 0.5, torch.arange(r) + 0.5, indexing="ij")
+    centre = torch.exp(-((yy - r / 2) ** 2 + (xx - r / 2) ** 2) / (2 * (0.25 * r) ** 2))
+    centre = centre / centre.sum()
+    patch = torch.zeros(r, r)
+    patch[2:6, 2:6] = 1.0
+    heat = torch.stack([patch, patch])[:, None]
+    uniform = patch / patch.sum()
+    density = torch.stack([0.9 * uniform + 0.1 * centre, 0.1 * uniform + 0.9 * centre])[:, None]
+    entropy = float((-(density * density.log()).sum(dim=(1, 2, 3))).mean())
+    features = torch.zeros(2, 4, 2, 2)
+    features[1] = 1.0
+    excess = {}
+    for gate in (None, 4):
+        torch.manual_seed(0)
+        prior = LearnedPrior(gate)
+        if gate is not None:  # zero-initialised: the gated prior starts as the fixed one
+            torch.testing.assert_close(prior(heat, features), LearnedPrior()(heat))
+        opt = torch.optim.Adam(prior.parameters(), lr=5e-2)
+        for _ in range(300):
+            loss = fixation_nll(prior(heat, features), density)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        excess[gate] = loss.item() - entropy
+    assert excess[None] > 0.2
+    assert excess[4] < 0.01
+    with pytest.raises(ValueError, match="gated prior needs the features"):
+        LearnedPrior(4)(heat)
 
 
 def test_resnet_heatmap_out_resolution_and_weights_field():
@@ -230,6 +278,11 @@ MODELS = [
         lambda: _with_random_prior(FastHeatmap(resolution=32, width=8, prior="learned")),
         lambda: (_rand(2, 3, 32, 32),),
         id="fast-prior",
+    ),
+    pytest.param(
+        lambda: _with_random_prior(FastHeatmap(resolution=32, width=8, prior="gated")),
+        lambda: (_rand(2, 3, 32, 32),),
+        id="fast-gated",
     ),
     pytest.param(lambda: AGILGazeNet(dropout=0.2), lambda: (_rand(1, 4, 84, 84),), id="agil"),
     pytest.param(

@@ -410,10 +410,13 @@ def test_model_dataset_mismatch_names_both(gaze_cfg, overrides, needles):
     [
         (["loss=huber"], "loss='huber'"),
         (["gaze_model.decoder_stride=3"], "gaze_model.decoder_stride=3: must be one of 4, 2"),
-        (["gaze_model.prior=centre"], "gaze_model.prior='centre': must be one of none, learned"),
+        (
+            ["gaze_model.prior=centre"],
+            "gaze_model.prior='centre': must be one of none, learned, gated",
+        ),
         (
             ["gaze_model=resnet_heatmap", "gaze_model.prior=1"],
-            "gaze_model.prior=1: must be one of none, learned",
+            "gaze_model.prior=1: must be one of none, learned, gated",
         ),
         (["gaze_train.lr_schedule=step"], "gaze_train.lr_schedule='step': must be one of"),
         (
