@@ -190,11 +190,18 @@ def test_eval_of_the_export_plays_as_the_checkpoint(tiny_cfg, tmp_path, override
         assert results["onnx"][key] == results["pytorch"][key], key
 
 
-def test_a_gaze_model_exports_and_a_non_policy_onnx_is_refused_by_eval(tiny_cfg, tmp_path):
+@pytest.mark.parametrize(
+    "kwargs", [{}, {"decoder_stride": 2, "prior": "gated"}], ids=["stride4", "stride2-gated"]
+)
+def test_a_gaze_model_exports_and_a_non_policy_onnx_is_refused_by_eval(tiny_cfg, tmp_path, kwargs):
     gaze_run = tmp_path / "gaze_run"
     gaze_run.mkdir()
     torch.manual_seed(0)
-    model = FastHeatmap(resolution=32)
+    model = FastHeatmap(resolution=32, **kwargs)
+    if model.prior is not None:  # off its flat, zero-gated start, so the export is tested
+        with torch.no_grad():
+            model.prior.logits.normal_()
+            model.prior.gate.weight.normal_()
     torch.save(to_checkpoint(model), gaze_run / "gaze.pt")
     path, metrics = _export(tiny_cfg, gaze_run, "export_gaze")
     assert path.name == "gaze.onnx" and metrics["export/max_abs_diff"] <= 1e-4
