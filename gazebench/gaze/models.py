@@ -242,6 +242,11 @@ class FastHeatmap(GazeModel):
     stride 4 then fits: averaged into 4x4 cells, the kitchen observer's own density scores
     0.850 AUC-Judd against its fixations, 0.856 at full resolution (docs/results/gaze). It
     costs a 1x1 conv and a ReLU at stride 2 (about 8% more multiply-adds).
+
+    `prior="learned"` mixes in a LearnedPrior (the centre bias the convs cannot draw), "gated"
+    one whose weight the stride-8 features set per image. train-gaze's default since the
+    seventeenth session is `decoder_stride=2, prior="learned"` (conf/gaze_model/fast_heatmap.yaml);
+    the constructor's defaults are the network of before, which older checkpoints rebuild.
     """
 
     model_name, kind = "fast_heatmap", IMAGE_KIND
