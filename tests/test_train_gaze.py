@@ -410,6 +410,7 @@ def test_model_dataset_mismatch_names_both(gaze_cfg, overrides, needles):
     [
         (["loss=huber"], "loss='huber'"),
         (["gaze_model.decoder_stride=3"], "gaze_model.decoder_stride=3: must be one of 4, 2"),
+        (["gaze_model.width=0"], "gaze_model.width=0: must be an integer >= 1"),
         (
             ["gaze_model.prior=centre"],
             "gaze_model.prior='centre': must be one of none, learned, gated",

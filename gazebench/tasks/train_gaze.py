@@ -173,6 +173,7 @@ def validate(cfg: DictConfig) -> None:
     if cls.model_name != name:
         raise ConfigError(f"gaze_model.name={name!r}: gaze_model._target_ builds {cls.model_name}")
     if issubclass(cls, FastHeatmap):
+        require_int(cfg, "gaze_model.width", minimum=1)
         require_choice(cfg, "gaze_model.decoder_stride", DECODER_STRIDES)
     if issubclass(cls, ResNetHeatmap):
         require_choice(cfg, "gaze_model.decoder", RESNET_DECODERS)
