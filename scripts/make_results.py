@@ -66,9 +66,9 @@ class Step:
     script: list[str] | None = None  # a script run instead of commands (it writes its own files)
 
 
-# FastHeatmap's network before the seventeenth session (stride 4, no learned prior), which
+# FastHeatmap's network before the seventeenth session (width 16, stride 4, no prior), which
 # every committed FastHeatmap row and table below was made with.
-OLD_FAST_NET = ("gaze_model.decoder_stride=4", "gaze_model.prior=none")
+OLD_FAST_NET = ("gaze_model.width=16", "gaze_model.decoder_stride=4", "gaze_model.prior=none")
 # The fusion studies' gaze model: train-gaze's default before the sixteenth session (kl, 60
 # epochs, 1,000 views of 100 kitchens), which their committed tables used.
 FUSION_GAZE = (
@@ -116,9 +116,9 @@ POTENTIAL = (
 STEPS: dict[str, Step] = {
     "gaze": Step(
         "gaze",
-        1.1,
+        1.2,
         [
-            _gaze("default"),  # nll, 20 epochs, 64,000 views: about 40 min on one core
+            _gaze("default"),  # width 24, nll, 20 epochs, 64,000 views: about 45 min on one core
             _gaze("default_kl", *FUSION_GAZE),
             # the 8-kitchen rows of the page (318ab82, 1d47b96)
             _gaze(

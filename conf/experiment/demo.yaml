@@ -32,10 +32,11 @@ gaze_train:
 # on it scored 0.32 against kl's 0.66 on the same 50 episodes (one seed each, Zen 5 EPYC; not
 # a measured difference between the losses, and the demo must show learning).
 loss: kl
-# ... and its network: FastHeatmap at stride 4 without the learned prior, as the demo's
-# committed figures were made (train-gaze's default since the seventeenth session is stride 2
-# with the prior, for AUC-Judd on 64,000 views; 192 views teach neither).
+# ... and its network: FastHeatmap of width 16 at stride 4 without the learned prior, as the demo's
+# committed figures were made (train-gaze's default since the seventeenth session is width 24 at
+# stride 2 with the prior, for AUC-Judd on 64,000 views; 192 views teach none of it).
 gaze_model:
+  width: 16
   decoder_stride: 4
   prior: none
 train:

@@ -245,8 +245,9 @@ class FastHeatmap(GazeModel):
 
     `prior="learned"` mixes in a LearnedPrior (the centre bias the convs cannot draw), "gated"
     one whose weight the stride-8 features set per image. train-gaze's default since the
-    seventeenth session is `decoder_stride=2, prior="learned"` (conf/gaze_model/fast_heatmap.yaml);
-    the constructor's defaults are the network of before, which older checkpoints rebuild.
+    seventeenth session is `width=24, decoder_stride=2, prior="learned"`
+    (conf/gaze_model/fast_heatmap.yaml); the constructor's defaults are the network of before,
+    which older checkpoints rebuild.
     """
 
     model_name, kind = "fast_heatmap", IMAGE_KIND
