@@ -33,6 +33,13 @@ def _with_random_prior(net: FastHeatmap | ResNetHeatmap) -> FastHeatmap | ResNet
     return net
 
 
+def _centre_density(r: int) -> torch.Tensor:
+    """The kitchen observer's centre bias on an r x r frame: a Gaussian of sigma r / 4, sum 1."""
+    yy, xx = torch.meshgrid(torch.arange(r) + 0.5, torch.arange(r) + 0.5, indexing="ij")
+    centre = torch.exp(-((yy - r / 2) ** 2 + (xx - r / 2) ** 2) / (2 * (0.25 * r) ** 2))
+    return centre / centre.sum()
+
+
 def _tgaze_inputs(n: int = 2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     return _rand(n, 4, 84, 84), _rand(n, 2, 84, 84, seed=1) - 0.5, _rand(n, 1, 84, 84, seed=2)
 
@@ -122,9 +129,7 @@ def test_learned_prior_draws_the_centre_bias_a_conv_net_cannot():
     # fixation weights is the cross-entropy: its excess over the density's entropy is the
     # distance left, 0 at the optimum.
     r = 32
-    yy, xx = torch.meshgrid(torch.arange(r) + 0.5, torch.arange(r) + 0.5, indexing="ij")
-    centre = torch.exp(-((yy - r / 2) ** 2 + (xx - r / 2) ** 2) / (2 * (0.25 * r) ** 2))
-    density = (centre / centre.sum())[None, None]
+    density = _centre_density(r)[None, None]
     entropy = float(-(density * density.log()).sum())
     wall = torch.full((1, 3, r, r), 0.5)
     excess = {}
@@ -155,9 +160,7 @@ def test_gated_prior_learns_a_mixing_weight_per_image():
     # compromise; a weight gated by features that tell the frames apart fits both. Only the
     # prior is trained, on fixed heatmaps and features, so the test is of the gate alone.
     r = 32
-    yy, xx = torch.meshgrid(torch.arange(r) + 0.5, torch.arange(r) + 0.5, indexing="ij")
-    centre = torch.exp(-((yy - r / 2) ** 2 + (xx - r / 2) ** 2) / (2 * (0.25 * r) ** 2))
-    centre = centre / centre.sum()
+    centre = _centre_density(r)
     patch = torch.zeros(r, r)
     patch[2:6, 2:6] = 1.0
     heat = torch.stack([patch, patch])[:, None]

@@ -360,10 +360,9 @@ def default_image_model(resolution: int) -> GazeModel:
     freshly initialised at `resolution`: what a bench times when no trained model fits."""
     from gazebench.runtime.hydra_entry import composed_node
 
-    node = composed_node("train_gaze", "gaze_model", [f"dataset.resolution={int(resolution)}"])
-    return _build_model(
-        OmegaConf.create({"gaze_model": node, "dataset": {"resolution": resolution}})
-    )
+    overrides = [f"dataset.resolution={int(resolution)}"]
+    node = composed_node("train_gaze", "gaze_model", overrides, resolve=True)
+    return _build_model(OmegaConf.create({"gaze_model": node}))
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
