@@ -42,6 +42,11 @@ bc:
   patience: 5               # epochs without improvement; null: no early stopping
   min_delta: 0.0
   checkpoint_every_epochs: 1
+  # The frozen gaze net (agil, tagil) is run once over the train and val rows and its masks and
+  # P(hard) are reused every epoch (the same numbers, about 3x faster epochs on a CPU).
+  # auto: when they fit in 2 GiB (a full Atari-HEAD game at 84 px does not, and is computed
+  # per batch) | true | false.
+  cache_gaze: auto
 eval:
   rollouts: 0               # N > 0: game score of the cloned policy over N ALE episodes
   max_steps: 27000          # decisions per episode (108k frames at frameskip 4)

@@ -127,9 +127,52 @@ def test_patience_null_trains_every_epoch_and_keeps_the_best(cfg_for):
     assert summary["early_stopping"]["patience"] is None
 
 
+# -- the frozen gaze net's outputs, computed once a run ---------------------------------------
+def test_gaze_table_is_the_same_run_faster(cfg_for, shared):
+    # The table changes where the masks and P(hard) come from, not what they are: the same
+    # run with bc.cache_gaze=false (the net run every batch) trains to the same metrics.
+    base = ["imitation=tagil", f"gaze.checkpoint={shared / 'tgaze.pt'}", "bc.patience=null"]
+    cached_cfg = cfg_for(base, sub="cached")
+    plain_cfg = cfg_for([*base, "bc.cache_gaze=false"], sub="plain")
+    cached, plain = train_tagil.run(cached_cfg), train_tagil.run(plain_cfg)
+    for key in ("eval/accuracy", "eval/loss", "train/loss", "train/mean_weight"):
+        assert cached[key] == pytest.approx(plain[key], rel=1e-5, abs=1e-7), key
+    assert cached["eval/predicted_hard_fraction"] == plain["eval/predicted_hard_fraction"]
+    record = _summary(cached_cfg)["gaze_cache"]
+    data = _summary(cached_cfg)["data"]
+    assert record["rows"] == data["train_rows"] + data["val_rows"] and record["build_s"] > 0
+    assert _summary(plain_cfg)["gaze_cache"] is None
+
+
+def test_gaze_table_holds_what_the_net_gives_and_skips_its_inputs(cfg_for, shared):
+    cfg = cfg_for(["imitation=tagil", f"gaze.checkpoint={shared / 'tgaze.pt'}"])
+    train_tagil.validate(cfg)
+    gaze = train_tagil.load_gaze(cfg)
+    demos, _ = train_tagil.load_demos(cfg)
+    rows = demos.val_rows[:5]
+    direct = demos.batch(rows, motion=True)
+    expected = gaze(direct.frames, direct.flow, direct.saliency)
+    demos.gaze_table = bc.precompute_gaze(gaze, demos, batch_size=7)
+    cached = demos.batch(rows[::-1], motion=True)  # a batch sorts its rows
+    assert cached.flow is None and cached.saliency is None  # not read: the net does not run
+    assert torch.equal(cached.frames, direct.frames)
+    torch.testing.assert_close(cached.gaze.mask, expected.mask, rtol=1e-5, atol=1e-7)
+    torch.testing.assert_close(cached.gaze.p_hard, expected.p_hard, rtol=1e-5, atol=1e-7)
+    with pytest.raises(KeyError, match="rows outside the table"):
+        demos.gaze_table.lookup(np.array([len(demos.gaze_table.position)]))
+
+
+def test_gaze_cache_auto_computes_per_batch_above_its_limit(cfg_for, shared, monkeypatch):
+    monkeypatch.setattr(bc, "GAZE_CACHE_AUTO_BYTES", 1)
+    cfg = cfg_for(["imitation=agil", f"gaze.checkpoint={shared / 'agil.pt'}", "bc.epochs=1"])
+    train_tagil.run(cfg)
+    assert _summary(cfg)["gaze_cache"] is None
+
+
 @pytest.mark.parametrize(
     ("override", "needle"),
     [
+        ("bc.cache_gaze=sometimes", "bc.cache_gaze='sometimes': must be one of auto, true, false"),
         ("bc.patience=0", "bc.patience=0: must be an integer >= 1"),
         ("bc.patience=forty", "bc.patience='forty': must be an integer"),
         ("bc.monitor=f1", "bc.monitor='f1': must be one of loss, accuracy"),

@@ -33,7 +33,7 @@ from gazebench.gaze.data.atari_cache import AtariHeadArrays
 from gazebench.gaze.flow import farneback_flow, flow_features
 from gazebench.gaze.losses import hard_state_weights, weighted_cross_entropy
 from gazebench.gaze.saliency import itti_koch_saliency
-from gazebench.models.bc_policy import GazePredictor, ImitationPolicy
+from gazebench.models.bc_policy import GazeOutput, GazePredictor, ImitationPolicy
 from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import composer
 from gazebench.runtime.metrics_log import MetricLogger
@@ -53,12 +53,43 @@ class Batch:
     saliency: torch.Tensor | None  # (B, 1, R, R) float32
     action: torch.Tensor  # (B,) int64, the demonstrated action
     hard: torch.Tensor  # (B,) bool: reaction time > 60 ms (the label, not the prediction)
+    gaze: GazeOutput | None = None  # the frozen gaze net's outputs, when a GazeTable holds them
 
     def to(self, device: torch.device) -> Batch:
         def move(t: torch.Tensor | None) -> torch.Tensor | None:
             return None if t is None else t.to(device, non_blocking=True)
 
-        return Batch(*(move(getattr(self, f.name)) for f in fields(self)))
+        gaze = self.gaze
+        if gaze is not None:
+            gaze = GazeOutput(move(gaze.mask), move(gaze.p_hard))
+        tensors = (move(getattr(self, f.name)) for f in fields(self) if f.name != "gaze")
+        return Batch(*tensors, gaze=gaze)
+
+
+@dataclass
+class GazeTable:
+    """The frozen gaze net's outputs for the demonstration rows, computed once a run.
+
+    The gaze net does not change while a policy trains and runs in eval mode (no dropout), so
+    every epoch would otherwise recompute the same masks and P(hard): about two thirds of an
+    agil or tagil epoch on a CPU. Kept on the CPU; a batch takes its rows (`Demos.batch`).
+    """
+
+    position: np.ndarray  # (max row + 1,) int64: row -> index into `mask`; -1 where absent
+    mask: torch.Tensor  # (N, 1, R, R) float32 in [0, 1]
+    p_hard: torch.Tensor | None  # (N, 1) float32 from T-Gaze's difficulty head, else None
+    build_s: float = 0.0
+
+    @property
+    def nbytes(self) -> int:
+        extra = 0 if self.p_hard is None else self.p_hard.numel() * self.p_hard.element_size()
+        return self.mask.numel() * self.mask.element_size() + extra
+
+    def lookup(self, rows: np.ndarray) -> GazeOutput:
+        if rows.size and (rows.max() >= len(self.position) or (self.position[rows] < 0).any()):
+            raise KeyError("GazeTable: rows outside the table (it holds the train and val rows)")
+        index = torch.from_numpy(self.position[rows])
+        return GazeOutput(self.mask[index], None if self.p_hard is None else self.p_hard[index])
 
 
 class Demos:
@@ -78,14 +109,19 @@ class Demos:
         self.hard = arrays.hard() if hard_threshold_ms is None else arrays.hard(hard_threshold_ms)
         # where batches go (`train.device`: the policy's); the arrays stay memory-mapped on disk
         self.device = torch.device("cpu")
+        # the frozen gaze net's outputs for these rows (`precompute_gaze`), or None
+        self.gaze_table: GazeTable | None = None
 
     def batch(self, rows: np.ndarray, motion: bool) -> Batch:
+        """Rows' frames, actions and labels; flow and saliency with `motion` (the gaze net's
+        other inputs), unless the gaze table already holds the net's outputs for them."""
         # Sorted rows read the memory-mapped arrays front to back; the loss is a mean, so the
         # order within a batch does not matter.
         rows = np.sort(rows)
         a = self.arrays
         flow = saliency = None
-        if motion:
+        cached = None if self.gaze_table is None else self.gaze_table.lookup(rows)
+        if motion and cached is None:
             flow = torch.from_numpy(np.asarray(a.flow[rows], dtype=np.float32))
             saliency = torch.from_numpy(np.asarray(a.saliency[rows], dtype=np.float32)[:, None])
         batch = Batch(
@@ -94,8 +130,56 @@ class Demos:
             saliency=saliency,
             action=torch.from_numpy(np.asarray(a.action[rows], dtype=np.int64)),
             hard=torch.from_numpy(self.hard[rows]),
+            gaze=cached,
         )
         return batch if self.device.type == "cpu" else batch.to(self.device)
+
+
+# Where `bc.cache_gaze=auto` stops caching: a real Atari-HEAD game at 84 px (about 200k frames,
+# 5.6 GB of float32 masks) computes them per batch instead; the synthetic sets (a few thousand
+# frames, tens of MB) are cached.
+GAZE_CACHE_AUTO_BYTES = 2 << 30
+GAZE_CACHE_MODES = ("auto", True, False)
+
+
+def gaze_table_bytes(demos: Demos, resolution: int) -> int:
+    """What `precompute_gaze` would hold for the train and val rows (float32 masks)."""
+    return (len(demos.train_rows) + len(demos.val_rows)) * (resolution * resolution + 1) * 4
+
+
+def wants_gaze_table(mode: str | bool, demos: Demos, resolution: int) -> bool:
+    """`bc.cache_gaze`: True always caches, False never, "auto" up to GAZE_CACHE_AUTO_BYTES."""
+    if mode == "auto":
+        return gaze_table_bytes(demos, resolution) <= GAZE_CACHE_AUTO_BYTES
+    return bool(mode)
+
+
+@torch.no_grad()
+def precompute_gaze(gaze: GazePredictor, demos: Demos, batch_size: int) -> GazeTable:
+    """Run the frozen gaze net once over the train and val rows (see `GazeTable`)."""
+    t0 = time.perf_counter()
+    rows = np.unique(np.concatenate([demos.train_rows, demos.val_rows]))
+    if not rows.size:
+        raise ValueError("precompute_gaze: no train or val rows")
+    position = np.full(int(rows.max()) + 1, -1, dtype=np.int64)
+    position[rows] = np.arange(len(rows))
+    table, demos.gaze_table = demos.gaze_table, None  # read the arrays, not an older table
+    masks, hards = [], []
+    try:
+        for start in range(0, len(rows), batch_size):
+            batch = demos.batch(rows[start : start + batch_size], gaze.needs_motion)
+            out = gaze(batch.frames, batch.flow, batch.saliency)
+            masks.append(out.mask.float().cpu())
+            if out.p_hard is not None:
+                hards.append(out.p_hard.float().cpu())
+    finally:
+        demos.gaze_table = table
+    return GazeTable(
+        position=position,
+        mask=torch.cat(masks),
+        p_hard=torch.cat(hards) if hards else None,
+        build_s=time.perf_counter() - t0,
+    )
 
 
 # -- loss ------------------------------------------------------------------------------------
@@ -113,11 +197,13 @@ def forward(
     frames: torch.Tensor,
     flow: torch.Tensor | None = None,
     saliency: torch.Tensor | None = None,
+    cached: GazeOutput | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """Action logits and, with a T-Gaze, its P(hard) (B, 1); the gaze net stays frozen."""
+    """Action logits and, with a T-Gaze, its P(hard) (B, 1); the gaze net stays frozen.
+    `cached`: the net's outputs for these frames from a GazeTable, instead of running it."""
     if gaze is None:
         return policy(frames), None
-    out = gaze(frames, flow, saliency)
+    out = cached if cached is not None else gaze(frames, flow, saliency)
     return policy(frames, out.mask, out.p_hard), out.p_hard
 
 
@@ -160,7 +246,7 @@ def evaluate(
     ce_sum = 0.0
     for start in range(0, len(rows), batch_size):
         batch = demos.batch(rows[start : start + batch_size], motion)
-        logits, p_hard = forward(policy, gaze, batch.frames, batch.flow, batch.saliency)
+        logits, p_hard = forward(policy, gaze, batch.frames, batch.flow, batch.saliency, batch.gaze)
         hit = logits.argmax(dim=1) == batch.action
         ce_sum += float(F.cross_entropy(logits.float(), batch.action, reduction="sum"))
         n += len(hit)
@@ -223,7 +309,7 @@ def train_epoch(
     correct = hard = 0
     for start in range(0, len(order), batch_size):
         batch = demos.batch(order[start : start + batch_size], motion)
-        logits, p_hard = forward(policy, gaze, batch.frames, batch.flow, batch.saliency)
+        logits, p_hard = forward(policy, gaze, batch.frames, batch.flow, batch.saliency, batch.gaze)
         loss, weights = bc_loss(logits, batch.action, p_hard, hard_weight)
         step = (
             f"epoch {epoch}, batch {start // batch_size + 1}"
@@ -409,9 +495,12 @@ def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
     `params` holds `policy` (an imitation net: bc | agil | tagil, conf/imitation/),
     `batch_size`, `resolution`, `frames` (synthetic Atari-HEAD frames to write, untimed),
     `seconds` (the least time to measure), `threads` and `seed`. A step is what
-    `train_epoch` does per batch: gather stacks (and flow, saliency) from the memory-mapped
-    cache, run the frozen gaze net (an untrained AGIL net for agil, T-Gaze for tagil: the
-    weights do not change the cost), the policy's forward and backward, and Adam.
+    `train_epoch` does per batch: gather stacks from the memory-mapped cache, take the frozen
+    gaze net's outputs from the run's GazeTable (an untrained AGIL net for agil, T-Gaze for
+    tagil: the weights do not change the cost; `cache_gaze` false, or `bc.cache_gaze=false`
+    in a run, runs the net and reads flow and saliency every batch instead), the policy's
+    forward and backward, and Adam. The table's one-off build is outside the clock, as the
+    data cache's is; `precompute_gaze` records its time.
     """
     from gazebench.gaze.data.atari_cache import AtariPreprocessSettings, load_or_build_cache
     from gazebench.gaze.data.atari_head import AtariHeadDataset
@@ -448,6 +537,8 @@ def bench_tagil(params: DictConfig | Mapping[str, Any]) -> float:
             arrays = load_or_build_cache(ds, Path(tmp) / "cache", settings)
         rows = np.flatnonzero(np.asarray(arrays.valid))
         demos = Demos(arrays, rows, rows[:0])
+        if gaze is not None and bool(p.get("cache_gaze", True)):
+            demos.gaze_table = precompute_gaze(gaze, demos, batch_size)
         generator = torch.Generator().manual_seed(int(p.seed))
         hard_weight = float(policy_cfg.hard_weight)
         train_epoch(policy, gaze, demos, optimizer, batch_size, hard_weight, generator)  # warm-up
@@ -464,13 +555,19 @@ __all__ = [
     "BCState",
     "Batch",
     "Demos",
+    "GAZE_CACHE_AUTO_BYTES",
+    "GAZE_CACHE_MODES",
+    "GazeTable",
     "POLICY_MODES",
     "bc_loss",
     "bench_tagil",
     "evaluate",
     "forward",
     "gaze_requirement",
+    "gaze_table_bytes",
+    "precompute_gaze",
     "rollout_scores",
     "train",
     "train_epoch",
+    "wants_gaze_table",
 ]

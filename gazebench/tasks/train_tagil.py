@@ -50,6 +50,7 @@ _RESUME_FREE_KEYS = (
     "name",
     "bc.epochs",
     "bc.checkpoint_every_epochs",
+    "bc.cache_gaze",
     "train.keep_checkpoints",
     "train.threads",
     "train.tensorboard",
@@ -130,6 +131,11 @@ def validate(cfg: DictConfig) -> None:
         require_int(cfg, "bc.patience", minimum=1)
     require_number(cfg, "bc.min_delta", low=0.0)
     require_int(cfg, "bc.checkpoint_every_epochs", minimum=1)
+    if OmegaConf.select(cfg, "bc.cache_gaze") not in bc.GAZE_CACHE_MODES:
+        raise ConfigError(
+            f"bc.cache_gaze={OmegaConf.select(cfg, 'bc.cache_gaze')!r}: must be one of "
+            "auto, true, false"
+        )
     require_int(cfg, "train.keep_checkpoints", minimum=1)
     resolve_device(cfg.train.get("device"), "train.device")
     require_number(cfg, "bc.optimizer.lr", low=0.0, low_inclusive=False)
@@ -234,6 +240,28 @@ def load_demos(cfg: DictConfig) -> tuple[bc.Demos, dict[str, Any]]:
     return bc.Demos(arrays, train_rows, val_rows, threshold), info
 
 
+def _gaze_table(
+    cfg: DictConfig, gaze: GazePredictor | None, demos: bc.Demos, resolution: int
+) -> dict[str, Any] | None:
+    """Precompute the frozen gaze net's outputs when `bc.cache_gaze` asks (bc.GazeTable);
+    what summary.json records of it (None: no gaze net, or computed per batch)."""
+    if gaze is None:
+        return None
+    mode = cfg.bc.cache_gaze
+    if not bc.wants_gaze_table(mode, demos, resolution):
+        need = bc.gaze_table_bytes(demos, resolution) / 2**20
+        reason = "bc.cache_gaze=false" if mode is False else f"it would need {need:.0f} MiB"
+        log.info("gaze net outputs computed per batch (%s)", reason)
+        return None
+    demos.gaze_table = table = bc.precompute_gaze(gaze, demos, int(cfg.bc.batch_size))
+    rows = len(table.mask)
+    mib = table.nbytes / 2**20
+    log.info(
+        "gaze net outputs for %d rows precomputed in %.1f s (%.0f MiB)", rows, table.build_s, mib
+    )
+    return {"rows": rows, "mib": round(mib, 1), "build_s": round(table.build_s, 2)}
+
+
 def _load_resume(cfg: DictConfig) -> dict | None:
     # a run made before the imitation nets moved out of conf/policy/ recorded them as `policy`
     return Checkpointer.load_resume(
@@ -258,6 +286,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     demos, data_info = load_demos(cfg)
     demos.device = device
     resolution, frame_stack = int(cfg.dataset.resolution), int(cfg.dataset.frame_stack)
+    gaze_cache = _gaze_table(cfg, gaze, demos, resolution)
     policy = instantiate(cfg.imitation.net)(
         in_frames=frame_stack, resolution=resolution, n_actions=NUM_ALE_ACTIONS
     ).to(device)
@@ -368,6 +397,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         session_wall_s=time.perf_counter() - started,
         data=data_info,
         gaze_checkpoint=gaze_path,
+        gaze_cache=gaze_cache,
         resumed_from=str(cfg.resume) if cfg.resume else None,
         checkpoint=str(checkpoints.dir / LATEST),
         best_checkpoint=str(best_path),
