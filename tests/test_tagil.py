@@ -273,6 +273,19 @@ def test_gaze_stream_reads_frames_times_the_gaze_mask():
     assert bc_net.gaze_tower is None and bc_net(frames).shape == (2, 18)
 
 
+def test_policy_computes_the_agil_tagil_forward_in_any_memory_layout():
+    # The policy runs its towers channels_last (oneDNN's faster layout); the numbers are the
+    # plain NCHW forward's: AGIL's averaged streams, P(hard) after the flattened features.
+    torch.manual_seed(0)
+    net = ImitationPolicy(4, 48, 18, True, True, 32, 0.0)
+    frames = torch.randint(0, 256, (3, 4, 48, 48), dtype=torch.uint8)
+    mask, p_hard = torch.rand(3, 1, 48, 48), torch.rand(3, 1)
+    x = frames.float() / 255.0
+    features = 0.5 * (net.raw_tower(x) + net.gaze_tower(x * mask))
+    expected = net.head(torch.cat([features.flatten(1), p_hard], dim=1))
+    torch.testing.assert_close(net(frames, mask, p_hard), expected, rtol=1e-5, atol=1e-6)
+
+
 # -- resume -----------------------------------------------------------------------------------
 def test_resume_matches_uninterrupted_run(cfg_for):
     common = ["imitation.net.dropout=0.5"]  # dropout draws from the global RNG, which must resume

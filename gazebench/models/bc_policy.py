@@ -62,7 +62,8 @@ class ImitationPolicy(nn.Module):
         gaze: torch.Tensor | None = None,
         p_hard: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        x = as_unit_float(frames)
+        # channels_last: oneDNN's convolutions (their backward above all) skip layout reorders
+        x = as_unit_float(frames).contiguous(memory_format=torch.channels_last)
         features = self.raw_tower(x)
         if self.gaze_tower is not None:
             if gaze is None:
