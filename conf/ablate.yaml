@@ -22,6 +22,10 @@ ablate:
   # runs at a time, each in its own process with cores // jobs threads. 2 x 1 thread beat
   # 1 x 2 threads on 2 cores (python -m gazebench.bench.ablate_jobs measures it; re-measure yours)
   jobs: 2
+  # the order runs start in, within a study: cells (every seed of a cell, then the next cell) |
+  # seeds (every cell of seed 0, then of seed 1, ...: an ablation stopped part-way holds whole
+  # seeds of every cell). The runs' numbers do not change, so a resumption may change it.
+  order: cells
   # torch threads of each run (every command's own threads key); null = cores // jobs. Set it to
   # leave cores free on a shared machine: ablate.jobs=1 ablate.threads=1 uses one core.
   threads: null

@@ -275,6 +275,29 @@ def test_zero_jobs_exits_2(runs_dir, capsys, restore_argv):
     assert not _run_dirs(runs_dir)
 
 
+def test_bad_run_order_exits_2(runs_dir, capsys, restore_argv):
+    assert cli.main([*ARGS, "ablate.order=random"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert (
+        len(err.splitlines()) == 1 and "ablate.order='random': must be one of cells, seeds" in err
+    )
+    assert not _run_dirs(runs_dir)
+
+
+def test_run_order_seeds_starts_whole_seeds_and_keeps_the_numbers():
+    jobs = [
+        ablate.Job(k, "main", {"fov": fov}, seed, [], Path(str(k)))
+        for k, (fov, seed) in enumerate((f, s) for f in (30, 60, 90) for s in (0, 1))
+    ]
+    assert ablate.run_order(jobs, "cells") == jobs
+    seeds = ablate.run_order(jobs, "seeds")
+    assert [(j.seed, j.cell["fov"]) for j in seeds] == [
+        (0, 30), (0, 60), (0, 90), (1, 30), (1, 60), (1, 90)
+    ]  # fmt: skip
+    assert [j.index for j in seeds] == [0, 2, 4, 1, 3, 5]  # each run keeps its number and dir
+    assert sorted(j.index for j in seeds) == [j.index for j in jobs]
+
+
 def test_resume_of_another_presets_dir_exits_2(resumed, runs_dir, capsys, restore_argv):
     run_dir = resumed["run_dir"]
     record = (run_dir / ".hydra_resume" / "overrides.yaml").read_text()

@@ -180,6 +180,19 @@ def _jobs(name: str, study: DictConfig, cfg: DictConfig, start: int, run_dir: Pa
     return out
 
 
+ORDERS = ("cells", "seeds")
+
+
+def run_order(jobs: list[Job], order: str) -> list[Job]:
+    """The order a study's runs start in (`ablate.order`). Their numbers (and so their dirs and
+    a resumption) do not change with it. cells: cell by cell, every seed of a cell before the
+    next cell's; seeds: seed by seed, every cell of a seed before the next seed's, so that an
+    ablation stopped part-way holds whole seeds of every cell, which its tables can compare."""
+    if order == "cells":
+        return list(jobs)
+    return sorted(jobs, key=lambda j: (j.seed, j.index))
+
+
 def _all_jobs(cfg: DictConfig, run_dir: Path) -> list[tuple[str, DictConfig, list[Job]]]:
     out, start = [], 0
     for name, study in _studies(cfg.ablation):
@@ -357,6 +370,11 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(
             f"ablate.threads={per_job!r}: must be null (the cores shared between the jobs) "
             "or an integer >= 1 (torch threads of each run)"
+        )
+    order = OmegaConf.select(cfg, "ablate.order")
+    if order not in ORDERS:
+        raise ConfigError(
+            f"ablate.order={order!r}: must be one of {', '.join(ORDERS)} (the order runs start in)"
         )
     validate_launcher(cfg)
     if cfg.get("resume"):
@@ -575,7 +593,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                         *job.overrides,
                         f"{key}={_source_run(study, done, job.seed, source)}",
                     ]
-            todo = [j for j in jobs if not _finished(j.dir, j.evaluate)]
+            todo = run_order([j for j in jobs if not _finished(j.dir, j.evaluate)], opts.order)
             failures = _run_jobs(
                 todo,
                 lambda j, study=study: _prepare(j, study, cfg, compose, run_dir, threads, width),
