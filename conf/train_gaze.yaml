@@ -35,6 +35,9 @@ gaze_train:
   lr_schedule: ${oc.select:gaze_model.default_lr_schedule,constant}
   weight_decay: 0.0       # L2 on all weights (the difficulty head has its own below)
   hflip: false            # image models: mirror each training image and its map with p = 0.5
+  # Atari models (agil, tgaze): translate each training sample (frames, flow, saliency and gaze
+  # target together) by up to this many pixels, edges repeated (RAD / DrQ's random shift); 0: off
+  shift: 0
   images: 4               # validation examples shown as frame | prediction | target
 difficulty:               # tgaze's difficulty head (TAGIL)
   kl_weight: 0.3          # loss = 0.3*KL + 0.7*FL, TAGIL §3

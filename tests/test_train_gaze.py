@@ -606,6 +606,59 @@ def test_a_tgaze_run_with_smote_resumes_exactly(tmp_path_factory, atari):
     assert summary["smote"] == "temporal"  # its draws come from the resumed numpy stream
 
 
+def test_a_shifted_tgaze_run_resumes_exactly_and_shifts_its_training_inputs(
+    tmp_path_factory, atari
+):
+    def make(overrides, sub):
+        return _atari_cfg(tmp_path_factory, atari, ["gaze_model=tgaze", *overrides])
+
+    # the shifts draw from their own stream, saved in each epoch checkpoint
+    _resumed_equals_uninterrupted(make, ["gaze_train.shift=3"], epochs=3, stop=2)
+    plain, _, plain_rows = _run(make(["gaze_train.epochs=1"], "plain"))
+    shifted, _, shifted_rows = _run(make(["gaze_train.epochs=1", "gaze_train.shift=3"], "s"))
+    assert plain_rows[0] == shifted_rows[0]  # the same start (validation is never shifted)
+    assert plain_rows[1]["train/loss"] != shifted_rows[1]["train/loss"]
+
+
+def test_random_shift_moves_every_input_of_a_sample_together():
+    from gazebench.gaze.train import random_shift
+
+    g = torch.Generator().manual_seed(0)
+    base = torch.arange(2 * 12 * 12, dtype=torch.float32).view(2, 1, 12, 12)
+    x = {"frames": base.repeat(1, 4, 1, 1), "gaze": base.clone(), "flow": base.repeat(1, 2, 1, 1)}
+    assert random_shift(x, 0, g) is x
+    out = random_shift(x, 2, torch.Generator().manual_seed(0))
+    offsets = torch.randint(0, 5, (2, 2), generator=torch.Generator().manual_seed(0)).tolist()
+    padded = torch.nn.functional.pad(base, (2, 2, 2, 2), mode="replicate")
+    for i, (dy, dx) in enumerate(offsets):
+        want = padded[i, :, dy : dy + 12, dx : dx + 12]
+        for key, channels in (("frames", 4), ("gaze", 1), ("flow", 2)):
+            assert torch.equal(out[key][i], want.expand(channels, 12, 12)), key
+    assert out["frames"].shape == x["frames"].shape
+
+
+def test_shift_on_an_image_model_names_hflip(gaze_cfg):
+    with pytest.raises(ConfigError, match=r"gaze_train.shift=2: only the Atari gaze models"):
+        train_gaze.validate(gaze_cfg(["gaze_train.shift=2"], "x"))
+    with pytest.raises(ConfigError, match=r"gaze_train.shift=-1: must be an integer >= 0"):
+        train_gaze.validate(gaze_cfg(["gaze_train.shift=-1"], "y"))
+
+
+def test_a_run_recorded_before_a_key_existed_resumes(gaze_cfg):
+    # A run made before gaze_train.shift existed recorded no such key; it had shift 0 then.
+    part, _, _ = _run(gaze_cfg(["gaze_train.epochs=1"], "part"))
+    latest = part / "checkpoints" / "latest.pt"
+    state = torch.load(latest, weights_only=False)
+    del state["resume_config"]["gaze_train"]["shift"]
+    old = part / "checkpoints" / "old.pt"
+    torch.save(state, old)
+    train_gaze.validate(gaze_cfg(["gaze_train.epochs=2", f"resume={old}"], "cont"))
+    with pytest.raises(ConfigError, match=r"different config \(gaze_train.shift: 0 -> 2"):
+        train_gaze.validate(
+            gaze_cfg(["gaze_train.epochs=2", "gaze_train.shift=2", f"resume={old}"], "no")
+        )
+
+
 def test_resume_is_refused_for_another_config_or_a_finished_model(gaze_cfg):
     part, _, _ = _run(gaze_cfg(["gaze_train.epochs=1"], "part"))
     with pytest.raises(ConfigError, match=r"resume=.*different config \(gaze_train.lr"):

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch.utils.data import DataLoader, Dataset
 
 from gazebench.gaze.data.atari_cache import AtariHeadArrays
@@ -109,6 +110,7 @@ class GazeTrainSettings:
     device: torch.device = torch.device("cpu")  # where the model is; batches are moved there
     hflip: bool = False  # image models: mirror each training pair left-right with p = 0.5
     lr_schedule: str = "constant"  # constant | cosine (LR_SCHEDULES)
+    shift: int = 0  # Atari models: translate each training sample by up to this many pixels
 
 
 @dataclass(frozen=True)
@@ -385,6 +387,28 @@ def atari_inputs(
     return {k: torch.from_numpy(np.ascontiguousarray(v)).to(device) for k, v in x.items()}
 
 
+def random_shift(
+    x: dict[str, torch.Tensor], pad: int, generator: torch.Generator
+) -> dict[str, torch.Tensor]:
+    """Translate each sample by (dy, dx), each drawn uniformly from [-pad, pad], the same for
+    all its tensors (frames, flow, saliency and the gaze target move together), with the
+    border pixels repeated into the gap: the random shift of RAD and DrQ (Laskin et al.
+    2020; Kostrikov et al. 2020), which keeps a pixel net from memorising where things sit
+    in a few training frames. Every tensor is (B, C, H, W)."""
+    if pad <= 0:
+        return x
+    b = next(iter(x.values())).shape[0]
+    offsets = torch.randint(0, 2 * pad + 1, (b, 2), generator=generator).tolist()
+    out = {}
+    for key, value in x.items():
+        h, w = value.shape[-2:]
+        padded = F.pad(value, (pad, pad, pad, pad), mode="replicate")
+        out[key] = torch.stack(
+            [padded[i, :, dy : dy + h, dx : dx + w] for i, (dy, dx) in enumerate(offsets)]
+        )
+    return out
+
+
 def _forward(model: GazeModel, x: dict[str, torch.Tensor]):
     """(log_probs, difficulty_logits or None, features or None) of an AGIL or T-Gaze net;
     each reads the flow and saliency its branches need."""
@@ -614,6 +638,10 @@ def train_atari_model(
     )
     smote = diff.smote if diff is not None else "none"
     neighbours = temporal_neighbours(data.arrays) if smote == "temporal" else None
+    # Its own stream, and only with a shift, so that shift=0 draws (and resumes) as before.
+    streams = {}
+    if settings.shift > 0:
+        streams["shifts"] = torch.Generator().manual_seed(settings.seed + 2)
 
     def validate(epoch: int) -> dict[str, float]:
         result = evaluate_atari_model(
@@ -621,7 +649,7 @@ def train_atari_model(
         )
         return _log_picture(logger, result, epoch)
 
-    start = _restore(resume, optimizer, {}, rng)
+    start = _restore(resume, optimizer, streams, rng)
     metrics = dict(resume["metrics"]) if resume is not None else validate(0)
     if resume is None:
         logger.log(0, metrics)
@@ -666,6 +694,8 @@ def train_atari_model(
                 np.arange(b * settings.batch_size, min((b + 1) * settings.batch_size, len(samples)))
             )
             x = atari_inputs(data.arrays, batch.i, batch.j, batch.lam, device=settings.device)
+            if "shifts" in streams:
+                x = random_shift(x, settings.shift, streams["shifts"])
             log_probs, logits, _ = _forward(model, x)
             hard = torch.from_numpy(batch.hard).to(settings.device)
             part = pair_parts[b]
@@ -705,7 +735,7 @@ def train_atari_model(
         )
         logger.log(epoch, metrics)
         if on_epoch is not None:
-            on_epoch(epoch, metrics, _trainer_state(epoch, optimizer, {}, rng))
+            on_epoch(epoch, metrics, _trainer_state(epoch, optimizer, streams, rng))
     return metrics
 
 
@@ -799,6 +829,7 @@ __all__ = [
     "image_loss",
     "iou_tagil",
     "side_by_side",
+    "random_shift",
     "smote_count",
     "smote_pairs",
     "tagil_target_masks",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import functools
 import os
 import pickle
@@ -198,6 +199,21 @@ def config_differences(
     return diffs
 
 
+def with_added_keys(saved: dict, added: Mapping[str, Any], current: dict) -> dict:
+    """`saved` with each dotted key of `added` set to its value where `saved` lacks it, has its
+    parent (a run without the whole group stays different) and `current` has it."""
+    out = copy.deepcopy(saved)
+    for dotted, value in added.items():
+        *parents, leaf = dotted.split(".")
+        node, now = out, current
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+            now = now.get(part) if isinstance(now, dict) else None
+        if isinstance(node, dict) and leaf not in node and isinstance(now, dict) and leaf in now:
+            node[leaf] = value
+    return out
+
+
 def check_resume_config(
     resume_arg: Any, saved: dict, cfg: DictConfig, free_keys: Sequence[str]
 ) -> None:
@@ -229,10 +245,13 @@ class Checkpointer:
         config_key: str = "config",
         what: str = "a checkpoint of this command",
         renamed: Mapping[str, str] | None = None,
+        added: Mapping[str, Any] | None = None,
     ) -> dict | None:
         """The checkpoint `cfg.resume` names (a run dir: its latest.pt), or None without one.
         Its recorded config (`config_key`) must match `cfg` but for `free_keys`; `renamed`
-        ({old: new} top-level groups) reads a run made before a group was renamed."""
+        ({old: new} top-level groups) reads a run made before a group was renamed; `added`
+        ({dotted key: value}) gives a key that a run made before it existed did not record
+        the value it then had in effect."""
         if not cfg.get("resume"):
             return None
         state = load_checkpoint(cfg.resume, field="resume", kind=kind)
@@ -242,6 +261,8 @@ class Checkpointer:
         if renamed and isinstance(saved, dict):
             new = {k: n for k, n in renamed.items() if k in saved and n not in saved}
             saved = {new.get(k, k): v for k, v in saved.items()}
+        if added and isinstance(saved, dict):
+            saved = with_added_keys(saved, added, config_for_resume(cfg))
         check_resume_config(cfg.resume, saved, cfg, free_keys)
         return state
 

@@ -149,6 +149,10 @@ _RESUME_FREE_KEYS = (
 )
 
 
+# Keys added since runs were first recorded, with the value a run made before them had.
+_ADDED_KEYS = {"gaze_train.shift": 0, "gaze_model.prior": "none"}
+
+
 def _load_resume(cfg: DictConfig) -> dict[str, Any] | None:
     """The epoch checkpoint `resume=` names (a run dir: its latest), checked against `cfg`."""
     if not cfg.get("resume"):
@@ -162,6 +166,7 @@ def _load_resume(cfg: DictConfig) -> dict[str, Any] | None:
         what="a train-gaze epoch checkpoint (checkpoints/epoch_*.pt of a run dir); a gaze.pt "
         "is a finished model",
         renamed=RENAMED_GROUPS,  # a run made before conf/model/ became conf/gaze_model/
+        added=_ADDED_KEYS,
     )
 
 
@@ -209,6 +214,13 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "train.keep_checkpoints", minimum=1)
     require_bool(cfg, "train.tensorboard")
     require_bool(cfg, "gaze_train.hflip")
+    shift = require_int(cfg, "gaze_train.shift", minimum=0)
+    if shift and cls.kind == IMAGE_KIND:
+        raise ConfigError(
+            f"gaze_train.shift={shift}: only the Atari gaze models (agil, tgaze) shift their "
+            "inputs; an image model's map depends on where in the frame a pixel is (its centre "
+            "bias), so use gaze_train.hflip"
+        )
     if OmegaConf.select(cfg, "train.threads") is not None:
         require_int(cfg, "train.threads", minimum=1)
     if cls.has_difficulty:
@@ -398,6 +410,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         seed=int(cfg.seed),
         device=device,
         hflip=bool(cfg.gaze_train.get("hflip", False)),
+        shift=int(cfg.gaze_train.get("shift", 0)),
         lr_schedule=str(cfg.gaze_train.get("lr_schedule", "constant")),
     )
     config = OmegaConf.to_container(cfg, resolve=True)
