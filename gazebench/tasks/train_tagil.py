@@ -205,7 +205,6 @@ def load_gaze(cfg: DictConfig) -> GazePredictor | None:
             f"but dataset.flow_mode={cfg.dataset.flow_mode} gives {flow_channels}; set "
             f"dataset.flow_mode={'dxdy' if gaze.flow_channels == 2 else 'magnitude'}"
         )
-    log.info("gaze net: %s from %s", type(gaze.model).__name__, path)
     return gaze
 
 
@@ -280,8 +279,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     config_dict = config_for_resume(cfg)
 
     device = resolve_device(cfg.train.get("device"), "train.device")
-    gaze = load_gaze(cfg)
+    gaze = load_gaze(cfg)  # validate() checked it; this is the run's copy
     if gaze is not None:
+        log.info("gaze net: %s from %s", type(gaze.model).__name__, gaze.source)
         gaze.to(device)
     demos, data_info = load_demos(cfg)
     demos.device = device
