@@ -598,3 +598,29 @@ def test_rollouts_without_the_rom_stop_before_training_in_one_line(
     assert len(err.splitlines()) == 1 and "Traceback" not in err
     assert "eval.rollouts=2: ALE cannot load the ROM of Breakout" in err and "breakout.bin" in err
     assert not runs_dir.exists() or not any(runs_dir.rglob("metrics.jsonl"))
+
+
+def test_the_table2_script_tables_the_seeds_every_policy_finished(tmp_path):
+    from conftest import load_script
+
+    script = load_script("tagil_table2_tests")
+    k = 0
+    for policy, base in (("bc", 0.5), ("agil", 0.7), ("tagil", 0.72)):
+        for seed in range(3 if policy != "tagil" else 2):
+            run = tmp_path / str(k)
+            run.mkdir()
+            k += 1
+            (run / "ablate_job.json").write_text(json.dumps({"study": "main", "seed": seed}))
+            metrics = {
+                "eval/accuracy": base + 0.01 * seed,
+                "eval/accuracy_hard": base,
+                "eval/score_mean": 10 * base + seed,
+            }
+            summary = {"policy": policy, "epochs": 100 + seed, "metrics": metrics}
+            (run / "summary.json").write_text(json.dumps(summary))
+    by_policy = script.table2_rows(tmp_path)
+    assert [r["seed"] for r in sorted(by_policy["bc"], key=lambda r: r["seed"])] == [0, 1]
+    lines = script.report(by_policy)
+    assert lines[0] == "complete seeds [0, 1]"
+    assert lines[1].startswith("bc, acc 0.505 ± 0.007") and "epochs 100-101" in lines[1]
+    assert any(line.startswith("agil vs bc acc: t = ") for line in lines)
