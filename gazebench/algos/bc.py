@@ -112,15 +112,17 @@ class Demos:
         # the frozen gaze net's outputs for these rows (`precompute_gaze`), or None
         self.gaze_table: GazeTable | None = None
 
-    def batch(self, rows: np.ndarray, motion: bool) -> Batch:
+    def batch(self, rows: np.ndarray, motion: bool, from_table: bool = True) -> Batch:
         """Rows' frames, actions and labels; flow and saliency with `motion` (the gaze net's
-        other inputs), unless the gaze table already holds the net's outputs for them."""
+        other inputs), unless the gaze table already holds the net's outputs for them
+        (`from_table=False` reads the arrays only, as the table's own build does)."""
         # Sorted rows read the memory-mapped arrays front to back; the loss is a mean, so the
         # order within a batch does not matter.
         rows = np.sort(rows)
         a = self.arrays
         flow = saliency = None
-        cached = None if self.gaze_table is None else self.gaze_table.lookup(rows)
+        table = self.gaze_table if from_table else None
+        cached = None if table is None else table.lookup(rows)
         if motion and cached is None:
             flow = torch.from_numpy(np.asarray(a.flow[rows], dtype=np.float32))
             saliency = torch.from_numpy(np.asarray(a.saliency[rows], dtype=np.float32)[:, None])
@@ -163,17 +165,13 @@ def precompute_gaze(gaze: GazePredictor, demos: Demos, batch_size: int) -> GazeT
         raise ValueError("precompute_gaze: no train or val rows")
     position = np.full(int(rows.max()) + 1, -1, dtype=np.int64)
     position[rows] = np.arange(len(rows))
-    table, demos.gaze_table = demos.gaze_table, None  # read the arrays, not an older table
     masks, hards = [], []
-    try:
-        for start in range(0, len(rows), batch_size):
-            batch = demos.batch(rows[start : start + batch_size], gaze.needs_motion)
-            out = gaze(batch.frames, batch.flow, batch.saliency)
-            masks.append(out.mask.float().cpu())
-            if out.p_hard is not None:
-                hards.append(out.p_hard.float().cpu())
-    finally:
-        demos.gaze_table = table
+    for start in range(0, len(rows), batch_size):
+        batch = demos.batch(rows[start : start + batch_size], gaze.needs_motion, from_table=False)
+        out = gaze(batch.frames, batch.flow, batch.saliency)
+        masks.append(out.mask.float().cpu())
+        if out.p_hard is not None:
+            hards.append(out.p_hard.float().cpu())
     return GazeTable(
         position=position,
         mask=torch.cat(masks),
