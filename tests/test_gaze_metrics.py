@@ -356,6 +356,20 @@ def test_ssim_of_a_map_with_itself_is_one_and_drops_for_noise():
     assert float(M.ssim(x[0], x[1])) < 0.5
 
 
+def test_ssim_in_float32_equals_the_float64_computation():
+    # ssim() filters in float32 for speed; on peaked gaze-like maps in [0, 1] it must agree
+    # with pytorch_msssim run in float64 on the same maps.
+    from pytorch_msssim import ssim as reference
+
+    g = torch.Generator().manual_seed(1)
+    p = torch.rand(6, 1, 84, 84, generator=g, dtype=torch.float64) ** 6
+    t = torch.rand(6, 1, 84, 84, generator=g, dtype=torch.float64) ** 6
+    want = reference(p, t, data_range=1.0, size_average=False, win_size=11, win_sigma=1.5)
+    got = M.ssim(p[:, 0], t[:, 0])
+    assert got.dtype == torch.float64
+    assert torch.allclose(got, want, rtol=0.0, atol=1e-7)
+
+
 def test_mse_by_hand():
     approx(M.mse(np.eye(2), np.zeros((2, 2))), 0.5)  # (1 + 0 + 0 + 1) / 4
 

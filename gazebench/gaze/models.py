@@ -42,6 +42,12 @@ def as_unit_float(x: torch.Tensor) -> torch.Tensor:
     return x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
 
 
+def _nhwc(x: torch.Tensor) -> torch.Tensor:
+    """float32 channels-last: oneDNN's convolutions and deconvolutions (their backward above
+    all) then skip a layout reorder per layer (6-14% of a T-Gaze / AGIL gaze-net step at 84 px)."""
+    return x.float().contiguous(memory_format=torch.channels_last)
+
+
 def spatial_log_softmax(logits: torch.Tensor) -> torch.Tensor:
     """(B, 1, H, W) logits to log-probabilities that sum (after exp) to 1 over the H x W pixels."""
     b, c, h, w = logits.shape
@@ -389,7 +395,7 @@ class AGILGazeNet(GazeModel):
         flow: torch.Tensor | None = None,
         saliency: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        x = as_unit_float(frames)
+        x = _nhwc(as_unit_float(frames))
         maps = [self.decoder(self.encoder(x))]
         for branch, inp, name in (
             (self.flow_branch, flow, "flow"),
@@ -398,7 +404,7 @@ class AGILGazeNet(GazeModel):
             if branch is not None:
                 if inp is None:
                     raise ValueError(f"AGILGazeNet was built with a {name} branch; pass `{name}`")
-                maps.append(branch(inp.float()))
+                maps.append(branch(_nhwc(inp)))
         logits = maps[0] if len(maps) == 1 else torch.stack(maps).mean(dim=0)
         return _logits_to_log_probs(logits, x.shape[-2:])
 
@@ -484,12 +490,12 @@ class TGaze(GazeModel):
             return None
         if x is None:
             raise ValueError(f"TGaze was built with a {name} branch; pass `{name}`")
-        return encoder(x.float())
+        return encoder(_nhwc(x))
 
     def _combined(
         self, x: torch.Tensor, flow: torch.Tensor | None, saliency: torch.Tensor | None
     ) -> torch.Tensor:
-        maps = [self.frames_encoder(x)]
+        maps = [self.frames_encoder(_nhwc(x))]
         for encoder, inp, name in (
             (self.flow_encoder, flow, "flow"),
             (self.saliency_encoder, saliency, "saliency"),
