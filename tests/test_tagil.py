@@ -624,3 +624,41 @@ def test_the_table2_script_tables_the_seeds_every_policy_finished(tmp_path):
     assert lines[0] == "complete seeds [0, 1]"
     assert lines[1].startswith("bc, acc 0.505 ± 0.007") and "epochs 100-101" in lines[1]
     assert any(line.startswith("agil vs bc acc: t = ") for line in lines)
+
+
+def test_the_table2_script_pools_a_lost_ablations_runs_csv_per_metric(tmp_path):
+    from conftest import load_script
+
+    script = load_script("tagil_table2_tests")
+    runs = tmp_path / "dir"
+    for k, (seed, policy) in enumerate((s, p) for s in (2, 3) for p in ("bc", "agil", "tagil")):
+        (runs / str(k)).mkdir(parents=True)
+        job = {"study": "main", "seed": seed}
+        (runs / str(k) / "ablate_job.json").write_text(json.dumps(job))
+        base = {"bc": 0.5, "agil": 0.7, "tagil": 0.72}[policy]
+        metrics = {
+            "eval/accuracy": base,
+            "eval/accuracy_hard": base + 0.1 * (seed - 1),
+            "eval/score_mean": 1.0 + seed,
+        }
+        summary = {"policy": policy, "epochs": 118 + seed, "metrics": metrics}
+        (runs / str(k) / "summary.json").write_text(json.dumps(summary))
+    lost = tmp_path / "runs.csv"
+    lines = ["job,seed,imitation,accuracy,score,run_dir"]
+    lines += [
+        f"{j},{s},{p},{0.5 + 0.1 * s},{2 + s},/gone/{j}"
+        for j, (s, p) in enumerate((s, p) for s in (0, 1) for p in ("bc", "agil", "tagil"))
+    ]
+    lost.write_text("\n".join(lines) + "\n")
+    by_policy = script.table2_rows([runs], [lost])
+    assert sorted(r["seed"] for r in by_policy["agil"]) == [0, 1, 2, 3]
+    out = script.report(by_policy)
+    assert out[0] == "complete seeds [0, 1, 2, 3]"
+    # bc: accuracy over 4 runs (0.5, 0.6, 0.5, 0.5); hard-state accuracy and epochs only from
+    # the 2 run dirs (0.6, 0.7)
+    assert out[1].startswith("bc, acc 0.525 ± 0.050, hard 0.650 ± 0.071 (n = 2), score ")
+    assert out[1].endswith("epochs 120-121 (n = 2)")
+    assert out[4].startswith("tagil vs agil acc: t = ") and out[4].endswith("(n = 4, 4)")
+    assert out[5].startswith("tagil vs agil hard: t = ") and out[5].endswith("(n = 2, 2)")
+    with pytest.raises(SystemExit, match="policy bc seed 2 is given twice"):
+        script.table2_rows([runs, runs])
