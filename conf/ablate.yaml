@@ -26,6 +26,11 @@ ablate:
   # seeds (every cell of seed 0, then of seed 1, ...: an ablation stopped part-way holds whole
   # seeds of every cell). The runs' numbers do not change, so a resumption may change it.
   order: cells
+  # the studies to run: null = all of the preset's (its `studies:`, then the main grid, `main`),
+  # or a list of their names, e.g. ablate.studies=[gaze] runs TAGIL's Table 1 alone. A study
+  # that reads another's checkpoints (checkpoint_from) needs that one listed too (its finished
+  # runs are not rerun). The runs keep their numbers: `resume=<dir> ablate.studies=null` adds the rest.
+  studies: null
   # torch threads of each run (every command's own threads key); null = cores // jobs. Set it to
   # leave cores free on a shared machine: ablate.jobs=1 ablate.threads=1 uses one core.
   threads: null

@@ -4,6 +4,7 @@ from its own gaze run; a collapsed difficulty head fails its cell."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -168,3 +169,74 @@ def test_a_demos_override_names_the_dataset_key(tiny_cfg):
         "demos.synthetic.frames: demos.* is deprecated and reaches no train-gaze cell; "
         "use dataset.synth.frames"
     )
+
+
+def test_ablate_studies_picks_studies_and_keeps_the_run_numbers(tiny_cfg, tmp_path):
+    cfg = tiny_cfg(
+        ["ablation=tagil", "ablation.seeds=2", "ablate.studies=[gaze]"],
+        sub="ab",
+        config_name="ablate",
+    )
+    ablate.validate(cfg)
+    plan = ablate._all_jobs(cfg, tmp_path / "ab")
+    assert [name for name, _, _ in plan] == ["gaze"]
+    assert [j.index for j in plan[0][2]] == [0, 1, 2, 3]
+    cfg.ablate.studies = None
+    plan = ablate._all_jobs(cfg, tmp_path / "ab")
+    assert [(name, [j.index for j in jobs]) for name, _, jobs in plan] == [
+        ("gaze", [0, 1, 2, 3]),
+        ("main", [4, 5, 6, 7, 8, 9]),
+    ]
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ("[main]", "study main reads the checkpoints of study gaze; list gaze too"),
+        (
+            "[table1]",
+            "'table1' is not a study of this preset; must be null (all) or a list of gaze, main",
+        ),
+        ("[]", "ablate.studies=[]: must be null (all) or a list of gaze, main"),
+        ("gaze", "ablate.studies='gaze': must be null (all) or a list of gaze, main"),
+    ],
+)
+def test_a_bad_ablate_studies_is_one_clear_error(tiny_cfg, value, message):
+    cfg = tiny_cfg(["ablation=tagil", f"ablate.studies={value}"], sub="ab", config_name="ablate")
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        ablate.validate(cfg)
+
+
+@pytest.mark.slow  # end-to-end, over 10 s: `make test-slow` (CI runs it)
+def test_table1_alone_then_resumed_with_every_study(tiny_cfg, tmp_path):
+    """ablate.studies=[gaze] runs Table 1 alone and tables it; resumed with ablate.studies=null
+    the policy cells run and read those gaze runs, which do not run again."""
+    root = _download(tmp_path)
+    overrides = ["debug=tiny", f"dataset.root={root}", "dataset.game=breakout"]
+    args = ["ablation=tagil", "ablation.seeds=1", _NO_CHECK, "ablate.jobs=1", _TWO_ROLLOUTS]
+    args.append(f"overrides={overrides}".replace(" ", ""))
+    cfg = tiny_cfg([*args, "ablate.studies=[gaze]"], sub="ab", config_name="ablate")
+    ablate.validate(cfg)
+    result = ablate.run(cfg)
+    run_dir = Path(cfg.paths.output_dir)
+    assert (
+        list(result["studies"]) == ["gaze"]
+        and result["table"] == result["studies"]["gaze"]["table"]
+    )
+    assert (run_dir / "ablation_gaze.md").is_file() and not (run_dir / "ablation.md").exists()
+    assert sorted(p.name for p in run_dir.glob("*/summary.json")) == ["summary.json"] * 2
+    assert not (run_dir / "2").exists()
+    stamp = (run_dir / "0" / "summary.json").stat().st_mtime_ns
+    (run_dir / ".hydra").mkdir(exist_ok=True)  # as Hydra writes it for `gazebench ablate`
+    OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml", resolve=False)
+
+    again = tiny_cfg([*args, f"resume={run_dir}"], sub="ab2", config_name="ablate")
+    ablate.validate(again)
+    result = ablate.run(again)
+    assert list(result["studies"]) == ["gaze", "main"]
+    assert (run_dir / "0" / "summary.json").stat().st_mtime_ns == stamp  # not rerun
+    assert (
+        "gaze.checkpoint=" + str(run_dir / "0")
+        in (run_dir / "3" / ".hydra" / "overrides.yaml").read_text()
+    )
+    assert (run_dir / "ablation.md").is_file()

@@ -193,13 +193,45 @@ def run_order(jobs: list[Job], order: str) -> list[Job]:
     return sorted(jobs, key=lambda j: (j.seed, j.index))
 
 
+def _selected(cfg: DictConfig) -> list[str] | None:
+    """`ablate.studies`: the names of the studies to run, or None for all."""
+    value = OmegaConf.select(cfg, "ablate.studies")
+    return None if value is None else [str(v) for v in value]
+
+
 def _all_jobs(cfg: DictConfig, run_dir: Path) -> list[tuple[str, DictConfig, list[Job]]]:
+    """Each study to run (`ablate.studies`) with its runs, numbered as in the whole preset."""
     out, start = [], 0
+    selected = _selected(cfg)
     for name, study in _studies(cfg.ablation):
         jobs = _jobs(name, study, cfg, start, run_dir)
-        out.append((name, study, jobs))
+        if selected is None or name in selected:
+            out.append((name, study, jobs))
         start += len(jobs)
     return out
+
+
+def _validate_selected(cfg: DictConfig) -> None:
+    value = OmegaConf.select(cfg, "ablate.studies")
+    names = [name for name, _ in _studies(cfg.ablation)]
+    allowed = f"null (all) or a list of {', '.join(names)}"
+    if value is None:
+        return
+    if not OmegaConf.is_list(value) or len(value) == 0:
+        raise ConfigError(f"ablate.studies={value!r}: must be {allowed}")
+    for v in value:
+        if str(v) not in names:
+            raise ConfigError(
+                f"ablate.studies: {v!r} is not a study of this preset; must be {allowed}"
+            )
+    selected = [str(v) for v in value]
+    for name, study in _studies(cfg.ablation):
+        src = study.get("checkpoint_from")
+        if name in selected and src is not None and str(src.study) not in selected:
+            raise ConfigError(
+                f"ablate.studies={selected}: study {name} reads the checkpoints of study {src.study}; "
+                f"list {src.study} too (its finished runs are not rerun)"
+            )
 
 
 def _finished(job_dir: Path, evaluates: bool) -> bool:
@@ -388,9 +420,12 @@ def validate(cfg: DictConfig) -> None:
             )
     ab = cfg.ablation
     _validate_checkpoint_from(ab)
+    _validate_selected(cfg)
+    selected = _selected(cfg)
     with composer() as compose:
         for name, study in _studies(ab):
-            _validate_study(name, study, cfg, compose)
+            if selected is None or name in selected:
+                _validate_study(name, study, cfg, compose)
 
 
 def _validate_checkpoint_from(ab: DictConfig) -> None:
@@ -622,7 +657,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         + f", {len(pending)} runs here, {total - len(pending)} finished before",
         flush=True,
     )
-    main = summary["main"]
+    main = summary.get("main") or summary[plan[-1][0]]  # ablate.studies may leave main out
     result = {
         "ablation": str(ab.name),
         "cells": len(cells(ab)),
