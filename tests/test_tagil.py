@@ -662,3 +662,42 @@ def test_the_table2_script_pools_a_lost_ablations_runs_csv_per_metric(tmp_path):
     assert out[5].startswith("tagil vs agil hard: t = ") and out[5].endswith("(n = 2, 2)")
     with pytest.raises(SystemExit, match="policy bc seed 2 is given twice"):
         script.table2_rows([runs, runs])
+
+
+def test_the_table2_scripts_hard_state_pooling_from_rounded_moments_is_exact(tmp_path):
+    """Hard-state accuracies are k/26: the 3-decimal mean ± std of 8 runs give back their
+    integer sums, and pooled with 2 more runs the mean, std and Welch test equal those of all
+    10 values."""
+    from conftest import load_script
+
+    from gazebench.algos.stats import welch_ttest
+
+    script = load_script("tagil_table2_tests")
+    rng = np.random.default_rng(3)
+    k = {p: rng.integers(lo, lo + 4, 10) for p, lo in (("bc", 17), ("agil", 21), ("tagil", 22))}
+    lines = ["complete seeds [0, 1, 2, 3, 4, 5, 6, 7]"]
+    for p, ks in k.items():
+        v = ks[:8] / 26
+        lines.append(f"{p}, acc 0.5 ± 0.1, hard {v.mean():.3f} ± {v.std(ddof=1):.3f}, score 1 ± 1")
+    (tmp_path / "w.txt").write_text("\n".join(lines) + "\n")
+    seeds, prior = script.read_hard(tmp_path / "w.txt", 26)
+    assert seeds == list(range(8)) and int(prior["bc"].s) == int(k["bc"][:8].sum())
+    assert int(prior["bc"].q) == int((k["bc"][:8] ** 2).sum())
+    by_policy = {
+        p: [{"seed": s, "hard": None if s < 8 else ks[s] / 26} for s in range(10)]
+        for p, ks in k.items()
+    }
+    pooled = script.pooled_hard(by_policy, seeds, prior)
+    full = {p: ks / 26 for p, ks in k.items()}
+    for p in k:
+        assert pooled[p].mean == pytest.approx(full[p].mean(), abs=1e-12)
+        assert pooled[p].std == pytest.approx(full[p].std(ddof=1), abs=1e-12)
+    t, pv = welch_ttest(full["tagil"], full["agil"])
+    out = script.report_hard(pooled)
+    assert out[3] == f"tagil vs agil hard: t = {t:.3f}, p = {pv:.2g} (n = 10, 10)"
+    with pytest.raises(SystemExit, match="is no set of k/26"):
+        script.Moments.from_rounded(8, 0.5, 0.001, 26)
+    with pytest.raises(SystemExit, match=r"is 2 sets \(ambiguous\) of k/26"):  # wide: 14-26 of 26
+        script.Moments.from_rounded(8, 0.663, 0.146, 26)
+    with pytest.raises(SystemExit, match="the runs without hard-state accuracy are seeds"):
+        script.pooled_hard(by_policy, [0, 1], prior)

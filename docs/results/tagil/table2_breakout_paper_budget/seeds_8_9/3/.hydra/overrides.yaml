@@ -1,0 +1,5 @@
+- dataset=atari_head
+- difficulty.min_predicted_hard_ratio=0.25
+- dataset.game=Breakout
+- gaze_model=tgaze
+- seed=9

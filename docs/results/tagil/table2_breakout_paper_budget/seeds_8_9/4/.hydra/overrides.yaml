@@ -1,0 +1,4 @@
+- experiment=tagil_paper
+- dataset.game=Breakout
+- imitation=bc
+- seed=8

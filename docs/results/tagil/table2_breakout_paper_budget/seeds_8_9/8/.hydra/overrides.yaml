@@ -1,0 +1,5 @@
+- experiment=tagil_paper
+- dataset.game=Breakout
+- imitation=tagil
+- seed=8
+- gaze.checkpoint=/work/exp-runs/tagil10b/ablate/2026-12-24_20-59-11_tagil/2
