@@ -1,0 +1,4 @@
+- dataset=atari_head
+- dataset.game=MsPacman
+- gaze_model=agil
+- seed=2
