@@ -66,7 +66,7 @@ demo: setup ## the main job: a gaze model, then PPO with weighted gaze fusion, t
 bench: setup ## throughput figures: env vs raw render, PPO vs Stable-Baselines3
 	$(BIN)/gazebench bench all
 
-results: setup ## rerun every experiment behind docs/results/ (resumable; about 26 h on 2 cores; ONLY="gaze bench" for some)
+results: setup ## rerun every experiment behind docs/results/ (resumable; about 28 h on 2 cores; ONLY="gaze bench" for some)
 	$(BIN)/python scripts/make_results.py $(if $(ONLY),--only $(ONLY),)
 
 device-check: setup ## on a CUDA machine: experiment=seed000_full (224 px, ResNet18) frames/s and GPU busy share, workers on all cores, frozen backbone

@@ -279,7 +279,7 @@ STEPS: dict[str, Step] = {
     ),
     "tagil": Step(
         "tagil",
-        8.0,
+        10.5,
         [
             # Table 1 at 10 seeds: the gaze study alone
             _ablate(
@@ -307,6 +307,17 @@ STEPS: dict[str, Step] = {
                 "ablation=tagil",
                 "ablate.studies=[gaze]",
                 "dataset.game=MsPacman",
+                "ablate.order=seeds",
+                "ablation.studies.gaze.base=['dataset=atari_head']",
+            ),
+            # the same on the 30-trial set that MsPacman's Table 2 would need (runs of 12-13 min)
+            _ablate(
+                "tagil_mspacman30_t1",
+                "table1_mspacman30",
+                "ablation=tagil",
+                "ablate.studies=[gaze]",
+                "dataset.game=MsPacman",
+                "dataset.synth.trials=30",
                 "ablate.order=seeds",
                 "ablation.studies.gaze.base=['dataset=atari_head']",
             ),
