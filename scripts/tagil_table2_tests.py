@@ -34,6 +34,7 @@ from scipy import stats
 from gazebench.algos.stats import welch_ttest
 
 POLICIES = ("bc", "agil", "tagil")
+PAIRS = (("tagil", "agil"), ("agil", "bc"), ("tagil", "bc"))  # each Welch test's (a, b)
 METRICS = {"acc": "eval/accuracy", "hard": "eval/accuracy_hard", "score": "eval/score_mean"}
 CSV_COLUMNS = {"acc": "accuracy", "score": "score"}
 
@@ -168,18 +169,22 @@ def pooled_hard(
 
 def report_hard(pooled: dict[str, Moments]) -> list[str]:
     lines = [f"{p}, hard {m.mean:.3f} ± {m.std:.3f} (n = {m.n})" for p, m in pooled.items()]
-    for a, b in (("tagil", "agil"), ("agil", "bc"), ("tagil", "bc")):
+    for a, b in PAIRS:
         x, y = pooled[a], pooled[b]
         t, pv = stats.ttest_ind_from_stats(x.mean, x.std, x.n, y.mean, y.std, y.n, equal_var=False)
         lines.append(f"{a} vs {b} hard: t = {t:.3f}, p = {pv:.2g} (n = {x.n}, {y.n})")
     return lines
 
 
+def _count(n: int, n_runs: int) -> str:
+    """ " (n = 2)" where a metric covers fewer than all the policy's runs."""
+    return "" if n == n_runs else f" (n = {n})"
+
+
 def _mean_std(v: list[float], n_runs: int) -> str:
     if len(v) < 2:
         return f"n = {len(v)}"
-    n = "" if len(v) == n_runs else f" (n = {len(v)})"
-    return f"{statistics.mean(v):.3f} ± {statistics.stdev(v):.3f}{n}"
+    return f"{statistics.mean(v):.3f} ± {statistics.stdev(v):.3f}{_count(len(v), n_runs)}"
 
 
 def report(by_policy: dict[str, list[dict]]) -> list[str]:
@@ -189,10 +194,9 @@ def report(by_policy: dict[str, list[dict]]) -> list[str]:
         parts = [p] + [f"{k} {_mean_std(_values(rs, k), len(rs))}" for k in METRICS]
         epochs = _values(rs, "epochs")
         if epochs:
-            n = "" if len(epochs) == len(rs) else f" (n = {len(epochs)})"
-            parts.append(f"epochs {min(epochs)}-{max(epochs)}{n}")
+            parts.append(f"epochs {min(epochs)}-{max(epochs)}{_count(len(epochs), len(rs))}")
         lines.append(", ".join(parts))
-    for a, b in (("tagil", "agil"), ("agil", "bc"), ("tagil", "bc")):
+    for a, b in PAIRS:
         for k in METRICS:
             va, vb = _values(by_policy[a], k), _values(by_policy[b], k)
             if min(len(va), len(vb)) < 2:

@@ -211,20 +211,21 @@ def _all_jobs(cfg: DictConfig, run_dir: Path) -> list[tuple[str, DictConfig, lis
     return out
 
 
-def _validate_selected(cfg: DictConfig) -> None:
+def _validate_selected(cfg: DictConfig) -> list[str] | None:
+    """`ablate.studies` checked: the studies to run (`_selected`)."""
     value = OmegaConf.select(cfg, "ablate.studies")
     names = [name for name, _ in _studies(cfg.ablation)]
     allowed = f"null (all) or a list of {', '.join(names)}"
     if value is None:
-        return
+        return None
     if not OmegaConf.is_list(value) or len(value) == 0:
         raise ConfigError(f"ablate.studies={value!r}: must be {allowed}")
-    for v in value:
-        if str(v) not in names:
+    selected = _selected(cfg)
+    for v, name in zip(value, selected, strict=True):
+        if name not in names:
             raise ConfigError(
                 f"ablate.studies: {v!r} is not a study of this preset; must be {allowed}"
             )
-    selected = [str(v) for v in value]
     for name, study in _studies(cfg.ablation):
         src = study.get("checkpoint_from")
         if name in selected and src is not None and str(src.study) not in selected:
@@ -232,6 +233,7 @@ def _validate_selected(cfg: DictConfig) -> None:
                 f"ablate.studies={selected}: study {name} reads the checkpoints of study {src.study}; "
                 f"list {src.study} too (its finished runs are not rerun)"
             )
+    return selected
 
 
 def _finished(job_dir: Path, evaluates: bool) -> bool:
@@ -420,8 +422,7 @@ def validate(cfg: DictConfig) -> None:
             )
     ab = cfg.ablation
     _validate_checkpoint_from(ab)
-    _validate_selected(cfg)
-    selected = _selected(cfg)
+    selected = _validate_selected(cfg)
     with composer() as compose:
         for name, study in _studies(ab):
             if selected is None or name in selected:
