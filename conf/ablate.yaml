@@ -44,7 +44,7 @@ ablate:
     cpus_per_task: 2      # the run's torch threads too (unless ablate.threads is set)
     mem_gb: null
     additional: {}        # any other sbatch option, e.g. {account: myproj, qos: short}
-  estimate: true          # time a short warm-up of the first train-ppo run; print the estimate (launcher=local)
+  estimate: true          # time a short warm-up of the first train-ppo run (other commands: from finished runs); print the estimate (launcher=local)
   ci: 0.95                # bootstrap confidence level of every CI in the tables and curves
   bootstrap_reps: 2000
   curves: null            # metrics.jsonl keys to plot; null = the preset's metrics (train/ and eval/)

@@ -7,7 +7,9 @@ multirun job, and `ablate_job.json` saying which cell and seed it is. `ablate.jo
 of them at a time in spawned processes, the cores split between them.
 
 Before the first run, a short warm-up of the first train-ppo run's config measures frames/s,
-and the estimated wall time is printed; the actual one is printed at the end. Both go to
+runs of other commands are reckoned from the finished runs of their cell or study on this
+machine (`run_times`: a resumed ablation's), and the estimated wall time is printed; after each
+run, the time left; the actual one is printed at the end. Both go to
 summary.json. `resume=<ablate run dir>` reruns only the runs without summary.json there.
 
 The tables (`ablation.md`, `ablation.csv`) give per cell mean ± std over seeds, a 95%
@@ -46,6 +48,7 @@ from gazebench.runtime.errors import ConfigError
 from gazebench.runtime.hydra_entry import composer, write_json_atomic, write_summary
 from gazebench.tasks.launchers import make_executor, run_on_executor, validate_launcher
 from gazebench.tasks.registry import RENAMED_OPTIONS, TASKS, renamed_override
+from gazebench.tasks.run_times import Key, RunTimes, cell_key, from_runs
 
 log = logging.getLogger(__name__)
 KINDS = ("grid", "ofat")
@@ -584,6 +587,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     plan = _all_jobs(cfg, run_dir)
     total = sum(len(jobs) for _, _, jobs in plan)
     pending = [j for _, _, jobs in plan for j in jobs if not _finished(j.dir, j.evaluate)]
+    machine = machine_info()
+    # what the runs an earlier session finished took, on this machine: the runs left are reckoned by it
+    times = from_runs(
+        ((_key(j), j.dir) for _, _, jobs in plan for j in jobs if _finished(j.dir, j.evaluate)),
+        machine,
+    )
     width = min(int(opts.jobs), max(1, len(pending)))
     executor = None
     if opts.launcher == "local":
@@ -610,16 +619,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         # the estimate times a warm-up here: it says nothing of a cluster's nodes and queue
         local = opts.launcher == "local"
         estimate = (
-            _estimate(cfg, plan, pending, compose, width, threads)
+            _estimate(cfg, plan, pending, compose, width, threads, times)
             if opts.estimate and local
             else None
         )
         if opts.estimate and not local:
             log.info("ablate: no wall-time estimate: the runs execute as %s jobs", opts.launcher)
-        start_record = _write_start(run_dir, cfg, estimate, resumed, git_commit(), machine_info())
+        start_record = _write_start(run_dir, cfg, estimate, resumed, git_commit(), machine)
         summary: dict[str, Any] = {}
         done: dict[str, list[dict[str, Any]]] = {}
-        progress = _Progress(len(pending), width, started)
+        progress = _Progress(pending, width, started, times)
         for name, study, jobs in plan:
             for job in jobs:
                 source = _source_cell(study, job.cell)
@@ -730,25 +739,34 @@ def _write_start(
 
 
 class _Progress:
-    """One line per finished run: how many are left and about how long they take."""
+    """One line per finished run: how many are left and about how long they take, each run left
+    reckoned at its cell's (else its study's) mean time so far (`run_times`)."""
 
-    def __init__(self, total: int, width: int, started: float) -> None:
-        self.total, self.width, self.started = total, width, started
-        self.seconds: list[float] = []
+    def __init__(self, pending: list[Job], width: int, started: float, times: RunTimes) -> None:
+        self.width, self.started, self.times = width, started, times
+        self.total, self.done = len(pending), 0
+        self.left = {j.index: _key(j) for j in pending}
 
     def finished(self, job: int, seconds: float) -> None:
-        self.seconds.append(seconds)
-        done = len(self.seconds)
-        left = float(np.mean(self.seconds)) * (self.total - done) / self.width
+        self.done += 1
+        key = self.left.pop(job, None)
+        if key is not None:
+            self.times.add(key, seconds)
+        serial, _, untimed = self.times.remaining(self.left.values())
         log.info(
-            "ablate: run %d done in %.0f s (%d of %d); elapsed %s, about %s left",
+            "ablate: run %d done in %.0f s (%d of %d); elapsed %s, about %s left%s",
             job,
             seconds,
-            done,
+            self.done,
             self.total,
             hms(time.perf_counter() - self.started),
-            hms(left),
+            hms(serial / self.width),
+            f" and {untimed} runs of studies not yet timed" if untimed else "",
         )
+
+
+def _key(job: Job) -> Key:
+    return cell_key(job.study, job.cell)
 
 
 def _source_cell(study: DictConfig, cell: dict[str, Any]) -> DictConfig | None:
@@ -1011,26 +1029,34 @@ def _estimate(
     compose,
     width: int,
     threads: int,
+    times: RunTimes,
 ) -> dict[str, Any] | None:
     """Estimated wall time of the pending runs, printed before the first one starts.
 
     A warm-up of the first pending train-ppo run's config (`measure_ppo_rate`) gives its
     start-up seconds and frames/s at the runs' thread count. A run then costs start-up plus
     train.total_frames at the training rate, and, with an eval, the eval's start-up plus at
-    most episodes × env.max_steps frames at the collection rate. With N runs at a time the
-    sum is divided by N (the best case). Runs of other commands have no frame rate and are
-    not counted.
+    most episodes × env.max_steps frames at the collection rate. Runs of other commands
+    (train-gaze, train-tagil: epochs, early stopping) have no frame rate: each is reckoned at
+    the mean time of the finished runs of its cell, else of its study, on this machine (a
+    resumed ablation's: `run_times`); those of a study with none are not counted, and the line
+    says how many. With N runs at a time the sum is divided by N (the best case).
     """
     todo = {j.index for j in pending}
     train_frames = eval_frames = train_runs = eval_runs = 0
     unrated: dict[str, int] = {}
+    reckoned: dict[str, int] = {}
+    reckoned_keys: list[Key] = []
     first = first_eval = None
     for _, study, jobs in plan:
         for job in jobs:
             if job.index not in todo:
                 continue
             if study.command != "train-ppo":
-                unrated[str(study.command)] = unrated.get(str(study.command), 0) + 1
+                counts = unrated if times.expected(_key(job)) is None else reckoned
+                counts[str(study.command)] = counts.get(str(study.command), 0) + 1
+                if counts is reckoned:
+                    reckoned_keys.append(_key(job))
                 continue
             sub = compose(COMMANDS["train-ppo"][0], job.overrides)
             with open_dict(sub):
@@ -1044,37 +1070,58 @@ def _estimate(
                 eval_runs += 1
                 if first_eval is None:
                     first_eval = compose("eval", ["checkpoint=warmup", f"seed={job.seed}"])
-    if first is None:
+    not_counted = (
+        f"{sum(unrated.values())} {'/'.join(unrated)} runs not counted (no finished run of their "
+        "study on this machine yet)"
+        if unrated
+        else ""
+    )
+    if first is None and not reckoned:
         if unrated:
             print(
                 f"ablate {cfg.ablation.name}: {len(pending)} runs ({', '.join(unrated)}); no frame "
-                "rate to estimate their wall time from",
+                "rate to estimate their wall time from, and no finished run of their study on "
+                "this machine",
                 flush=True,
             )
         return None
-    rate = measure_ppo_rate(first, threads, first_eval)
-    serial_s = (
-        train_runs * rate["train_startup_s"]
-        + train_frames / rate["train_fps"]
-        + eval_runs * rate.get("eval_startup_s", 0.0)
-        + eval_frames / rate["collect_fps"]
-    )
+    parts, est = [], {}
+    serial_s, _, _ = times.remaining(reckoned_keys)
+    if first is not None:
+        rate = measure_ppo_rate(first, threads, first_eval)
+        serial_s += (
+            train_runs * rate["train_startup_s"]
+            + train_frames / rate["train_fps"]
+            + eval_runs * rate.get("eval_startup_s", 0.0)
+            + eval_frames / rate["collect_fps"]
+        )
+        est.update(train_frames=train_frames, eval_frames_max=eval_frames, **rate)
+        parts.append(
+            f"{train_frames} train frames at {rate['train_fps']:.0f} frames/s, at most "
+            f"{eval_frames} eval frames at {rate['collect_fps']:.0f} frames/s, "
+            f"{rate['train_startup_s']:.1f} s start-up a run (from a {rate['warmup_s']:.1f} s warm-up)"
+        )
+    if reckoned:
+        per_cell = times.per_cell(dict.fromkeys(reckoned_keys))
+        est["from_finished_runs"] = {"runs": len(reckoned_keys), "seconds_per_run": per_cell}
+        cells_text = ", ".join(f"{cell} {hms(s)}" for cell, s in per_cell.items())
+        parts.append(
+            f"{len(reckoned_keys)} {'/'.join(reckoned)} runs at the mean time of the finished runs "
+            f"of their cell (or study) on this machine: {cells_text}"
+        )
+    if not_counted:
+        parts.append(not_counted)
     wall_s = serial_s / width
     est = {
         "wall_s": wall_s,
-        "train_frames": train_frames,
-        "eval_frames_max": eval_frames,
         "jobs": width,
         "threads_per_job": threads,
         "runs_not_counted": unrated,
-        **rate,
+        **est,
     }
-    note = f"; {sum(unrated.values())} {'/'.join(unrated)} runs not counted" if unrated else ""
     print(
         f"ablate {cfg.ablation.name}: {len(pending)} runs, {width} at a time; estimated wall time "
-        f"{hms(wall_s)}: {train_frames} train frames at {rate['train_fps']:.0f} frames/s, at most "
-        f"{eval_frames} eval frames at {rate['collect_fps']:.0f} frames/s, "
-        f"{rate['train_startup_s']:.1f} s start-up a run (from a {rate['warmup_s']:.1f} s warm-up){note}",
+        f"{hms(wall_s)}: {'; '.join(parts)}",
         flush=True,
     )
     return est
