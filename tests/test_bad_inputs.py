@@ -59,6 +59,10 @@ def bad(tmp_path):
         info.size = 3
         tf.addfile(info, io.BytesIO(b"abc"))
     (d / "traversal.tar.bz2").write_bytes(buf.getvalue())
+    # ablate dirs whose stored config is torn yaml, or a list
+    for name, text in (("torn_ablate", "garbage: [\n"), ("list_ablate", "- 1\n")):
+        (d / name / ".hydra").mkdir(parents=True)
+        (d / name / ".hydra" / "config.yaml").write_text(text)
     return d
 
 
@@ -131,6 +135,23 @@ ROWS = [
     (["ablate", "resume={bad}/empty_dir"], "resume="),
     (["report", "{bad}/empty_dir"], "holds no finished run"),
     (["report", "{bad}/nope"], "nope"),
+    (["ablate", "resume={bad}/torn_ablate"], "config.yaml is not a readable config"),
+    (["ablate", "resume={bad}/list_ablate"], "is not an ablate run's config (a list)"),
+    (["ablate", "ablation=fov", "ablate.ci=2"], "ablate.ci=2: must be in (0, 1)"),
+    # keys every command shares, and typos in keys
+    (["train-ppo", "seed=-1"], "seed=-1: must be an integer in [0, 2**32)"),
+    (["train-tagil", "seed=abc"], "seed='abc'"),
+    (["train-gaze", "seed=-1"], "seed=-1"),  # not the observer's numpy error
+    (["sweep", "seed=0,-1"], "seed=-1"),  # refused before job 0 runs
+    (["train-ppo", "train.threads=0"], "train.threads=0: must be null (all cores)"),
+    (["eval", "policy=random", "threads=-1"], "threads=-1"),
+    (["train-ppo", "trian.seed=1"], "trian.seed: no such key in the train-ppo config"),
+    (["train-ppo", "env.resolutoin=84"], "did you mean env.resolution?"),
+    (["train-ppo", "env.resolution=3"], "backbone=nature_cnn needs frames of at least 20 px"),
+    # bench
+    (["bench", "suite=data", "bench.data.game=Pong"], "bench.data.game='Pong'"),
+    (["bench", "suite=data", "bench.data.frames=-5"], "bench.data.frames=-5"),
+    (["bench", "suite=ppo", "bench.sb3_vec_env=foo"], "bench.sb3_vec_env='foo'"),
     # data
     (["data", "action=kitchen-gaze", "n=-3"], "n"),
     (["data", "action=atari-head-synth", "game=NoSuchGame"], "NoSuchGame"),

@@ -51,6 +51,9 @@ SUITES = ("env", "ppo", "gaze", "frozen", "data", "all")
 GROUP_CHOICES = {"policy": ("actor_critic",)}
 
 
+SB3_VEC_ENVS = ("dummy", "subproc")  # the SB3 contender's vec env: seed 000's, and one process an env
+
+
 def validate(cfg: DictConfig) -> None:
     require_choice(cfg, "suite", SUITES)
     validate_env_config(cfg.env)
@@ -59,6 +62,17 @@ def validate(cfg: DictConfig) -> None:
     require_int(cfg, "bench.frames", minimum=1)
     require_int(cfg, "bench.train_frames", minimum=1)
     require_int(cfg, "bench.workers", minimum=1)
+    require_choice(cfg, "bench.sb3_vec_env", SB3_VEC_ENVS)
+    from gazebench.gaze.data.atari_synth import synth_games
+
+    require_choice(cfg, "bench.data.game", synth_games())
+    require_int(cfg, "bench.data.frames", minimum=1)
+    require_int(cfg, "bench.data.threads", minimum=1)
+    from gazebench.models.bc_policy import MIN_RESOLUTION
+
+    for key in ("batch_size", "frames", "threads"):
+        require_int(cfg, f"bench.data.tagil.{key}", minimum=1)
+    require_int(cfg, "bench.data.tagil.resolution", minimum=MIN_RESOLUTION)  # the policy's convs
     nets = group_options(CONF_DIR, "imitation")
     for name in cfg.bench.data.tagil_policies:
         if name not in nets:

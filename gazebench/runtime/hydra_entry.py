@@ -121,6 +121,60 @@ def _preset_error(e: Exception, job: list[str], config_name: str) -> ConfigError
     )
 
 
+def _config_keys(cfg: Any, prefix: str = "") -> Iterator[str]:
+    if isinstance(cfg, DictConfig):
+        for k in cfg.keys():
+            key = f"{prefix}{k}"
+            yield key
+            yield from _config_keys(cfg._get_node(k), f"{key}.")
+
+
+def _unknown_key_error(
+    e: Exception, job: list[str], config_name: str, compose
+) -> ConfigError | None:
+    """Hydra's "Could not override 'trian.seed'. To append to your config use +trian.seed=1"
+    for a key the config does not have, said as that, with the nearest keys it does have."""
+    import difflib
+    import re
+
+    m = re.search(r"Could not override '([\w.\-]+)'\.\s*To append to your config use \+", str(e))
+    if not m:
+        return None
+    key = m.group(1)
+    rest = [o for o in job if o.split("=", 1)[0].lstrip("+~") != key]
+    try:
+        base = compose(config_name, overrides=rest)
+    except Exception:  # another bad override: Hydra's own message names the first one
+        return None
+    absent = object()
+    if OmegaConf.select(base, key, default=absent) is not absent:
+        return None  # the key exists; its value is what Hydra refused
+    near = difflib.get_close_matches(key, list(_config_keys(base)), n=3, cutoff=0.75)
+    hint = f"; did you mean {' or '.join(near)}?" if near else ""
+    return ConfigError(f"{key}: no such key in the {config_name.replace('_', '-')} config{hint}")
+
+
+# Keys several commands share, each checked the same way before a command's own validate.
+SEED_LIMIT = 2**32  # numpy's and gymnasium's seeds: non-negative, below 2**32
+THREAD_KEYS = ("train.threads", "threads")  # torch's intra-op threads; null: all cores
+
+
+def check_common(cfg: DictConfig) -> None:
+    """`seed` an integer in [0, 2**32); every thread count null (all cores) or an integer >= 1.
+    Otherwise numpy, gymnasium or torch refuse them mid-run, as a traceback."""
+    seed = OmegaConf.select(cfg, "seed", default=None)
+    if "seed" in cfg and (
+        isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < SEED_LIMIT
+    ):
+        raise ConfigError(f"seed={seed!r}: must be an integer in [0, 2**32)")
+    for key in THREAD_KEYS:
+        value = OmegaConf.select(cfg, key, default=None)
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int) or value < 1
+        ):
+            raise ConfigError(f"{key}={value!r}: must be null (all cores) or an integer >= 1")
+
+
 def precheck(
     conf_dir: Path,
     config_name: str,
@@ -149,7 +203,12 @@ def precheck(
             try:
                 cfg = compose(config_name, overrides=job)
             except (HydraException, OmegaConfBaseException) as e:
-                raise _preset_error(e, job, config_name) or compose_error(e) from e
+                raise (
+                    _preset_error(e, job, config_name)
+                    or _unknown_key_error(e, job, config_name, compose)
+                    or compose_error(e)
+                ) from e
+            check_common(cfg)
             if validate is not None:
                 validate(cfg)
 
@@ -158,6 +217,7 @@ def execute(cfg: DictConfig, run: RunFn, validate: ValidateFn = None) -> dict:
     """Run a task; on bad input remove its run dir, print one line and exit 2."""
     run_dir = str(cfg.paths.output_dir)
     try:
+        check_common(cfg)
         if validate is not None:
             validate(cfg)
         write_run_config(cfg)

@@ -44,8 +44,9 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from gazebench.runtime.errors import ConfigError
+from gazebench.runtime.errors import ConfigError, one_line
 from gazebench.runtime.hydra_entry import composer, write_json_atomic, write_summary
+from gazebench.runtime.validate import require_int, require_number
 from gazebench.tasks.launchers import make_executor, run_on_executor, validate_launcher
 from gazebench.tasks.registry import RENAMED_OPTIONS, TASKS, renamed_override
 from gazebench.tasks.run_times import Key, RunTimes, cell_key, from_runs
@@ -413,6 +414,8 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(
             f"ablate.order={order!r}: must be one of {', '.join(ORDERS)} (the order runs start in)"
         )
+    require_number(cfg, "ablate.ci", 0.0, 1.0, low_inclusive=False, high_inclusive=False)
+    require_int(cfg, "ablate.bootstrap_reps", minimum=1)
     validate_launcher(cfg)
     if cfg.get("resume"):
         _check_resume(cfg)
@@ -501,10 +504,21 @@ def _check_resume(cfg: DictConfig) -> None:
     stored_file = path / ".hydra" / "config.yaml"
     if not stored_file.is_file():
         raise ConfigError(f"resume={value}: not an ablate run dir (no .hydra/config.yaml)")
-    stored = OmegaConf.load(stored_file)
+    try:
+        stored = OmegaConf.load(stored_file)
+    except Exception as e:  # yaml's parser errors, OmegaConf's
+        raise ConfigError(
+            f"resume={value}: {stored_file} is not a readable config ({one_line(str(e))[:120]})"
+        ) from e
+    if not isinstance(stored, DictConfig):
+        raise ConfigError(f"resume={value}: {stored_file} is not an ablate run's config (a list)")
     if stored.get("task_name") != "ablate":
         raise ConfigError(
             f"resume={value}: a {stored.get('task_name')} run dir, not an ablate run dir"
+        )
+    if not isinstance(stored.get("ablation"), DictConfig):
+        raise ConfigError(
+            f"resume={value}: {stored_file} is not an ablate run's config (no ablation: mapping)"
         )
     stored_name = _preset_name(stored.ablation.name)
     if stored_name != str(cfg.ablation.name):

@@ -22,7 +22,7 @@ import abc
 
 import torch
 import torch.nn as nn
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 SPATIAL = "spatial_features"
 CONV_STEM = "conv_stem"
@@ -31,6 +31,13 @@ CAPABILITY_NAMES = {SPATIAL: "a spatial feature map", CONV_STEM: "conv1 surgery"
 # A frame size: an int for square frames (`env.resolution`), or (height, width) for wide ones
 # (`env.width`/`env.height`; only fusion=none takes those).
 Resolution = int | tuple[int, int]
+
+
+def config_frame_hw(cfg: DictConfig) -> tuple[int, int]:
+    """(height, width) of the frames a run config gives its backbone (env.height/env.width,
+    defaulting to env.resolution)."""
+    res = int(OmegaConf.select(cfg, "env.resolution"))
+    return tuple(int(OmegaConf.select(cfg, f"env.{k}") or res) for k in ("height", "width"))
 
 
 def frame_hw(resolution: Resolution) -> tuple[int, int]:

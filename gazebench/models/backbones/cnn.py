@@ -5,9 +5,17 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+from omegaconf import DictConfig
 
-from gazebench.models.backbones.base import ConvStemBackbone, Resolution, frame_hw, register
+from gazebench.models.backbones.base import (
+    ConvStemBackbone,
+    Resolution,
+    config_frame_hw,
+    frame_hw,
+    register,
+)
 from gazebench.models.init import orthogonal_
+from gazebench.runtime.errors import ConfigError
 
 
 @register("nature_cnn")
@@ -18,6 +26,18 @@ class NatureCNN(ConvStemBackbone):
     """
 
     raw_first_conv = True
+    # the least frame side its 8/4 and 4/2 convolutions leave a map for (the last one padded)
+    MIN_SIDE = 20
+
+    @classmethod
+    def check_config(cls, cfg: DictConfig) -> None:
+        h, w = config_frame_hw(cfg)
+        if min(h, w) < cls.MIN_SIDE:
+            size = f"env.resolution={h}" if h == w else f"env.height={h}, env.width={w}"
+            raise ConfigError(
+                f"{size}: backbone=nature_cnn needs frames of at least {cls.MIN_SIDE} px a side "
+                "(its 8/4 and 4/2 convolutions)"
+            )
 
     def __init__(self, in_channels: int = 3, resolution: Resolution = 84, out_dim: int = 512):
         super().__init__()
