@@ -51,7 +51,8 @@ SUITES = ("env", "ppo", "gaze", "frozen", "data", "all")
 GROUP_CHOICES = {"policy": ("actor_critic",)}
 
 
-SB3_VEC_ENVS = ("dummy", "subproc")  # the SB3 contender's vec env: seed 000's, and one process an env
+# the SB3 contender's vec env: seed 000's (DummyVecEnv), and one process an env
+SB3_VEC_ENVS = ("dummy", "subproc")
 
 
 def validate(cfg: DictConfig) -> None:
