@@ -142,6 +142,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     command, rest = _split_command(argv)
     if command not in TASKS:
+        kinds = [k for (word, k) in ALIASES if word == command]
+        if kinds:  # `gazebench train` alone, or `train foo`: the word of a two-word alias
+            return _fail(
+                f"{command} needs one of {', '.join(kinds)}: {command} {'|'.join(kinds)} (the "
+                f"commands {', '.join(ALIASES[(command, k)] for k in kinds)})"
+            )
         return _fail(f"unknown command {command!r}; valid commands: {', '.join(TASKS)}")
     task = TASKS[command]
     if command == "sweep":

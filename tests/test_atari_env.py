@@ -103,3 +103,16 @@ def test_the_flicker_check_finds_ghosts_where_the_ram_puts_them() -> None:
     assert not flicker.drawn(frame, 80, 50)
     frame[48:52, 78:82] = (200, 72, 72)  # blinky
     assert flicker.drawn(frame, 80, 50) and not flicker.drawn(frame, 120, 50)
+
+
+def test_ale_prints_no_banner_so_an_error_stays_one_line() -> None:
+    """ALE writes "A.L.E: Arcade Learning Environment ... [Powered by Stella]" to stderr at its
+    first env; gazebench quiets it (once a process, so in a fresh one)."""
+    import subprocess
+    import sys
+
+    code = (
+        "from gazebench.envs.atari import make_atari_env; make_atari_env('Breakout').reset(seed=0)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "A.L.E" not in out.stderr and "Stella" not in out.stderr, out.stderr

@@ -27,6 +27,7 @@ def bad(tmp_path):
     d = tmp_path / "bad"
     d.mkdir()
     (d / "torn.pt").write_bytes(b"PK\x03\x04 half a checkpoint")
+    (d / "noise.pt").write_bytes(bytes(range(256)) * 8)  # no archive at all
     torch.save({"weights": 1}, d / "foreign.pt")
     torch.save({"kind": "image", "model": {}}, d / "gaze_kind.pt")  # a gaze.pt, not a policy
     torch.save({"kind": "ppo", "x": Path("/")}, d / "pickled.pt")  # an object, not data
@@ -69,6 +70,7 @@ def bad(tmp_path):
 ROWS = [
     # checkpoints
     (["eval", "checkpoint={bad}/torn.pt"], "not a readable checkpoint"),
+    (["eval", "checkpoint={bad}/noise.pt"], "not a readable checkpoint"),
     (["eval", "checkpoint={bad}/foreign.pt"], "not a gazebench checkpoint"),
     (["eval", "checkpoint={bad}/gaze_kind.pt"], "not a PPO policy"),
     (["eval", "checkpoint={bad}/pickled.pt"], "holds pickled objects that gazebench does not load"),
@@ -148,10 +150,15 @@ ROWS = [
     (["train-ppo", "trian.seed=1"], "trian.seed: no such key in the train-ppo config"),
     (["train-ppo", "env.resolutoin=84"], "did you mean env.resolution?"),
     (["train-ppo", "env.resolution=3"], "backbone=nature_cnn needs frames of at least 20 px"),
+    (["sweep", "env.fov_deg=30,,60"], "'env.fov_deg=30,,60': not an override a sweep can read"),
+    (["sweep", "seed=range(0,"], "'seed=range(0,': not an override a sweep can read"),
+    (["sweep", "foo", "seed=0,1"], "'foo': not an override a sweep can read"),
+    (["train", "ppo", "seed=-1"], "seed=-1"),
     # bench
     (["bench", "suite=data", "bench.data.game=Pong"], "bench.data.game='Pong'"),
     (["bench", "suite=data", "bench.data.frames=-5"], "bench.data.frames=-5"),
     (["bench", "suite=ppo", "bench.sb3_vec_env=foo"], "bench.sb3_vec_env='foo'"),
+    (["bench", "suite=gaze", "bench.gaze_checkpoint={bad}/nope"], "bench.gaze_checkpoint="),
     # data
     (["data", "action=kitchen-gaze", "n=-3"], "n"),
     (["data", "action=atari-head-synth", "game=NoSuchGame"], "NoSuchGame"),

@@ -42,6 +42,16 @@ def test_unknown_command_exits_2_and_lists_valid_ones(capsys):
     assert "trian-ppo" in err and "train-ppo" in err and "bench" in err
 
 
+@pytest.mark.parametrize("argv", [["train"], ["train", "foo"]])
+def test_train_alone_names_what_it_can_train(argv, capsys):
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "gazebench: error: train needs one of ppo, gaze, tagil: train ppo|gaze|tagil "
+        "(the commands train-ppo, train-gaze, train-tagil)"
+    )
+
+
 def test_report_tables_finished_runs(tiny_cfg, capsys):
     from gazebench.tasks import report, train_ppo
 

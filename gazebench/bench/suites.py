@@ -348,7 +348,9 @@ def bench_gaze(cfg: DictConfig, run_dir: Path) -> dict[str, float]:
     res = int(cfg.env.resolution)
     gaze_pt, note = None, ""
     try:
-        found = resolve_gaze_checkpoint(cfg.bench.gaze_checkpoint, runs_dir=str(cfg.paths.runs_dir))
+        found = resolve_gaze_checkpoint(
+            cfg.bench.gaze_checkpoint, "bench.gaze_checkpoint", runs_dir=str(cfg.paths.runs_dir)
+        )
         kwargs = torch.load(found, map_location="cpu", weights_only=True).get("kwargs", {})
         if int(kwargs.get("out_resolution") or kwargs.get("resolution", -1)) == res:
             gaze_pt, note = str(found), str(found)

@@ -17,6 +17,9 @@ import numpy as np
 
 from gazebench.runtime.errors import ConfigError, one_line
 
+# ALE's banner ("A.L.E: Arcade Learning Environment ... [Powered by Stella]") goes to stderr at
+# the first env; its warnings stay. A command's stderr is then its own: an error is one line.
+ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Warning)
 gym.register_envs(ale_py)
 
 # ALE screens are 210 rows x 160 columns (Atari-HEAD frames have the same size).

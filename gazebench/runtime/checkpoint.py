@@ -105,7 +105,9 @@ def load_checkpoint(path: str | Path, field: str = "checkpoint", kind: str | Non
         with torch.serialization.safe_globals(list(safe_globals())):
             state = torch.load(p, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
-        if "Weights only load failed" not in str(e):
+        # torch.save has written zip archives since torch 1.6, gazebench's always: other bytes
+        # (random, truncated past the header) reach the legacy unpickler, which says "weights only"
+        if "Weights only load failed" not in str(e) or not zipfile.is_zipfile(p):
             raise CheckpointError(
                 f"{field}={p}: not a readable checkpoint (UnpicklingError)"
             ) from e

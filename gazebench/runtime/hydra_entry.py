@@ -96,8 +96,23 @@ def _jobs(overrides: list[str], multirun: bool) -> list[list[str]]:
         return [overrides]
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import OverrideParseException
 
-    parsed = OverridesParser.create().parse_overrides(overrides)
+    parser = OverridesParser.create()
+    try:
+        parsed = parser.parse_overrides(overrides)
+    except OverrideParseException as e:  # say which argument, and what a sweep looks like
+        for o in overrides:
+            try:
+                parser.parse_overrides([o])
+            except OverrideParseException as bad:
+                reason = one_line(str(bad)).split(" See https://")[0]
+                reason = reason.removeprefix(f"Error parsing override '{o}' ")
+                raise ConfigError(
+                    f"{o!r}: not an override a sweep can read ({reason}); write key=value, "
+                    "key=a,b,c or key=range(start,stop)"
+                ) from e
+        raise
     return [list(job) for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
 
 
