@@ -60,6 +60,8 @@ def bad(tmp_path):
         info.size = 3
         tf.addfile(info, io.BytesIO(b"abc"))
     (d / "traversal.tar.bz2").write_bytes(buf.getvalue())
+    (d / "finished_run").mkdir()
+    (d / "finished_run" / "summary.json").write_text('{"frames": 1}')
     # ablate dirs whose stored config is torn yaml, or a list
     for name, text in (("torn_ablate", "garbage: [\n"), ("list_ablate", "- 1\n")):
         (d / name / ".hydra").mkdir(parents=True)
@@ -137,6 +139,7 @@ ROWS = [
     (["ablate", "resume={bad}/empty_dir"], "resume="),
     (["report", "{bad}/empty_dir"], "holds no finished run"),
     (["report", "{bad}/nope"], "nope"),
+    (["report", "{bad}/finished_run", "columns=abc"], "columns='abc': must be a list"),
     (["ablate", "resume={bad}/torn_ablate"], "config.yaml is not a readable config"),
     (["ablate", "resume={bad}/list_ablate"], "is not an ablate run's config (a list)"),
     (["ablate", "ablation=fov", "ablate.ci=2"], "ablate.ci=2: must be in (0, 1)"),

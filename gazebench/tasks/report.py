@@ -72,6 +72,16 @@ def validate(cfg: DictConfig) -> None:
     pool = _pool(cfg)
     if pool:
         ablate.check_pool(root, pool)
+    columns = cfg.get("columns")
+    if not OmegaConf.is_list(columns) or not all(isinstance(c, str) for c in columns):
+        raise ConfigError(
+            f"columns={columns!r}: must be a list of metric names, e.g. "
+            "columns=[eval/success_rate,train/spl]"
+        )
+    if not isinstance(cfg.get("curve"), str):
+        raise ConfigError(
+            f"curve={cfg.get('curve')!r}: must be one metric name, e.g. curve=train/spl"
+        )
     compare = cfg.get("compare")
     if compare is not None:
         if not OmegaConf.is_list(compare):
