@@ -143,6 +143,14 @@ ROWS = [
     (["ablate", "resume={bad}/torn_ablate"], "config.yaml is not a readable config"),
     (["ablate", "resume={bad}/list_ablate"], "is not an ablate run's config (a list)"),
     (["ablate", "ablation=fov", "ablate.ci=2"], "ablate.ci=2: must be in (0, 1)"),
+    (
+        ["ablate", "ablation=fov", "env.fov_deg=abc"],
+        "env.fov_deg is a factor of this preset's grid",
+    ),
+    (
+        ["ablate", "ablation=tagil", "gaze_model=agil"],
+        "'ablation.studies.gaze.grid={gaze_model: [...]}'",
+    ),
     # keys every command shares, and typos in keys
     (["train-ppo", "seed=-1"], "seed=-1: must be an integer in [0, 2**32)"),
     (["train-tagil", "seed=abc"], "seed='abc'"),

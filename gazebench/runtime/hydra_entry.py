@@ -164,7 +164,8 @@ def _unknown_key_error(
     absent = object()
     if OmegaConf.select(base, key, default=absent) is not absent:
         return None  # the key exists; its value is what Hydra refused
-    near = difflib.get_close_matches(key, list(_config_keys(base)), n=3, cutoff=0.75)
+    near = [k for k in _config_keys(base) if k != key]  # a dotted dict key, e.g. a grid's
+    near = difflib.get_close_matches(key, near, n=3, cutoff=0.75)
     hint = f"; did you mean {' or '.join(near)}?" if near else ""
     return ConfigError(f"{key}: no such key in the {config_name.replace('_', '-')} config{hint}")
 

@@ -427,12 +427,31 @@ def validate(cfg: DictConfig) -> None:
                 f"{key}: demos.* is deprecated and reaches no train-gaze cell; use {new}"
             )
     ab = cfg.ablation
+    _check_overrides_miss_the_grid(cfg)
     _validate_checkpoint_from(ab)
     selected = _validate_selected(cfg)
     with composer() as compose:
         for name, study in _studies(ab):
             if selected is None or name in selected:
                 _validate_study(name, study, cfg, compose)
+
+
+def _check_overrides_miss_the_grid(cfg: DictConfig) -> None:
+    """An override of every cell (`overrides`, or a plain key on the command line) that sets a
+    factor of a study's grid would be replaced in each cell by the cell's own value: say so,
+    and how to change the factor's values instead."""
+    for override in cfg.get("overrides") or []:
+        key = str(override).split("=", 1)[0].lstrip("+~")
+        for name, study in _studies(cfg.ablation):
+            grid = study.get("grid") or {}
+            if key in grid:
+                where = "ablation" if name == "main" else f"ablation.studies.{name}"
+                factors = ", ".join(f"{k}: [...]" for k in grid)
+                raise ConfigError(
+                    f"{override}: {key} is a factor of this preset's grid (study {name}), and "
+                    f"each cell sets its own; to change its values, give the grid: "
+                    f"'{where}.grid={{{factors}}}'"
+                )
 
 
 def _validate_checkpoint_from(ab: DictConfig) -> None:
