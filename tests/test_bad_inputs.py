@@ -139,6 +139,8 @@ ROWS = [
     (["ablate", "resume={bad}/empty_dir"], "resume="),
     (["report", "{bad}/empty_dir"], "holds no finished run"),
     (["report", "{bad}/nope"], "nope"),
+    (["report", "{bad}/torn.pt"], "torn.pt: a file, not a directory"),
+    (["ablate", "resume={bad}/torn.pt"], "torn.pt: a file, not a directory"),
     (["report", "{bad}/finished_run", "columns=abc"], "columns='abc': must be a list"),
     (["ablate", "resume={bad}/torn_ablate"], "config.yaml is not a readable config"),
     (["ablate", "resume={bad}/list_ablate"], "is not an ablate run's config (a list)"),

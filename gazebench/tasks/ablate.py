@@ -519,7 +519,8 @@ def _check_resume(cfg: DictConfig) -> None:
     value = str(cfg.resume)
     path = Path(value).expanduser()
     if not path.is_dir():
-        raise ConfigError(f"resume={value}: no such directory")
+        what = "a file, not a directory" if path.exists() else "no such directory"
+        raise ConfigError(f"resume={value}: {what} (an ablate run dir)")
     stored_file = path / ".hydra" / "config.yaml"
     if not stored_file.is_file():
         raise ConfigError(f"resume={value}: not an ablate run dir (no .hydra/config.yaml)")

@@ -30,7 +30,8 @@ def _dir(cfg: DictConfig) -> Path:
         raise ConfigError("dir is required: gazebench report <runs dir | sweep dir>")
     path = Path(str(value)).expanduser()
     if not path.is_dir():
-        raise ConfigError(f"dir={value}: no such directory")
+        what = "a file, not a directory" if path.exists() else "no such directory"
+        raise ConfigError(f"dir={value}: {what} (a runs, sweep or ablate dir)")
     return path
 
 
