@@ -161,6 +161,7 @@ ROWS = [
     (["train-ppo", "train.threads=0"], "train.threads=0: must be null (all cores)"),
     (["eval", "policy=random", "threads=-1"], "threads=-1"),
     (["train-ppo", "trian.seed=1"], "trian.seed: no such key in the train-ppo config"),
+    (["train-ppo", "+trian.seed=1"], "+trian.seed: no such section in the train-ppo config"),
     (["train-ppo", "env.resolutoin=84"], "did you mean env.resolution?"),
     (["train-ppo", "env.resolution=3"], "backbone=nature_cnn needs frames of at least 20 px"),
     (["sweep", "env.fov_deg=30,,60"], "'env.fov_deg=30,,60': not an override a sweep can read"),

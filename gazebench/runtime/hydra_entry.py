@@ -170,6 +170,31 @@ def _unknown_key_error(
     return ConfigError(f"{key}: no such key in the {config_name.replace('_', '-')} config{hint}")
 
 
+def _appended_key_error(job: list[str], config_name: str, compose) -> ConfigError | None:
+    """`+trian.seed=1`: Hydra appends the key and the run goes on without it, as no part of
+    the command reads a section it does not have. A dotted `+` key whose first part is not a
+    section of the config is said as a key the config lacks, with the nearest it has. (A `+`
+    key inside a section, e.g. eval's open `env:`, and `+group=option` stay as Hydra has them.)"""
+    import difflib
+
+    for o in job:
+        if not o.startswith("+") or o.startswith("++") or "=" not in o:
+            continue
+        key = o[1:].split("=", 1)[0]
+        if "." not in key or "/" in key or key.startswith("hydra"):
+            continue
+        base = compose(config_name, overrides=[x for x in job if x is not o])
+        if key.split(".", 1)[0] in base:
+            continue
+        near = difflib.get_close_matches(key, list(_config_keys(base)), n=3, cutoff=0.75)
+        hint = f"; did you mean {' or '.join(near)}?" if near else ""
+        return ConfigError(
+            f"+{key}: no such section in the {config_name.replace('_', '-')} config "
+            f"(+ appends a key that nothing here reads){hint}"
+        )
+    return None
+
+
 # Keys several commands share, each checked the same way before a command's own validate.
 SEED_LIMIT = 2**32  # numpy's and gymnasium's seeds: non-negative, below 2**32
 THREAD_KEYS = ("train.threads", "threads")  # torch's intra-op threads; null: all cores
@@ -224,6 +249,9 @@ def precheck(
                     or _unknown_key_error(e, job, config_name, compose)
                     or compose_error(e)
                 ) from e
+            appended = _appended_key_error(job, config_name, compose)
+            if appended is not None:
+                raise appended
             check_common(cfg)
             if validate is not None:
                 validate(cfg)
