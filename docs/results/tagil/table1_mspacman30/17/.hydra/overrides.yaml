@@ -1,0 +1,5 @@
+- dataset=atari_head
+- dataset.game=MsPacman
+- dataset.synth.trials=30
+- gaze_model=tgaze
+- seed=7
