@@ -310,7 +310,8 @@ STEPS: dict[str, Step] = {
                 "ablate.order=seeds",
                 "ablation.studies.gaze.base=['dataset=atari_head']",
             ),
-            # the same on the 30-trial set that MsPacman's Table 2 would need (runs of 12-13 min)
+            # the same on the 30-trial set that MsPacman's Table 2 would need (20 runs of 10-13 min, about 2 h
+            # at 2 jobs on the Zen 5 "AMD EPYC")
             _ablate(
                 "tagil_mspacman30_t1",
                 "table1_mspacman30",
