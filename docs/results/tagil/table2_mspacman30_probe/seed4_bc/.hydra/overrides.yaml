@@ -1,0 +1,7 @@
+- experiment=tagil_paper
+- imitation=bc
+- dataset.game=MsPacman
+- dataset.synth.trials=30
+- seed=4
+- train.threads=1
+- paths.runs_dir=/work/exp-runs/t2probe_bc

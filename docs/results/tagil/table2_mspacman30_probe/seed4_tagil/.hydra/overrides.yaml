@@ -1,0 +1,8 @@
+- experiment=tagil_paper
+- imitation=tagil
+- dataset.game=MsPacman
+- dataset.synth.trials=30
+- gaze.checkpoint=/work/exp-runs/mspac_t30/ablate/2026-12-24_22-27-33_tagil/14/gaze.pt
+- seed=4
+- train.threads=1
+- paths.runs_dir=/work/exp-runs/t2probe_bc
