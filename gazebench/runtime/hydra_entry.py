@@ -149,7 +149,6 @@ def _unknown_key_error(
 ) -> ConfigError | None:
     """Hydra's "Could not override 'trian.seed'. To append to your config use +trian.seed=1"
     for a key the config does not have, said as that, with the nearest keys it does have."""
-    import difflib
     import re
 
     m = re.search(r"Could not override '([\w.\-]+)'\.\s*To append to your config use \+", str(e))
@@ -164,10 +163,19 @@ def _unknown_key_error(
     absent = object()
     if OmegaConf.select(base, key, default=absent) is not absent:
         return None  # the key exists; its value is what Hydra refused
-    near = [k for k in _config_keys(base) if k != key]  # a dotted dict key, e.g. a grid's
-    near = difflib.get_close_matches(key, near, n=3, cutoff=0.75)
-    hint = f"; did you mean {' or '.join(near)}?" if near else ""
-    return ConfigError(f"{key}: no such key in the {config_name.replace('_', '-')} config{hint}")
+    return ConfigError(
+        f"{key}: no such key in the {config_name.replace('_', '-')} config{_near_keys(key, base)}"
+    )
+
+
+def _near_keys(key: str, base: DictConfig) -> str:
+    """ "; did you mean a or b?" with the config's keys nearest `key` (never `key` itself, which
+    a dotted dict key, e.g. a grid's, can be), or "" where none is near."""
+    import difflib
+
+    keys = [k for k in _config_keys(base) if k != key]
+    near = difflib.get_close_matches(key, keys, n=3, cutoff=0.75)
+    return f"; did you mean {' or '.join(near)}?" if near else ""
 
 
 def _appended_key_error(job: list[str], config_name: str, compose) -> ConfigError | None:
@@ -175,7 +183,6 @@ def _appended_key_error(job: list[str], config_name: str, compose) -> ConfigErro
     the command reads a section it does not have. A dotted `+` key whose first part is not a
     section of the config is said as a key the config lacks, with the nearest it has. (A `+`
     key inside a section, e.g. eval's open `env:`, and `+group=option` stay as Hydra has them.)"""
-    import difflib
 
     for o in job:
         if not o.startswith("+") or o.startswith("++") or "=" not in o:
@@ -186,11 +193,9 @@ def _appended_key_error(job: list[str], config_name: str, compose) -> ConfigErro
         base = compose(config_name, overrides=[x for x in job if x is not o])
         if key.split(".", 1)[0] in base:
             continue
-        near = difflib.get_close_matches(key, list(_config_keys(base)), n=3, cutoff=0.75)
-        hint = f"; did you mean {' or '.join(near)}?" if near else ""
         return ConfigError(
             f"+{key}: no such section in the {config_name.replace('_', '-')} config "
-            f"(+ appends a key that nothing here reads){hint}"
+            f"(+ appends a key that nothing here reads){_near_keys(key, base)}"
         )
     return None
 
